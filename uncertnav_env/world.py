@@ -1,0 +1,479 @@
+"""World model: obstacles with a material and a height interval, goals and a start pose.
+
+A world is a set of :class:`Solid` prisms (a polygon footprint in metres extruded over a height interval
+``[z_min, z_max]`` in metres) built from the higher-level obstacles of a world file (walls, glass walls,
+tables, benches, open shelves, blocks). Whether the single-height 2D lidar sees a solid, and whether the
+robot can hit it, follows from its material and height interval alone (paper eq. 1, SPEC.md section 1):
+
+* the lidar at height ``h*`` sees a solid when ``z_min <= h* <= z_max``; glass (``specular``) returns only
+  near normal incidence;
+* the robot of height ``H`` can hit a solid when ``z_min < H``.
+
+World file format (YAML, ``format: uncertnav-world``, ``version: 1``) is documented in ``worlds/README.md``.
+Every error names the file, the field and the value (:class:`WorldFileError`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import shapely
+import yaml
+
+from uncertnav_env.atomic import atomic_write_text
+
+WORLD_FORMAT = "uncertnav-world"
+WORLD_FORMAT_VERSION = 1
+WORLDS_DIR = Path(__file__).resolve().parent.parent / "worlds"
+GOAL_CLEARANCE = 0.2
+"""Minimum distance [m] from a goal or the start to any solid (a robot of radius 0.18 m must fit there)."""
+
+
+@dataclass(frozen=True)
+class Material:
+    """How a material reacts to a 2D lidar beam.
+
+    ``opaque`` returns at any incidence; ``specular`` (glass) returns only when the beam is within the
+    lidar's specular angle of the surface normal (SPEC.md section 1).
+    """
+
+    name: str
+    lidar: Literal["opaque", "specular"]
+
+
+MATERIALS: dict[str, Material] = {
+    m.name: m
+    for m in (
+        Material("concrete", "opaque"),
+        Material("wood", "opaque"),
+        Material("metal", "opaque"),
+        Material("fabric", "opaque"),
+        Material("glass", "specular"),
+    )
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Solid:
+    """A vertical prism: CCW polygon footprint ``(k, 2)`` [m] extruded over ``[z_min, z_max]`` [m]."""
+
+    polygon: np.ndarray
+    material: str
+    z_min: float
+    z_max: float
+    obstacle: int
+    """Index of the world-file obstacle this solid was built from."""
+    part: str
+    """Which part of the obstacle: wall, pane, mullion, top, leg, seat, board, post, block."""
+
+    def edges(self) -> np.ndarray:
+        """Polygon edges as ``(k, 4)`` rows ``x0, y0, x1, y1`` [m]."""
+        p = self.polygon
+        return np.hstack([p, np.roll(p, -1, axis=0)])
+
+    def visible_at(self, height: float) -> bool:
+        """Whether a horizontal beam at ``height`` [m] meets this solid (ignoring glass specularity)."""
+        return self.z_min <= height <= self.z_max
+
+    def collidable(self, robot_height: float) -> bool:
+        """Whether a robot of ``robot_height`` [m] standing on the floor can hit this solid."""
+        return self.z_min < robot_height and self.z_max > 0.0
+
+    @property
+    def specular(self) -> bool:
+        return MATERIALS[self.material].lidar == "specular"
+
+
+@dataclass(frozen=True)
+class Goal:
+    name: str
+    xy: tuple[float, float]
+    """Position [m]."""
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """An indoor floor: solids, named goals and a start pose ``(x [m], y [m], yaw [rad])``."""
+
+    name: str
+    solids: tuple[Solid, ...]
+    goals: tuple[Goal, ...]
+    start: tuple[float, float, float]
+    description: str = ""
+    spec: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    """The validated world-file mapping this world was built from (used by :func:`save_world`)."""
+    source: str = "<memory>"
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """Axis-aligned bounds ``(x_min, y_min, x_max, y_max)`` [m] of all solids, goals and the start."""
+        pts = [s.polygon for s in self.solids] + [np.array([g.xy for g in self.goals] + [self.start[:2]])]
+        allp = np.vstack(pts)
+        return (*allp.min(axis=0).tolist(), *allp.max(axis=0).tolist())
+
+    @property
+    def goal_points(self) -> np.ndarray:
+        """Goal positions ``(G, 2)`` [m] in file order."""
+        return np.array([g.xy for g in self.goals], dtype=np.float64).reshape(-1, 2)
+
+    def collidable_solids(self, robot_height: float) -> list[Solid]:
+        return [s for s in self.solids if s.collidable(robot_height)]
+
+    def lidar_solids(self, lidar_height: float) -> list[Solid]:
+        """Solids a beam at ``lidar_height`` can return from (glass included: its return is angle-dependent)."""
+        return [s for s in self.solids if s.visible_at(lidar_height)]
+
+    def invisible_solids(self, robot_height: float, lidar_height: float) -> list[Solid]:
+        """Solids the robot can hit but the lidar does not reliably see: glass, table tops, bench seats,
+        shelf boards. These are the hand-annotated obstacles the paper's Table II scores against."""
+        return [
+            s
+            for s in self.solids
+            if s.collidable(robot_height) and (s.specular or not s.visible_at(lidar_height))
+        ]
+
+
+class WorldFileError(ValueError):
+    """A world file (or mapping) is malformed; the message names the file, the field and the value."""
+
+    def __init__(self, source: str, field_path: str, message: str):
+        self.source, self.field_path = source, field_path
+        super().__init__(f"{source}: {field_path}: {message}")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Field reading with precise error locations
+
+
+class _Fields:
+    """Reads typed fields from one mapping; unknown keys are an error."""
+
+    def __init__(self, data: Any, source: str, where: str):
+        if not isinstance(data, Mapping):
+            raise WorldFileError(source, where or "<top>", f"expected a mapping, got {data!r}")
+        self.data, self.source, self.where, self.used = data, source, where, set()
+
+    def error(self, key: str, message: str) -> WorldFileError:
+        return WorldFileError(self.source, f"{self.where}.{key}" if self.where else key, message)
+
+    def get(self, key: str, default: Any = ..., kind: Callable[[_Fields, str, Any], Any] | None = None) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.error(key, "missing required field")
+            return default
+        value = self.data[key]
+        return kind(self, key, value) if kind else value
+
+    def finish(self) -> None:
+        unknown = sorted(set(map(str, self.data)) - self.used)
+        if unknown:
+            raise self.error(unknown[0], f"unknown field (allowed: {', '.join(sorted(self.used))})")
+
+
+def _number(f: _Fields, key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise f.error(key, f"expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _positive(f: _Fields, key: str, v: Any) -> float:
+    x = _number(f, key, v)
+    if x <= 0:
+        raise f.error(key, f"expected a positive number, got {v!r}")
+    return x
+
+
+def _text(f: _Fields, key: str, v: Any) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise f.error(key, f"expected a non-empty string, got {v!r}")
+    return v
+
+
+def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) -> np.ndarray:
+    if not isinstance(v, list) or any(
+        not isinstance(p, list | tuple)
+        or len(p) != 2
+        or any(isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c) for c in p)
+        for p in v
+    ):
+        raise f.error(key, f"expected a list of [x, y] number pairs, got {v!r}")
+    if n is not None and len(v) != n:
+        raise f.error(key, f"expected {n} point(s), got {len(v)}")
+    if len(v) < min_n:
+        raise f.error(key, f"expected at least {min_n} points, got {len(v)}")
+    return np.asarray(v, dtype=np.float64).reshape(-1, 2)
+
+
+def _point(f: _Fields, key: str, v: Any) -> np.ndarray:
+    return _points(f, key, [v] if isinstance(v, list) and len(v) == 2 else v, n=1)[0]
+
+
+def _pair(f: _Fields, key: str, v: Any) -> np.ndarray:
+    p = _point(f, key, v)
+    if np.any(p <= 0):
+        raise f.error(key, f"expected two positive sizes, got {v!r}")
+    return p
+
+
+def _material(f: _Fields, key: str, v: Any) -> str:
+    if v not in MATERIALS:
+        raise f.error(key, f"unknown material {v!r} (known: {', '.join(MATERIALS)})")
+    return str(v)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Geometry helpers
+
+
+def rectangle(center: Iterable[float], size: Iterable[float], yaw: float = 0.0) -> np.ndarray:
+    """CCW corners ``(4, 2)`` [m] of a ``size = (length along yaw, width)`` rectangle rotated by ``yaw`` [rad]."""
+    cx, cy = center
+    hl, hw = np.asarray(size, dtype=np.float64) / 2.0
+    local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+
+
+def _ccw(polygon: np.ndarray) -> np.ndarray:
+    x, y = polygon[:, 0], polygon[:, 1]
+    area2 = np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)
+    return polygon if area2 > 0 else polygon[::-1].copy()
+
+
+def _thick_segment(a: np.ndarray, b: np.ndarray, thickness: float) -> np.ndarray:
+    d = b - a
+    length = float(np.hypot(*d))
+    return rectangle((a + b) / 2.0, (length, thickness), math.atan2(d[1], d[0]))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Obstacle kinds: each builder reads its fields and returns the solids it is made of
+
+
+def _polyline(f: _Fields) -> np.ndarray:
+    pts = f.get("points", kind=lambda ff, k, v: _points(ff, k, v, min_n=2))
+    if np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-6):
+        raise f.error("points", "consecutive points must differ")
+    return pts
+
+
+def _build_wall(f: _Fields, idx: int) -> list[Solid]:
+    """Opaque wall along a polyline (``points``), ``thickness`` [m], ``height`` [m]."""
+    pts = _polyline(f)
+    thickness = f.get("thickness", 0.15, _positive)
+    height = f.get("height", 2.5, _positive)
+    material = f.get("material", "concrete", _material)
+    return [
+        Solid(_thick_segment(a, b, thickness), material, 0.0, height, idx, "wall")
+        for a, b in zip(pts[:-1], pts[1:], strict=True)
+    ]
+
+
+def _build_glass(f: _Fields, idx: int) -> list[Solid]:
+    """Glass wall along a polyline: panes (specular) with opaque metal mullions every ``mullion_spacing`` [m]
+    and at every vertex, as in real glazed partitions; the mullions are what a lidar sees of them."""
+    pts = _polyline(f)
+    thickness = f.get("thickness", 0.02, _positive)
+    height = f.get("height", 2.5, _positive)
+    spacing = f.get("mullion_spacing", 1.5, _number)
+    msize = f.get("mullion_size", 0.06, _positive)
+    if spacing < 0:
+        raise f.error("mullion_spacing", f"expected >= 0 (0 = mullions only at vertices), got {spacing}")
+    solids = []
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        solids.append(Solid(_thick_segment(a, b, thickness), "glass", 0.0, height, idx, "pane"))
+    mullions = [pts[0]]
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        length = float(np.hypot(*(b - a)))
+        n = max(1, round(length / spacing)) if spacing > 0 else 1
+        mullions += [a + (b - a) * k / n for k in range(1, n + 1)]
+    for m in mullions:
+        solids.append(Solid(rectangle(m, (msize, msize)), "metal", 0.0, height, idx, "mullion"))
+    return solids
+
+
+def _build_legged(f: _Fields, idx: int, height: float, top: float, part: str, material: str) -> list[Solid]:
+    """A top/seat slab of ``top_thickness`` at ``height`` [m] on four legs inset from the corners."""
+    center = f.get("center", kind=_point)
+    size = f.get("size", kind=_pair)
+    yaw = math.radians(f.get("yaw_deg", 0.0, _number))
+    height = f.get("height", height, _positive)
+    top = f.get("top_thickness", top, _positive)
+    leg = f.get("leg_size", 0.05, _positive)
+    material = f.get("material", material, _material)
+    if top >= height:
+        raise f.error("top_thickness", f"must be below height {height}, got {top}")
+    if np.any(size <= 2 * leg):
+        raise f.error("size", f"too small for legs of {leg} m: {size.tolist()}")
+    solids = [Solid(rectangle(center, size, yaw), material, height - top, height, idx, part)]
+    c, s = math.cos(yaw), math.sin(yaw)
+    half = size / 2.0 - leg / 2.0 - 0.03
+    for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+        lx, ly = sx * half[0], sy * half[1]
+        pos = (center[0] + c * lx - s * ly, center[1] + s * lx + c * ly)
+        solids.append(Solid(rectangle(pos, (leg, leg), yaw), material, 0.0, height - top, idx, "leg"))
+    return solids
+
+
+def _build_table(f: _Fields, idx: int) -> list[Solid]:
+    """Table: ``center``, ``size`` (length, width) [m], ``yaw_deg``; top at 0.75 m on four legs."""
+    return _build_legged(f, idx, 0.75, 0.04, "top", "wood")
+
+
+def _build_bench(f: _Fields, idx: int) -> list[Solid]:
+    """Bench: like a table with a seat at 0.45 m."""
+    return _build_legged(f, idx, 0.45, 0.05, "seat", "wood")
+
+
+def _build_shelf(f: _Fields, idx: int) -> list[Solid]:
+    """Open shelving unit: four corner posts (visible) and ``boards`` boards from ``lowest_board`` [m] up to
+    ``height`` [m]; with the lowest board above the lidar plane, only the posts show in a scan."""
+    center = f.get("center", kind=_point)
+    size = f.get("size", kind=_pair)
+    yaw = math.radians(f.get("yaw_deg", 0.0, _number))
+    height = f.get("height", 1.8, _positive)
+    lowest = f.get("lowest_board", 0.4, _positive)
+    boards = int(f.get("boards", 4, _positive))
+    post = f.get("post_size", 0.04, _positive)
+    if lowest >= height:
+        raise f.error("lowest_board", f"must be below height {height}, got {lowest}")
+    rect = rectangle(center, size, yaw)
+    solids = []
+    for k in range(boards):
+        z = lowest + (height - 0.02 - lowest) * (k / max(1, boards - 1))
+        solids.append(Solid(rect, "wood", z, z + 0.02, idx, "board"))
+    for corner in rect:
+        inward = (np.asarray(center) - corner) / np.linalg.norm(np.asarray(center) - corner)
+        solids.append(
+            Solid(rectangle(corner + inward * post * 0.71, (post, post), yaw), "metal", 0.0, height, idx, "post")
+        )
+    return solids
+
+
+def _build_block(f: _Fields, idx: int) -> list[Solid]:
+    """A solid ``polygon`` (pillar, cabinet, counter) from ``z_min`` to ``height`` [m]."""
+    poly = f.get("polygon", kind=lambda ff, k, v: _points(ff, k, v, min_n=3))
+    geom = shapely.Polygon(poly)
+    if not geom.is_valid or geom.area <= 0:
+        raise f.error("polygon", f"not a simple polygon ({shapely.is_valid_reason(geom)}): {poly.tolist()}")
+    height = f.get("height", 1.0, _positive)
+    z_min = f.get("z_min", 0.0, _number)
+    material = f.get("material", "concrete", _material)
+    if not 0 <= z_min < height:
+        raise f.error("z_min", f"must be in [0, height={height}), got {z_min}")
+    return [Solid(_ccw(poly), material, z_min, height, idx, "block")]
+
+
+OBSTACLE_KINDS: dict[str, Callable[[_Fields, int], list[Solid]]] = {
+    "wall": _build_wall,
+    "glass": _build_glass,
+    "table": _build_table,
+    "bench": _build_bench,
+    "shelf": _build_shelf,
+    "block": _build_block,
+}
+"""Obstacle kinds of the world file, each mapped to the builder of its solids."""
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Loading, validation and saving
+
+
+def world_from_dict(data: Any, source: str = "<memory>") -> World:
+    """Validate a world-file mapping and build the :class:`World`; raises :class:`WorldFileError`."""
+    top = _Fields(data, source, "")
+    fmt = top.get("format")
+    if fmt != WORLD_FORMAT:
+        raise top.error("format", f"expected {WORLD_FORMAT!r}, got {fmt!r}")
+    version = top.get("version")
+    if version != WORLD_FORMAT_VERSION:
+        raise top.error("version", f"unsupported version {version!r} (this package reads {WORLD_FORMAT_VERSION})")
+    name = top.get("name", kind=_text)
+    description = top.get("description", "")
+    raw_obstacles = top.get("obstacles")
+    if not isinstance(raw_obstacles, list) or not raw_obstacles:
+        raise top.error("obstacles", f"expected a non-empty list, got {raw_obstacles!r}")
+    solids: list[Solid] = []
+    for i, raw in enumerate(raw_obstacles):
+        f = _Fields(raw, source, f"obstacles[{i}]")
+        kind = f.get("kind")
+        if kind not in OBSTACLE_KINDS:
+            raise f.error("kind", f"unknown kind {kind!r} (known: {', '.join(OBSTACLE_KINDS)})")
+        solids += OBSTACLE_KINDS[kind](f, i)
+        f.finish()
+    start_f = _Fields(top.get("start"), source, "start")
+    start_xy = start_f.get("xy", kind=_point)
+    start_yaw = math.radians(start_f.get("yaw_deg", 0.0, _number))
+    start_f.finish()
+    raw_goals = top.get("goals")
+    if not isinstance(raw_goals, list) or not raw_goals:
+        raise top.error("goals", f"expected a non-empty list, got {raw_goals!r}")
+    goals = []
+    for i, raw in enumerate(raw_goals):
+        g = _Fields(raw, source, f"goals[{i}]")
+        goals.append(Goal(g.get("name", kind=_text), tuple(g.get("xy", kind=_point).tolist())))
+        g.finish()
+    top.finish()
+    names = [g.name for g in goals]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise WorldFileError(source, f"goals[{names.index(dup, names.index(dup) + 1)}].name", f"duplicate {dup!r}")
+    footprints = shapely.polygons([s.polygon for s in solids])
+    tree = shapely.STRtree(footprints)
+    checks = [(f"goals[{i}].xy", g.xy) for i, g in enumerate(goals)] + [("start.xy", tuple(start_xy))]
+    for where, xy in checks:
+        pt = shapely.Point(xy)
+        near = tree.query(pt, predicate="dwithin", distance=GOAL_CLEARANCE)
+        if len(near):
+            s = solids[int(near[0])]
+            inside = footprints[int(near[0])].contains(pt)
+            raise WorldFileError(
+                source,
+                where,
+                f"{list(xy)} is {'inside' if inside else f'within {GOAL_CLEARANCE} m of'} "
+                f"obstacles[{s.obstacle}] ({s.part})",
+            )
+    return World(
+        name=name,
+        solids=tuple(solids),
+        goals=tuple(goals),
+        start=(float(start_xy[0]), float(start_xy[1]), start_yaw),
+        description=str(description),
+        spec=dict(data),
+        source=source,
+    )
+
+
+def available_worlds() -> list[str]:
+    """Names of the built-in worlds in ``worlds/``."""
+    return sorted(p.stem for p in WORLDS_DIR.glob("*.yaml"))
+
+
+def load_world(name_or_path: str | os.PathLike[str]) -> World:
+    """Load a built-in world by name (``"university_floor"``) or a world file by path."""
+    path = Path(name_or_path)
+    if not path.exists():
+        builtin = WORLDS_DIR / f"{name_or_path}.yaml"
+        if not builtin.exists():
+            raise FileNotFoundError(
+                f"no world file {str(name_or_path)!r} and no built-in world of that name "
+                f"(built-in: {', '.join(available_worlds())})"
+            )
+        path = builtin
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise WorldFileError(str(path), "<yaml>", f"not valid YAML: {exc}") from exc
+    return world_from_dict(data, source=str(path))
+
+
+def save_world(world: World, path: str | os.PathLike[str]) -> None:
+    """Write ``world``'s validated mapping as a world file, atomically (a crash never leaves a partial file)."""
+    atomic_write_text(Path(path), yaml.safe_dump(dict(world.spec), sort_keys=False, default_flow_style=None))
