@@ -1,0 +1,200 @@
+"""The two networks of the paper as plain ``torch.nn.Module``s (no env, no I/O).
+
+* :class:`HallucinationNet` is H (and, with ``dropout > 0``, the MC-Dropout baseline H_D): the 1-D fully
+  convolutional encoder-decoder of Lundell et al. (IROS 2018) that estimates the true robot-to-obstacle
+  distance y-hat from the raw laser x (SPEC.md section 2, paper section III / IV-B).
+* :class:`UncertaintyNet` is U of paper section III-B: input ``[x, y-hat]`` (``(B, 2, N)``), four strided
+  convolutions, four transposed convolutions, additive skips between matching layers, positive output u-hat.
+
+Both work on values scaled to [0, 1] by the lidar's max range; :mod:`uncertnav_env.models.estimators` does
+the scaling. The constructor arguments fully describe a model (they are saved with its state dict).
+:func:`inference_network` makes the fast inference copy (BatchNorm folded, channels-last convolutions).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+KERNEL = 5
+STRIDE = 2
+PADDING = 2
+OUTPUT_PADDING = 1
+"""Every convolution uses kernel 5, stride 2 (SPEC.md section 2, paper section III-B); with padding 2 and,
+for the transposed ones, output padding 1, each layer exactly halves or doubles the length."""
+
+
+def _conv(c_in: int, c_out: int) -> nn.Conv1d:
+    return nn.Conv1d(c_in, c_out, KERNEL, STRIDE, PADDING)
+
+
+def _deconv(c_in: int, c_out: int) -> nn.ConvTranspose1d:
+    return nn.ConvTranspose1d(c_in, c_out, KERNEL, STRIDE, PADDING, OUTPUT_PADDING)
+
+
+def _check_length(n_beams: int, depth: int) -> None:
+    if n_beams <= 0 or n_beams % (2**depth):
+        raise ValueError(
+            f"n_beams must be a positive multiple of {2**depth} for {depth} stride-2 layers, got {n_beams}"
+        )
+
+
+def _check_input(x: torch.Tensor, channels: int, n_beams: int) -> None:
+    if x.ndim != 3 or x.shape[1] != channels or x.shape[2] != n_beams:
+        raise ValueError(f"expected input of shape (B, {channels}, {n_beams}), got {tuple(x.shape)}")
+
+
+class HallucinationNet(nn.Module):
+    """H: laser scan -> estimated true distance, both scaled to [0, 1] (SPEC.md section 2).
+
+    Encoder: ``Conv1d`` with ``channels`` (16, 32, 64, 128), kernel 5, stride 2; decoder: the mirrored
+    ``ConvTranspose1d`` stack back to one channel. Every layer is conv -> BN -> ReLU; the output is clamped to
+    at most 1. With ``dropout = p > 0`` (H_D, paper section IV-B) dropout with rate p follows every hidden
+    convolutional layer (all but the output layer: dropping output beams would make each sample of y-hat
+    either 0 or twice its value). Dropout is active in training mode, or in eval mode when ``forward`` is
+    called with ``stochastic=True`` (MC Dropout: BN then uses its running statistics).
+
+    Input ``(B, 1, n_beams)``, output ``(B, 1, n_beams)``.
+    """
+
+    def __init__(
+        self, n_beams: int = 128, channels: tuple[int, ...] = (16, 32, 64, 128), dropout: float = 0.0
+    ):
+        super().__init__()
+        _check_length(n_beams, len(channels))
+        if not 0.0 <= dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {dropout}")
+        self.n_beams, self.channels, self.dropout = n_beams, tuple(channels), float(dropout)
+        widths = (1, *channels)
+        self.encoder = nn.ModuleList(
+            nn.Sequential(_conv(a, b), nn.BatchNorm1d(b))
+            for a, b in zip(widths[:-1], widths[1:], strict=True)
+        )
+        rev = widths[::-1]
+        self.decoder = nn.ModuleList(
+            nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(rev[:-1], rev[1:], strict=True)
+        )
+
+    def config(self) -> dict:
+        """Constructor arguments (JSON/``weights_only`` safe)."""
+        return {"n_beams": self.n_beams, "channels": list(self.channels), "dropout": self.dropout}
+
+    def forward(
+        self, x: torch.Tensor, stochastic: bool = False, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        _check_input(x, 1, self.n_beams)
+        drop = self.dropout > 0 and (self.training or stochastic)
+        layers = [*self.encoder, *self.decoder]
+        h = x
+        for i, layer in enumerate(layers):
+            h = F.relu(layer(h))
+            if drop and i < len(layers) - 1:
+                h = _dropout(h, self.dropout, generator)
+        return h.clamp(max=1.0)
+
+
+def _dropout(h: torch.Tensor, p: float, generator: torch.Generator | None) -> torch.Tensor:
+    """Inverted dropout drawing from ``generator`` (``F.dropout`` cannot take one).
+
+    The keep mask compares 16-bit random words with a threshold, so the keep probability is ``1 - p``
+    rounded to a multiple of 2^-16 (exact for p = 0.5) and the survivors are rescaled by its inverse. This is
+    4x faster than ``bernoulli_`` (the mask draw dominated the 50-pass MC Dropout time).
+    """
+    n = h.numel()
+    words = torch.randint(-(2**63), 2**63 - 1, ((n + 3) // 4,), dtype=torch.int64, generator=generator)
+    keep_count = round((1.0 - p) * 65536)
+    keep = words.view(torch.int16)[:n].view(h.shape) < keep_count - 32768
+    return h * keep * (65536 / keep_count)
+
+
+class UncertaintyNet(nn.Module):
+    """U of paper section III-B: ``[x, y-hat]`` ``(B, 2, n_beams)`` -> u-hat ``(B, 1, n_beams)`` > 0, scaled.
+
+    Encoder: four ``Conv1d`` (kernel 5, stride 2) with BN + ReLU, outputs 64x16, 32x32, 16x64, 8x128
+    (length x channels, for 128 beams). Decoder: four ``ConvTranspose1d`` back to 16x64, 32x32, 64x16, 128x1,
+    the hidden ones with BN + ReLU; the output of each hidden decoder layer is added to the encoder output of
+    the same size (skip connections). The output is made positive by ``softplus(.) + min_scale``.
+    """
+
+    def __init__(
+        self, n_beams: int = 128, channels: tuple[int, ...] = (16, 32, 64, 128), min_scale: float = 1e-4
+    ):
+        super().__init__()
+        _check_length(n_beams, len(channels))
+        if min_scale <= 0:
+            raise ValueError(f"min_scale must be positive, got {min_scale}")
+        self.n_beams, self.channels, self.min_scale = n_beams, tuple(channels), float(min_scale)
+        widths = (2, *channels)
+        self.encoder = nn.ModuleList(
+            nn.Sequential(_conv(a, b), nn.BatchNorm1d(b))
+            for a, b in zip(widths[:-1], widths[1:], strict=True)
+        )
+        rev = channels[::-1]
+        self.decoder = nn.ModuleList(
+            nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(rev[:-1], rev[1:], strict=True)
+        )
+        self.head = _deconv(channels[0], 1)
+
+    def config(self) -> dict:
+        """Constructor arguments (JSON/``weights_only`` safe)."""
+        return {"n_beams": self.n_beams, "channels": list(self.channels), "min_scale": self.min_scale}
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        _check_input(x, 2, self.n_beams)
+        skips = []
+        h = x
+        for layer in self.encoder:
+            h = F.relu(layer(h))
+            skips.append(h)
+        for layer, skip in zip(self.decoder, skips[-2::-1], strict=True):
+            h = F.relu(layer(h)) + skip
+        return F.softplus(self.head(h)) + self.min_scale
+
+
+class _RowConv(nn.Module):
+    """Inference form of a 1-D (transposed) convolution with its BatchNorm folded in, run as the equivalent
+    channels-last 2-D convolution over a ``(B, C, 1, L)`` view: about 2x faster on CPU than ``conv1d``."""
+
+    def __init__(self, conv: nn.Conv1d | nn.ConvTranspose1d, bn: nn.BatchNorm1d | None):
+        super().__init__()
+        self.transposed = isinstance(conv, nn.ConvTranspose1d)
+        weight = conv.weight.detach().clone()
+        bias = (
+            conv.bias.detach().clone()
+            if conv.bias is not None
+            else torch.zeros(weight.shape[1 if self.transposed else 0])
+        )
+        if bn is not None:
+            scale = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+            # Conv1d weight is (out, in, k); ConvTranspose1d weight is (in, out, k).
+            weight = weight * scale.reshape((1, -1, 1) if self.transposed else (-1, 1, 1))
+            bias = (bias - bn.running_mean) * scale + bn.bias.detach()
+        self.register_buffer("weight", weight.unsqueeze(2).contiguous(memory_format=torch.channels_last))
+        self.register_buffer("bias", bias)
+        self.stride, self.padding = (1, conv.stride[0]), (0, conv.padding[0])
+        self.output_padding = (0, conv.output_padding[0]) if self.transposed else None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        z = x.unsqueeze(2)
+        if self.transposed:
+            z = F.conv_transpose2d(z, self.weight, self.bias, self.stride, self.padding, self.output_padding)
+        else:
+            z = F.conv2d(z, self.weight, self.bias, self.stride, self.padding)
+        return z.squeeze(2)
+
+
+def inference_network(model: nn.Module) -> nn.Module:
+    """An eval-mode copy of ``model`` for fast CPU inference: every ``Sequential(conv, BatchNorm1d)`` and
+    every lone convolution becomes a :class:`_RowConv` (BN folded in: exact up to float rounding, since BN
+    with running statistics is an affine map per channel). Not trainable; the forward pass is unchanged."""
+    model = copy.deepcopy(model).eval()
+    for parent in list(model.modules()):
+        for name, child in list(parent.named_children()):
+            if isinstance(child, nn.Sequential) and len(child) == 2 and isinstance(child[1], nn.BatchNorm1d):
+                setattr(parent, name, _RowConv(child[0], child[1]))
+            elif isinstance(child, nn.Conv1d | nn.ConvTranspose1d):
+                setattr(parent, name, _RowConv(child, None))
+    return model.requires_grad_(False)
