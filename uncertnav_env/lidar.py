@@ -1,0 +1,179 @@
+"""Single-height 2D lidar and the true robot-to-obstacle distance (paper section III-A, eq. 1).
+
+For each beam the :class:`Lidar` returns
+
+* ``x``: the range a real 2D lidar mounted at height ``h*`` reports: the first solid with
+  ``z_min <= h* <= z_max``; opaque materials return at any incidence, glass only when the beam is within
+  ``glass_return_angle`` of the pane's normal (specular reflection: a real scanner sees a window head-on and
+  misses it at oblique incidence, SPEC.md section 1). Table tops and bench seats lie above the scan plane, so
+  the beam passes under them and returns from the legs or what stands behind;
+* ``y``: the true distance of eq. 1, ``min over h in [0, H]`` of the obstacle distance: the first solid
+  the robot of height ``H`` can hit (``z_min < H``), glass and table tops included. Hence ``y <= x``
+  (before noise).
+
+The defaults are those of a typical indoor robot lidar (e.g. Hokuyo UST-10LX, RPLIDAR S-series): 270 deg field
+of view, ~1 deg native resolution (256 native beams), 10 m range, 1 cm range noise. The ``native_beams`` are
+min-pooled to the ``n_beams`` bins the networks take, as the paper's data pipeline min-pools its
+higher-resolution ground truth down to the beam count (SPEC.md section 2): a bin reports the nearest return
+among its native beams, so no thin obstacle disappears by subsampling.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uncertnav_env.raycast import COLLIDABLE, OPAQUE, SPECULAR, build_segment_grid, cast_scan
+from uncertnav_env.world import World
+
+GRID_CELL_SIZE = 1.0
+"""Cell size [m] of the ray-casting acceleration grid: about the spacing of indoor clutter."""
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """A 2D lidar. Beam angles are relative to the robot heading (counter-clockwise positive)."""
+
+    n_beams: int = 128
+    """Number of output bins (the networks' N)."""
+    native_beams: int = 256
+    """Number of beams actually cast over the field of view; a multiple of ``n_beams`` (min-pooled to it)."""
+    fov: float = math.radians(270.0)
+    """Field of view [rad], centred on the heading, in (0, 2 pi]."""
+    max_range: float = 10.0
+    """Maximum range [m]; beams with no return report it."""
+    height: float = 0.3
+    """Height h* of the scan plane above the floor [m]."""
+    noise_std: float = 0.01
+    """Standard deviation of the Gaussian range noise on ``x`` [m]."""
+    glass_return_angle: float = math.radians(10.0)
+    """Glass returns only when the beam is within this angle [rad] of the pane's normal, in [0, pi / 2]."""
+
+    def __post_init__(self) -> None:
+        for name in ("n_beams", "native_beams"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"LidarConfig.{name}: expected an integer >= 1, got {value!r}")
+        if self.native_beams % self.n_beams:
+            raise ValueError(
+                f"LidarConfig.native_beams: must be a multiple of n_beams={self.n_beams} "
+                f"(native beams are min-pooled to n_beams bins), got {self.native_beams}"
+            )
+        checks = (
+            ("fov", 0.0 < _real(self.fov) <= 2.0 * math.pi, "in (0, 2 pi] [rad]"),
+            ("max_range", _real(self.max_range) > 0.0, "> 0 [m]"),
+            ("height", _real(self.height) >= 0.0, ">= 0 [m]"),
+            ("noise_std", _real(self.noise_std) >= 0.0, ">= 0 [m]"),
+            (
+                "glass_return_angle",
+                0.0 <= _real(self.glass_return_angle) <= math.pi / 2,
+                "in [0, pi / 2] [rad]",
+            ),
+        )
+        for name, ok, expected in checks:
+            if not ok:
+                raise ValueError(
+                    f"LidarConfig.{name}: expected a finite number {expected}, got {getattr(self, name)!r}"
+                )
+
+    @property
+    def native_angles(self) -> np.ndarray:
+        """Native beam angles ``(native_beams,)`` [rad], ascending: centres of equal sectors of the fov."""
+        return -self.fov / 2.0 + (np.arange(self.native_beams) + 0.5) * (self.fov / self.native_beams)
+
+    @property
+    def beam_angles(self) -> np.ndarray:
+        """Bin-centre angles ``(n_beams,)`` [rad], ascending: the mean angle of each bin's native beams."""
+        return -self.fov / 2.0 + (np.arange(self.n_beams) + 0.5) * (self.fov / self.n_beams)
+
+
+def _real(value: object) -> float:
+    """``value`` as a float, NaN for non-numbers and non-finite values (so that every range check fails)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return math.nan
+    value = float(value)
+    return value if math.isfinite(value) else math.nan
+
+
+def segment_flags(world: World, lidar_height: float, robot_height: float) -> tuple[np.ndarray, np.ndarray]:
+    """All solid edges ``(S, 4)`` rows ``x0, y0, x1, y1`` [m] that matter to a lidar at ``lidar_height`` [m]
+    or to a robot of ``robot_height`` [m], with their :mod:`~uncertnav_env.raycast` flags ``(S,)``."""
+    edges, flags = [np.zeros((0, 4))], [np.zeros(0, dtype=np.int64)]
+    for solid in world.solids:
+        seen = solid.visible_at(lidar_height)
+        flag = (
+            (OPAQUE if seen and not solid.specular else 0)
+            | (SPECULAR if seen and solid.specular else 0)
+            | (COLLIDABLE if solid.collidable(robot_height) else 0)
+        )
+        if flag:
+            e = solid.edges()
+            edges.append(e)
+            flags.append(np.full(len(e), flag, dtype=np.int64))
+    return np.vstack(edges), np.concatenate(flags)
+
+
+class Lidar:
+    """Simulated 2D lidar over a :class:`~uncertnav_env.world.World`, also measuring the true distance ``y``.
+
+    The solid edges and the acceleration grid are built once; each :meth:`scan` is one compiled kernel call
+    (:func:`~uncertnav_env.raycast.cast_scan`) over all poses and beams.
+
+    Noise model (only when :meth:`scan` gets an ``rng``): independent Gaussian range noise of standard
+    deviation ``noise_std`` [m] on each returned ``x`` bin, clipped to ``[0, max_range]``; bins with no return
+    stay at ``max_range`` and ``y`` is never noisy (it is the training target).
+    """
+
+    def __init__(self, world: World, config: LidarConfig = LidarConfig(), robot_height: float = 1.2):
+        if not (_real(robot_height) > config.height):
+            raise ValueError(
+                f"robot_height: expected a finite number [m] above the scan plane height={config.height} "
+                f"(the lidar is mounted on the robot), got {robot_height!r}"
+            )
+        self.config = config
+        self.robot_height = float(robot_height)
+        self.segments, self.flags = segment_flags(world, config.height, self.robot_height)
+        self.segments.setflags(write=False)
+        self.flags.setflags(write=False)
+        grid = build_segment_grid(self.segments, self.flags, GRID_CELL_SIZE)
+        self._grid_args = (grid.geometry, grid.cell_start, grid.entries)
+        self.native_angles = config.native_angles
+        self.beam_angles = config.beam_angles
+        self._directions = np.column_stack([np.cos(self.native_angles), np.sin(self.native_angles)])
+        self._pool = config.native_beams // config.n_beams
+        self._max_range = float(config.max_range)
+        self._cos_glass = math.cos(config.glass_return_angle)
+
+    def scan(
+        self, poses: np.ndarray, rng: np.random.Generator | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Scans ``(x, y)`` float32 [m], shaped ``(n_beams,)`` for a pose ``(3,)`` or ``(R, n_beams)`` for
+        poses ``(R, 3)`` (x [m], y [m], yaw [rad]); noisy ``x`` when ``rng`` is given (class docstring)."""
+        x, y = self._cast(poses, self._pool, np.float32)
+        if rng is not None and self.config.noise_std > 0.0:
+            noise = rng.standard_normal(x.shape, dtype=np.float32)
+            returned = x < self._max_range
+            noise *= np.float32(self.config.noise_std)
+            np.add(x, noise, out=x, where=returned)
+            np.clip(x, 0.0, self._max_range, out=x)
+        return x, y
+
+    def native_scan(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free ``(x, y)`` float32 [m] per native beam: ``(native_beams,)`` or ``(R, native_beams)``."""
+        return self._cast(poses, 1, np.float32)
+
+    def _cast(self, poses: np.ndarray, pool: int, dtype: type) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(poses, dtype=np.float64)
+        single = p.ndim == 1
+        if p.shape[-1:] != (3,) or p.ndim > 2:
+            raise ValueError(f"poses: expected shape (3,) or (R, 3) rows (x, y, yaw), got {p.shape}")
+        p = np.ascontiguousarray(p.reshape(-1, 3))
+        n = self._directions.shape[0] // pool
+        x = np.empty((p.shape[0], n), dtype=dtype)
+        y = np.empty((p.shape[0], n), dtype=dtype)
+        bad = cast_scan(p, self._directions, pool, self._max_range, self._cos_glass, *self._grid_args, x, y)
+        if bad >= 0:
+            raise ValueError(f"poses[{bad}]: expected finite (x, y, yaw), got {p[bad].tolist()}")
+        return (x[0], y[0]) if single else (x, y)

@@ -1,0 +1,237 @@
+"""Exact 2D ray casting against line segments, accelerated by a uniform grid (numba kernels).
+
+Pure functions over arrays, no world or env objects. The segments are bucketed once into a uniform grid of
+square cells (:func:`build_segment_grid`, per-cell segment lists in CSR arrays); each ray walks the cells it
+crosses in order with the Amanatides-Woo DDA ("A fast voxel traversal algorithm for ray tracing", 1987) and
+tests only the segments of those cells, so its cost depends on the clutter near the ray, not on the total
+number of segments, and it stops at the first confirmed hit or at the maximum range.
+
+One traversal yields both distances of the paper's eq. 1 per ray:
+
+* ``x``: first segment the lidar sees: flag :data:`OPAQUE`, or flag :data:`SPECULAR` (glass) when the angle
+  between the ray and the segment normal is at most the specular return angle;
+* ``y``: first segment flagged :data:`COLLIDABLE` (anything the robot can hit).
+
+A hit is final once it lies no further than the exit of the current cell: a segment that spans several cells
+can be met in an early cell at a distance beyond it, and must not stop the walk before the cells in between
+have been tested. Rays that start on a segment report 0; rays that start inside a solid's footprint report the
+distance to where they leave it (the same as intersecting the ray with the polygon boundary).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+OPAQUE = 1
+"""Segment flag: the lidar returns from it at any incidence."""
+SPECULAR = 2
+"""Segment flag: the lidar returns only within the specular cone around its normal (glass)."""
+COLLIDABLE = 4
+"""Segment flag: the robot can hit it (counts for the true distance ``y``)."""
+
+_S_EPS = 1e-9
+"""Tolerance on the segment parameter in [0, 1], so that rays through a shared vertex never slip between."""
+_T_EPS = 1e-9
+"""Tolerance [m] for hits just behind the ray origin (a ray starting on a segment)."""
+_PARALLEL = 1e-12
+"""|sin| of the ray-segment angle below which they are treated as parallel."""
+_PAD = 1e-6
+"""Padding [m] of each cell when bucketing segments, so that hits on cell borders are found in either cell."""
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentGrid:
+    """Segments bucketed in a uniform grid, laid out for :func:`cast_scan`.
+
+    ``geometry`` is ``(x0 [m], y0 [m], cell [m], nx, ny)``: lower-left corner, cell size and cell counts.
+    Cell ``(ix, iy)`` has index ``iy * nx + ix``; its entries are rows ``cell_start[c]:cell_start[c + 1]`` of
+    ``entries``, each ``(px, py, ex, ey, length, flags)``: a segment from ``p`` to ``p + e`` [m] (segments are
+    repeated in every cell they cross, for contiguous access).
+    """
+
+    geometry: np.ndarray
+    cell_start: np.ndarray
+    entries: np.ndarray
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.geometry[3] * self.geometry[4])
+
+
+def build_segment_grid(segments: np.ndarray, flags: np.ndarray, cell_size: float = 1.0) -> SegmentGrid:
+    """Bucket ``segments`` ``(S, 4)`` rows ``x0, y0, x1, y1`` [m] with integer ``flags`` ``(S,)`` (a bit
+    combination of :data:`OPAQUE`, :data:`SPECULAR`, :data:`COLLIDABLE`) into cells of ``cell_size`` [m]."""
+    segments = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4)
+    flags = np.asarray(flags, dtype=np.int64).reshape(-1)
+    if len(flags) != len(segments):
+        raise ValueError(f"flags: expected {len(segments)} entries (one per segment), got {len(flags)}")
+    if not np.all(np.isfinite(segments)):
+        raise ValueError("segments: coordinates must be finite")
+    if not (math.isfinite(cell_size) and cell_size > 0):
+        raise ValueError(f"cell_size: expected a positive number [m], got {cell_size!r}")
+    if len(segments) == 0:
+        geometry = np.array([0.0, 0.0, cell_size, 1.0, 1.0])
+        return SegmentGrid(geometry, np.zeros(2, dtype=np.int64), np.zeros((0, 6)))
+    xs, ys = segments[:, 0::2], segments[:, 1::2]
+    margin = 0.01 * cell_size
+    x0, y0 = float(xs.min()) - margin, float(ys.min()) - margin
+    nx = max(1, math.ceil((float(xs.max()) + margin - x0) / cell_size))
+    ny = max(1, math.ceil((float(ys.max()) + margin - y0) / cell_size))
+    lo_x = np.clip(np.floor((xs.min(axis=1) - _PAD - x0) / cell_size), 0, nx - 1).astype(np.int64)
+    hi_x = np.clip(np.floor((xs.max(axis=1) + _PAD - x0) / cell_size), 0, nx - 1).astype(np.int64)
+    lo_y = np.clip(np.floor((ys.min(axis=1) - _PAD - y0) / cell_size), 0, ny - 1).astype(np.int64)
+    hi_y = np.clip(np.floor((ys.max(axis=1) + _PAD - y0) / cell_size), 0, ny - 1).astype(np.int64)
+    capacity = int(np.sum((hi_x - lo_x + 1) * (hi_y - lo_y + 1)))
+    pair_cell = np.empty(capacity, dtype=np.int64)
+    pair_seg = np.empty(capacity, dtype=np.int64)
+    n = _bucket(segments, x0, y0, cell_size, nx, lo_x, hi_x, lo_y, hi_y, pair_cell, pair_seg)
+    order = np.argsort(pair_cell[:n], kind="stable")
+    cells, segs = pair_cell[:n][order], pair_seg[:n][order]
+    cell_start = np.zeros(nx * ny + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cells, minlength=nx * ny), out=cell_start[1:])
+    p, e = segments[:, :2], segments[:, 2:] - segments[:, :2]
+    data = np.column_stack([p, e, np.hypot(e[:, 0], e[:, 1]), flags.astype(np.float64)])
+    geometry = np.array([x0, y0, cell_size, float(nx), float(ny)])
+    return SegmentGrid(geometry, cell_start, np.ascontiguousarray(data[segs]))
+
+
+@njit(cache=True)
+def _bucket(segments, x0, y0, cell, nx, lo_x, hi_x, lo_y, hi_y, pair_cell, pair_seg):
+    """Write the (cell, segment) pairs of every padded cell a segment crosses; returns their number.
+
+    A cell in the segment's bounding box is crossed unless all four (padded) corners lie strictly on one side
+    of the segment's line (separating-axis test for a segment against a box)."""
+    n = 0
+    for k in range(segments.shape[0]):
+        ax, ay, bx, by = segments[k, 0], segments[k, 1], segments[k, 2], segments[k, 3]
+        nxv, nyv = ay - by, bx - ax
+        for iy in range(lo_y[k], hi_y[k] + 1):
+            cy0 = y0 + iy * cell - _PAD
+            cy1 = cy0 + cell + 2 * _PAD
+            for ix in range(lo_x[k], hi_x[k] + 1):
+                cx0 = x0 + ix * cell - _PAD
+                cx1 = cx0 + cell + 2 * _PAD
+                s0 = nxv * (cx0 - ax) + nyv * (cy0 - ay)
+                s1 = nxv * (cx1 - ax) + nyv * (cy0 - ay)
+                s2 = nxv * (cx0 - ax) + nyv * (cy1 - ay)
+                s3 = nxv * (cx1 - ax) + nyv * (cy1 - ay)
+                if (s0 > 0 and s1 > 0 and s2 > 0 and s3 > 0) or (s0 < 0 and s1 < 0 and s2 < 0 and s3 < 0):
+                    continue
+                pair_cell[n] = iy * nx + ix
+                pair_seg[n] = k
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries):
+    """Distances ``(x, y)`` [m] along the unit ray ``o + t d``; ``max_range`` where nothing is hit."""
+    best_x = max_range
+    best_y = max_range
+    x0, y0, cell = geometry[0], geometry[1], geometry[2]
+    nx, ny = int(geometry[3]), int(geometry[4])
+    # Clip the ray [0, max_range] to the grid box (slab method).
+    t0, t1 = 0.0, max_range
+    if dx != 0.0:
+        ta, tb = (x0 - ox) / dx, (x0 + nx * cell - ox) / dx
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    elif ox < x0 or ox > x0 + nx * cell:
+        return best_x, best_y
+    if dy != 0.0:
+        ta, tb = (y0 - oy) / dy, (y0 + ny * cell - oy) / dy
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    elif oy < y0 or oy > y0 + ny * cell:
+        return best_x, best_y
+    if t0 > t1:
+        return best_x, best_y
+    ix = min(max(int(math.floor((ox + t0 * dx - x0) / cell)), 0), nx - 1)
+    iy = min(max(int(math.floor((oy + t0 * dy - y0) / cell)), 0), ny - 1)
+    # Amanatides-Woo set-up: ray parameter of the next x / y cell border and the step between borders.
+    if dx > 0.0:
+        step_x, t_max_x, t_delta_x = 1, (x0 + (ix + 1) * cell - ox) / dx, cell / dx
+    elif dx < 0.0:
+        step_x, t_max_x, t_delta_x = -1, (x0 + ix * cell - ox) / dx, -cell / dx
+    else:
+        step_x, t_max_x, t_delta_x = 0, np.inf, np.inf
+    if dy > 0.0:
+        step_y, t_max_y, t_delta_y = 1, (y0 + (iy + 1) * cell - oy) / dy, cell / dy
+    elif dy < 0.0:
+        step_y, t_max_y, t_delta_y = -1, (y0 + iy * cell - oy) / dy, -cell / dy
+    else:
+        step_y, t_max_y, t_delta_y = 0, np.inf, np.inf
+    while True:
+        c = iy * nx + ix
+        for k in range(cell_start[c], cell_start[c + 1]):
+            ex, ey, length = entries[k, 2], entries[k, 3], entries[k, 4]
+            wx, wy = entries[k, 0] - ox, entries[k, 1] - oy
+            denom = dx * ey - dy * ex  # cross(d, e) = |e| sin(angle between ray and segment)
+            if abs(denom) > _PARALLEL * length:
+                s = (wx * dy - wy * dx) / denom
+                if s < -_S_EPS or s > 1.0 + _S_EPS:
+                    continue
+                t = (wx * ey - wy * ex) / denom
+                if t < -_T_EPS:
+                    continue
+                t = max(t, 0.0)
+                cos_incidence = abs(denom) / length  # |cos| of the angle between ray and segment normal
+            else:  # parallel: a hit only when collinear, at the nearer end (grazing: never a glass return)
+                if abs(wx * dy - wy * dx) > _T_EPS:
+                    continue
+                ta = wx * dx + wy * dy
+                tb = ta + ex * dx + ey * dy
+                if max(ta, tb) < -_T_EPS:
+                    continue
+                t = max(min(ta, tb), 0.0)
+                cos_incidence = 0.0
+            flags = int(entries[k, 5])
+            if t < best_y and flags & COLLIDABLE:
+                best_y = t
+            if t < best_x and (flags & OPAQUE or (flags & SPECULAR and cos_incidence >= cos_glass)):
+                best_x = t
+        t_exit = min(t_max_x, t_max_y)
+        if t_exit >= t1 or (best_x <= t_exit and best_y <= t_exit):
+            break
+        if t_max_x < t_max_y:
+            ix += step_x
+            if ix < 0 or ix >= nx:
+                break
+            t_max_x += t_delta_x
+        else:
+            iy += step_y
+            if iy < 0 or iy >= ny:
+                break
+            t_max_y += t_delta_y
+    return best_x, best_y
+
+
+@njit(cache=True)
+def cast_scan(poses, directions, pool, max_range, cos_glass, geometry, cell_start, entries, out_x, out_y):
+    """Cast every ray of ``directions`` ``(A, 2)`` (unit vectors in the robot frame) from every pose of
+    ``poses`` ``(R, 3)`` (x [m], y [m], yaw [rad]) and min-pool groups of ``pool`` consecutive rays.
+
+    Writes ``out_x``, ``out_y`` ``(R, A // pool)`` (any float dtype): the lidar distance and the true distance
+    [m] (``max_range`` for no return). ``cos_glass`` is the cosine of the specular return angle. Returns -1,
+    or the index of the first pose that is not finite (its rows and those after it are left unwritten).
+    """
+    n_bins = directions.shape[0] // pool
+    for r in range(poses.shape[0]):
+        ox, oy, yaw = poses[r, 0], poses[r, 1], poses[r, 2]
+        if not (math.isfinite(ox) and math.isfinite(oy) and math.isfinite(yaw)):
+            return r
+        c, s = math.cos(yaw), math.sin(yaw)
+        for b in range(n_bins):
+            min_x = max_range
+            min_y = max_range
+            for j in range(b * pool, (b + 1) * pool):
+                dx = c * directions[j, 0] - s * directions[j, 1]
+                dy = s * directions[j, 0] + c * directions[j, 1]
+                hx, hy = _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries)
+                min_x = min(min_x, hx)
+                min_y = min(min_y, hy)
+            out_x[r, b] = min_x
+            out_y[r, b] = min_y
+    return -1
