@@ -5,3 +5,7 @@ package registers the Gymnasium environment ids (see :mod:`uncertnav_env.envs`).
 """
 
 __version__ = "0.1.0"
+
+from uncertnav_env.envs import register_envs as _register_envs
+
+_register_envs()

@@ -1,0 +1,378 @@
+"""The UncertNav Gymnasium environment: world + physics + lidar (+ distance/uncertainty networks)."""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from uncertnav_env.lidar import Lidar, LidarConfig
+from uncertnav_env.physics import Collision, Physics, RobotConfig
+from uncertnav_env.render import Renderer, Window
+from uncertnav_env.world import World, load_world
+
+PROCEDURAL = "procedural"
+"""``world`` value: a new generated floor at every reset (:func:`uncertnav_env.worldgen.generate_office`)."""
+
+UNCERTAINTY_MODELS = ("laplace", "gaussian", "mc_dropout")
+_OPTION_KEYS = frozenset({"start", "goal"})
+
+
+def _weight(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"UncertNavEnv: {name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """A differential-drive robot with a single-height 2D lidar drives to a goal on an indoor floor whose
+    glass walls and tables the lidar does not see (Verdoja, Lundell, Kyrki: "Deep Network Uncertainty Maps
+    for Indoor Navigation", sections III-IV).
+
+    ## Description
+
+    The world (:mod:`uncertnav_env.world`) is a set of prisms with a material and a height interval. The robot
+    (a disc of radius 0.18 m and height H = 1.2 m) is simulated with Pymunk (:mod:`uncertnav_env.physics`); it
+    collides with everything that reaches below H: walls, glass panes, table tops, bench seats. The lidar
+    (:mod:`uncertnav_env.lidar`, height h* = 0.3 m) sees only what crosses its scan plane: walls, mullions and
+    table legs, and glass only near normal incidence. ``info["true_distance"]`` carries the true
+    robot-to-obstacle distance y of the paper's eq. 1 for every beam.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``, by default normalised (``action="normalized"``) as Stable-Baselines3
+    recommends; with ``action="velocity"`` the same commands in physical units,
+    ``Box([-v_max, -w_max], [v_max, w_max])``:
+
+    | Num | Action                         | normalized | velocity                       |
+    |-----|--------------------------------|------------|--------------------------------|
+    | 0   | linear speed v (body frame)    | [-1, 1]    | [-1.0, 1.0] m/s (``robot``)    |
+    | 1   | turn rate w (counter-clockwise)| [-1, 1]    | [-2.0, 2.0] rad/s (``robot``)  |
+
+    Out-of-range actions are clipped to the box; NaN or infinite actions raise ``ValueError``. Each action is
+    held for ``dt`` = 0.1 s (5 physics substeps of at most 2 cm each).
+
+    ## Observation Space
+
+    A ``Dict`` of float32 arrays (N = ``lidar.n_beams``, 128 by default; R = ``lidar.max_range``, 10 m):
+
+    | Key              | Shape | Min      | Max       | Meaning                                          |
+    |------------------|-------|----------|-----------|--------------------------------------------------|
+    | ``laser``        | (N,)  | 0        | R         | lidar ranges x [m], beams from -fov/2 to +fov/2  |
+    | ``goal``         | (2,)  | [0, -pi] | [inf, pi] | goal distance [m], bearing [rad] from heading    |
+    | ``hallucinated`` | (N,)  | 0        | R         | y-hat [m] of network H (with ``uncertainty``)    |
+    | ``uncertainty``  | (N,)  | 0        | inf       | u-hat [m] of U or MC Dropout (same)              |
+
+    The goal bearing is counter-clockwise positive, like the beam angles, and wraps at +-pi (goal behind).
+
+    ## Rewards
+
+    Per step: ``progress_weight * (d_prev - d)`` (metres of goal distance reduced) ``- time_penalty``, plus
+    ``success_reward`` when the goal is reached and ``- collision_penalty`` in every step with a contact.
+    Defaults: 1.0 per metre, 0.01 per step, +10 and -10.
+
+    ## Starting State
+
+    The robot starts at rest at the world's start pose (or ``options["start"]``); the goal is drawn uniformly
+    from the world's named goals farther than ``goal_tolerance`` from the start (or ``options["goal"]``).
+    With ``world="procedural"`` every reset first generates a new floor from ``self.np_random``.
+
+    ## Episode End
+
+    1. Termination: the robot centre is within ``goal_tolerance`` (0.3 m) of the goal
+       (``info["is_success"]``).
+    2. Termination: a collision, when ``collision="terminate"`` (default); with ``"continue"`` the robot
+       slides along the obstacle and the episode goes on (each contact step costs the penalty and ``cost`` 1).
+    3. Truncation: the time limit of the registered id (``max_episode_steps``; TimeLimit wrapper).
+
+    ## Info
+
+    ``true_distance`` (N,) float32 [m] (y, eq. 1); ``pose`` (3,) float64 (x [m], y [m], yaw [rad]);
+    ``goal_xy`` (2,) float64 [m]; ``goal_distance`` [m]; ``collision`` (bool); ``collision_material``,
+    ``collision_part`` (str or None) and ``collision_obstacle`` (world-file obstacle index or None);
+    ``cost`` (Safety-Gymnasium style: 1.0 on collision else 0.0); ``is_success`` (bool).
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import uncertnav_env  # registers the ids
+
+    env = gym.make("UncertNav-v0", uncertainty="laplace", collision="continue", render_mode="rgb_array")
+    obs, info = env.reset(seed=0, options={"start": (2.0, 3.0, 0.0), "goal": "coffee"})
+    ```
+
+    * ``world``: built-in world name, world-file path, a :class:`~uncertnav_env.world.World`, or
+      ``"procedural"``.
+    * ``lidar``: :class:`~uncertnav_env.lidar.LidarConfig` (default ``LidarConfig()``).
+    * ``robot``: :class:`~uncertnav_env.physics.RobotConfig` (default ``RobotConfig()``).
+    * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``: adds ``hallucinated`` and
+      ``uncertainty`` from the shipped estimator (:func:`uncertnav_env.models.load_estimator`); MC Dropout
+      draws its masks from ``self.np_random``.
+    * ``collision``: ``"terminate"`` or ``"continue"``.
+    * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
+    * ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``, ``success_reward``, ``collision_penalty``,
+      ``time_penalty`` (see Rewards).
+    * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (pygame window; install the
+      ``human`` extra).
+
+    Reset options: ``start`` = (x [m], y [m], yaw [rad]); ``goal`` = a goal name of the world or
+    (x [m], y [m]). Both must leave room for the robot (else ``ValueError``).
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        world: str | os.PathLike[str] | World = "university_floor",
+        *,
+        lidar: LidarConfig | None = None,
+        robot: RobotConfig | None = None,
+        uncertainty: Literal["laplace", "gaussian", "mc_dropout"] | None = None,
+        collision: Literal["terminate", "continue"] = "terminate",
+        action: Literal["normalized", "velocity"] = "normalized",
+        goal_tolerance: float = 0.3,
+        dt: float = 0.1,
+        progress_weight: float = 1.0,
+        success_reward: float = 10.0,
+        collision_penalty: float = 10.0,
+        time_penalty: float = 0.01,
+        render_mode: str | None = None,
+    ):
+        self.lidar_config = LidarConfig() if lidar is None else lidar
+        self.robot_config = RobotConfig() if robot is None else robot
+        if not isinstance(self.lidar_config, LidarConfig):
+            raise TypeError(f"UncertNavEnv: lidar must be a LidarConfig or None, got {lidar!r}")
+        if not isinstance(self.robot_config, RobotConfig):
+            raise TypeError(f"UncertNavEnv: robot must be a RobotConfig or None, got {robot!r}")
+        if uncertainty is not None and uncertainty not in UNCERTAINTY_MODELS:
+            raise ValueError(
+                f"UncertNavEnv: uncertainty must be None or one of {', '.join(UNCERTAINTY_MODELS)}, "
+                f"got {uncertainty!r}"
+            )
+        if collision not in ("terminate", "continue"):
+            raise ValueError(f"UncertNavEnv: collision must be 'terminate' or 'continue', got {collision!r}")
+        if action not in ("normalized", "velocity"):
+            raise ValueError(f"UncertNavEnv: action must be 'normalized' or 'velocity', got {action!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"UncertNavEnv: render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
+            )
+        self.goal_tolerance = _weight("goal_tolerance", goal_tolerance)
+        self.progress_weight = _weight("progress_weight", progress_weight)
+        self.success_reward = _weight("success_reward", success_reward)
+        self.collision_penalty = _weight("collision_penalty", collision_penalty)
+        self.time_penalty = _weight("time_penalty", time_penalty)
+        self.dt = float(dt)
+        self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
+        self.render_mode = render_mode
+        self.procedural = isinstance(world, str) and world == PROCEDURAL
+        if self.procedural:
+            from uncertnav_env.worldgen import generate_office
+
+            self._generate = generate_office
+            self.world = generate_office(np.random.default_rng(0))
+        else:
+            self.world = world if isinstance(world, World) else load_world(world)
+        self._build(self.world)
+
+        cfg, rob = self.lidar_config, self.robot_config
+        n, r = cfg.n_beams, np.float32(cfg.max_range)
+        self._estimator = None
+        obs_spaces = {
+            "laser": spaces.Box(0.0, r, (n,), np.float32),
+            "goal": spaces.Box(
+                np.array([0.0, -math.pi], np.float32),
+                np.array([np.inf, math.pi], np.float32),
+                dtype=np.float32,
+            ),
+        }
+        if uncertainty is not None:
+            from uncertnav_env.models import load_estimator
+
+            self._estimator = load_estimator(uncertainty)
+            if self._estimator.n_beams != n or not math.isclose(self._estimator.max_range, cfg.max_range):
+                raise ValueError(
+                    f"UncertNavEnv: the {uncertainty!r} estimator takes {self._estimator.n_beams} beams of "
+                    f"max range {self._estimator.max_range} m, the lidar gives {n} beams of {cfg.max_range} m"
+                )
+            obs_spaces["hallucinated"] = spaces.Box(0.0, r, (n,), np.float32)
+            obs_spaces["uncertainty"] = spaces.Box(0.0, np.inf, (n,), np.float32)
+        self.observation_space = spaces.Dict(obs_spaces)
+        self._speed = np.array([rob.max_linear_speed, rob.max_angular_speed])
+        bound = np.ones(2, np.float32) if action == "normalized" else self._speed.astype(np.float32)
+        self.action_space = spaces.Box(-bound, bound, dtype=np.float32)
+        self._action_scale = 1.0 if action == "velocity" else self._speed
+        self._low, self._high = (
+            self.action_space.low.astype(np.float64),
+            self.action_space.high.astype(np.float64),
+        )
+        self._goal = np.zeros(2)
+        self._goal_distance = 0.0
+        self._last: dict[str, np.ndarray] = {}
+        self._window: Window | None = None
+
+    def _build(self, world: World) -> None:
+        """(Re)build the simulation of ``world``."""
+        self.world = world
+        self.physics = Physics(world, self.robot_config, self.dt)
+        self.lidar = Lidar(world, self.lidar_config, self.robot_config.height)
+        self._renderer: Renderer | None = None
+
+    # -----------------------------------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = {} if options is None else options
+        unknown = set(options) - _OPTION_KEYS
+        if unknown:
+            raise ValueError(f"reset: unknown option(s) {sorted(unknown)} (allowed: start, goal)")
+        if self.procedural:
+            self._build(self._generate(self.np_random))
+        start = options.get("start", self.world.start)
+        start = np.asarray(start, dtype=np.float64)
+        if start.shape != (3,) or not np.all(np.isfinite(start)):
+            raise ValueError(
+                f"reset: options['start'] must be finite (x [m], y [m], yaw [rad]), got {start!r}"
+            )
+        hit = self.physics.obstacle_near(start[:2])
+        if hit is not None:
+            raise ValueError(f"reset: start {start.tolist()} overlaps obstacles[{hit.obstacle}] ({hit.part})")
+        self._goal = self._choose_goal(options.get("goal"), start)
+        self.physics.reset(start)
+        pose = self.physics.pose
+        self._goal_distance = math.hypot(self._goal[0] - pose[0], self._goal[1] - pose[1])
+        obs, info = self._observe(pose, None)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _choose_goal(self, goal: Any, start: np.ndarray) -> np.ndarray:
+        if goal is None:
+            points = self.world.goal_points
+            far = np.flatnonzero(np.hypot(*(points - start[:2]).T) > self.goal_tolerance)
+            if far.size == 0:
+                raise ValueError(
+                    f"reset: every goal of world {self.world.name!r} is within goal_tolerance of the start"
+                )
+            return points[far[self.np_random.integers(far.size)]].copy()
+        if isinstance(goal, str):
+            names = [g.name for g in self.world.goals]
+            if goal not in names:
+                raise ValueError(
+                    f"reset: unknown goal {goal!r} in world {self.world.name!r} (goals: {', '.join(names)})"
+                )
+            return np.array(self.world.goals[names.index(goal)].xy, dtype=np.float64)
+        xy = np.asarray(goal, dtype=np.float64)
+        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+            raise ValueError(
+                f"reset: options['goal'] must be a goal name or finite (x [m], y [m]), got {goal!r}"
+            )
+        hit = self.physics.obstacle_near(xy)
+        if hit is not None:
+            raise ValueError(
+                f"reset: goal {xy.tolist()} is unreachable: overlaps obstacles[{hit.obstacle}] ({hit.part})"
+            )
+        return xy
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"step: expected an action of shape (2,) (v, w), got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"step: action must be finite, got {a.tolist()}")
+        v, w = (np.minimum(np.maximum(a, self._low), self._high) * self._action_scale).tolist()
+        collision = self.physics.step(v, w)
+        pose = self.physics.pose
+        gx, gy = self._goal
+        distance = math.hypot(gx - pose[0], gy - pose[1])
+        reward = self.progress_weight * (self._goal_distance - distance) - self.time_penalty
+        self._goal_distance = distance
+        success = distance <= self.goal_tolerance
+        if success:
+            reward += self.success_reward
+        if collision is not None:
+            reward -= self.collision_penalty
+        terminated = success or (collision is not None and self.collision_mode == "terminate")
+        obs, info = self._observe(pose, collision)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, False, info
+
+    def _observe(self, pose: np.ndarray, collision: Collision | None) -> tuple[dict, dict]:
+        x, y = self.lidar.scan(pose, self.np_random)
+        gx, gy = self._goal
+        bearing = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
+        bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+        obs = {"laser": x, "goal": np.array((self._goal_distance, bearing), dtype=np.float32)}
+        if self._estimator is not None:
+            rng = self.np_random if self._estimator.stochastic else None
+            y_hat, u_hat = self._estimator.predict(x, rng)
+            obs["hallucinated"] = np.clip(y_hat, 0.0, self.lidar_config.max_range, out=y_hat)
+            obs["uncertainty"] = np.maximum(u_hat, 0.0, out=u_hat)
+        self._last = obs
+        self._last_pose, self._last_y = pose, y
+        hit = collision is not None
+        info = {
+            "true_distance": y,
+            "pose": pose,
+            "goal_xy": self._goal.copy(),
+            "goal_distance": self._goal_distance,
+            "collision": hit,
+            "collision_material": collision.material if hit else None,
+            "collision_part": collision.part if hit else None,
+            "collision_obstacle": collision.obstacle if hit else None,
+            "cost": 1.0 if hit else 0.0,
+            "is_success": self._goal_distance <= self.goal_tolerance,
+        }
+        return obs, info
+
+    # -----------------------------------------------------------------------------------------------------
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn('render() called without a render_mode (use render_mode="rgb_array" or "human")')
+            return None
+        frame = self.render_frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = Window("UncertNav", self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def render_frame(self, paths=()) -> np.ndarray:
+        """The current state as an ``(H, W, 3)`` uint8 picture (whatever the render mode), with optional
+        robot ``paths`` (a sequence of ``(K, 2)`` world points [m]) drawn under it."""
+        if self._renderer is None:
+            self._renderer = Renderer(self.world, self.robot_config.radius)
+        last = self._last
+        return self._renderer.frame(
+            self._last_pose if last else self.physics.pose,
+            self._goal,
+            self.lidar.beam_angles,
+            last.get("laser"),
+            self._last_y if last else None,
+            last.get("hallucinated"),
+            last.get("uncertainty"),
+            self.goal_tolerance,
+            paths,
+        )
+
+    def close(self):
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_window"] = None  # a window belongs to one process
+        return state

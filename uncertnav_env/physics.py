@@ -1,0 +1,203 @@
+"""Rigid-body physics: a differential-drive disc robot among the world's static solids (Pymunk).
+
+Every solid the robot can hit (``z_min < H``, paper eq. 1: glass panes and table tops included, shelf boards
+above the robot excluded) becomes a static :class:`pymunk.Poly` (non-convex footprints are triangulated);
+the robot is a dynamic circle of infinite moment. An action lasts ``dt`` and is integrated in ``substeps``
+fixed Pymunk steps, chosen so the robot moves at most :data:`MAX_SUBSTEP_TRAVEL` per substep at top speed:
+a contact is then always caught while the disc overlaps a 2 cm glass pane by less than its radius, so the
+robot cannot tunnel through it. Collisions come from Pymunk contacts (a ``pre_solve`` handler) and are
+attributed to the world-file obstacle, its part and material (:class:`Collision`).
+
+Velocity control: at every substep the body-frame command ``(v, w)`` is turned into the world-frame velocity
+of the exact unicycle arc over that substep (chord direction ``yaw + w h / 2``, length ``v h sinc(w h / 2)``),
+so free driving reproduces the differential-drive kinematics exactly. While in contact, the component of
+the command that points into a touched surface is removed (no lateral slip is added; the robot slides along
+walls), and Pymunk's position correction pushes the disc back out of any overlap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import shapely
+
+from uncertnav_env.world import World
+
+MAX_SUBSTEP_TRAVEL = 0.02
+"""Largest distance [m] the robot may move in one substep at top speed (the default substeps obey it)."""
+
+_ROBOT, _OBSTACLE = 1, 2
+"""Collision types and filter categories of robot and obstacles (only robot-obstacle pairs collide)."""
+
+_COLLISION_SLOP = 1e-3
+"""Overlap [m] Pymunk tolerates before correcting it."""
+
+_CORRECTION_PER_SUBSTEP = 0.5
+"""Fraction of an overlap Pymunk's position correction removes per substep."""
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The robot: a disc of ``radius`` [m] and ``height`` H [m] (paper eq. 1) with velocity limits.
+
+    Defaults follow the TurtleBot 2 of the paper's experiment (SPEC.md section 5: robot_radius 0.18 m).
+    """
+
+    radius: float = 0.18
+    """Disc radius [m]."""
+    height: float = 1.2
+    """Robot height H [m]: solids with ``z_min < height`` are collidable."""
+    max_linear_speed: float = 1.0
+    """Largest forward/backward speed [m/s]."""
+    max_angular_speed: float = 2.0
+    """Largest turn rate [rad/s]."""
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "height", "max_linear_speed", "max_angular_speed"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not math.isfinite(value)
+                or value <= 0
+            ):
+                raise ValueError(f"RobotConfig.{name}: expected a positive finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Collision:
+    """A contact between the robot and a solid, attributed to the world-file obstacle it belongs to."""
+
+    obstacle: int
+    """Index of the obstacle in the world file (``Solid.obstacle``)."""
+    part: str
+    """Which part was hit (``Solid.part``: wall, pane, mullion, top, leg, seat, board, post, block)."""
+    material: str
+    """Material of that part (``Solid.material``: concrete, glass, wood, ...)."""
+
+
+def _record_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, contacts: list) -> None:
+    """Pymunk ``pre_solve`` callback: remember the obstacle and the robot-to-obstacle contact normal."""
+    contacts.append((arbiter.shapes[1].collision, arbiter.normal))
+
+
+def _convex_pieces(polygon: np.ndarray) -> list[np.ndarray]:
+    """The footprint itself when convex, else its constrained Delaunay triangles (Pymunk polys are convex)."""
+    geom = shapely.Polygon(polygon)
+    if geom.convex_hull.area - geom.area <= 1e-9 * max(geom.area, 1.0):
+        return [polygon]
+    triangles = shapely.constrained_delaunay_triangles(geom)
+    return [np.asarray(t.exterior.coords)[:3] for t in shapely.get_parts(triangles)]
+
+
+class Physics:
+    """Pymunk simulation of one robot in ``world`` (see the module docstring).
+
+    Args:
+        world: the floor; its collidable solids become static shapes.
+        robot: the robot's size and speed limits.
+        dt: duration of one :meth:`step` [s].
+        substeps: Pymunk steps per :meth:`step`; default: the fewest that keep the travel per substep at top
+            speed within :data:`MAX_SUBSTEP_TRAVEL`. More than a quarter radius per substep is refused.
+    """
+
+    def __init__(
+        self, world: World, robot: RobotConfig = RobotConfig(), dt: float = 0.1, substeps: int | None = None
+    ):
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"Physics: dt must be a positive number of seconds, got {dt!r}")
+        if substeps is None:
+            substeps = max(1, math.ceil(robot.max_linear_speed * dt / MAX_SUBSTEP_TRAVEL - 1e-9))
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"Physics: substeps must be a positive integer, got {substeps!r}")
+        travel = robot.max_linear_speed * dt / substeps
+        if travel > robot.radius / 4:
+            raise ValueError(
+                f"Physics: substeps={substeps} lets the robot move {travel:.3f} m per substep at top speed, "
+                f"more than a quarter of its radius ({robot.radius} m): it could tunnel through thin glass"
+            )
+        self.world, self.robot, self.dt, self.substeps = world, robot, float(dt), substeps
+        self._h = self.dt / substeps
+        self.space = pymunk.Space()
+        self.space.collision_slop = _COLLISION_SLOP
+        self.space.collision_bias = (1.0 - _CORRECTION_PER_SUBSTEP) ** (1.0 / self._h)
+        obstacle_filter = pymunk.ShapeFilter(categories=_OBSTACLE, mask=_ROBOT)
+        seen: set[tuple] = set()
+        for solid in world.collidable_solids(robot.height):
+            key = (solid.obstacle, solid.part, solid.material, solid.polygon.tobytes())
+            if key in seen:  # stacked shelf boards share one footprint
+                continue
+            seen.add(key)
+            collision = Collision(solid.obstacle, solid.part, solid.material)
+            for piece in _convex_pieces(solid.polygon):
+                shape = pymunk.Poly(self.space.static_body, piece.tolist())
+                shape.collision_type, shape.filter, shape.friction = _OBSTACLE, obstacle_filter, 0.0
+                shape.collision = collision
+                self.space.add(shape)
+        self.body = pymunk.Body(1.0, math.inf)
+        self.shape = pymunk.Circle(self.body, robot.radius)
+        self.shape.collision_type, self.shape.friction = _ROBOT, 0.0
+        self.shape.filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_OBSTACLE)
+        self._contacts: list[tuple[Collision, pymunk.Vec2d]] = []
+        self.space.on_collision(_ROBOT, _OBSTACLE, pre_solve=_record_contact, data=self._contacts)
+        self._query_filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_OBSTACLE)
+        self.reset(world.start)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x [m], y [m], yaw [rad])`` with yaw in ``[-pi, pi)``."""
+        x, y = self.body.position
+        return np.array((x, y, (self.body.angle + math.pi) % (2.0 * math.pi) - math.pi))
+
+    def reset(self, pose) -> None:
+        """Place the robot at ``pose = (x, y, yaw)`` at rest; contact history is cleared."""
+        x, y, yaw = (float(v) for v in pose)
+        if not all(map(math.isfinite, (x, y, yaw))):
+            raise ValueError(f"Physics.reset: pose must be finite, got {tuple(pose)!r}")
+        if self.body.space is not None:
+            self.space.remove(self.body, self.shape)  # drops cached contacts: a reset starts fresh
+        self.body.position, self.body.angle = (x, y), yaw
+        self.body.velocity, self.body.angular_velocity = (0.0, 0.0), 0.0
+        self.space.add(self.body, self.shape)
+        self._contacts.clear()
+        self._normals: list[pymunk.Vec2d] = []
+
+    def obstacle_near(self, xy, margin: float = 0.0) -> Collision | None:
+        """The obstacle nearest to ``xy`` [m] if a robot placed there would be within ``margin`` [m] of it."""
+        hit = self.space.point_query_nearest(
+            (float(xy[0]), float(xy[1])), self.robot.radius + margin, self._query_filter
+        )
+        return None if hit is None else hit.shape.collision
+
+    def step(self, v: float, w: float) -> Collision | None:
+        """Drive with body-frame linear speed ``v`` [m/s] and turn rate ``w`` [rad/s] for ``dt``.
+
+        Commands are used as given (limits are the caller's business). Returns the first contact of the step,
+        or None when the robot touched nothing.
+        """
+        h, body, contacts, normals = self._h, self.body, self._contacts, self._normals
+        half = 0.5 * w * h
+        chord = v * (math.sin(half) / half if half != 0.0 else 1.0)
+        body.angular_velocity = w
+        first = None
+        for _ in range(self.substeps):
+            heading = body.angle + half
+            vx, vy = chord * math.cos(heading), chord * math.sin(heading)
+            for n in normals:  # no pushing into a surface touched in the previous substep
+                into = vx * n.x + vy * n.y
+                if into > 0.0:
+                    vx, vy = vx - into * n.x, vy - into * n.y
+            body.velocity = (vx, vy)
+            self.space.step(h)
+            if contacts:
+                if first is None:
+                    first = contacts[0][0]
+                normals = [n for _, n in contacts]
+                contacts.clear()
+            elif normals:
+                normals = []
+        self._normals = normals
+        return first
