@@ -386,6 +386,43 @@ OBSTACLE_KINDS: dict[str, Callable[[_Fields, int], list[Solid]]] = {
 # Loading, validation and saving
 
 
+def _goals(top: _Fields) -> list[Goal]:
+    """The ``goals`` list of named points: non-empty, unique names."""
+    raw_goals = top.get("goals")
+    if not isinstance(raw_goals, list) or not raw_goals:
+        raise top.error("goals", f"expected a non-empty list, got {raw_goals!r}")
+    goals = []
+    for i, raw in enumerate(raw_goals):
+        g = _Fields(raw, top.source, f"goals[{i}]")
+        goals.append(Goal(g.get("name", kind=_text), tuple(g.get("xy", kind=_point).tolist())))
+        g.finish()
+    names = [g.name for g in goals]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise top.error(f"goals[{names.index(dup, names.index(dup) + 1)}].name", f"duplicate {dup!r}")
+    return goals
+
+
+def load_goals(path: str | os.PathLike[str]) -> tuple[Goal, ...]:
+    """Read a goals file: YAML ``{format: uncertnav-goals, version: 1, goals: [{name, xy: [x, y]}, ...]}``
+    (positions in the map frame [m]); for benchmarks on external maps."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise WorldFileError(str(path), "<file>", f"cannot read: {exc}") from exc
+    except yaml.YAMLError as exc:
+        raise WorldFileError(str(path), "<yaml>", f"not valid YAML: {exc}") from exc
+    top = _Fields(data, str(path), "")
+    if (fmt := top.get("format")) != "uncertnav-goals":
+        raise top.error("format", f"expected 'uncertnav-goals', got {fmt!r}")
+    if (version := top.get("version")) != 1:
+        raise top.error("version", f"unsupported version {version!r} (this package reads 1)")
+    goals = _goals(top)
+    top.finish()
+    return tuple(goals)
+
+
 def world_from_dict(data: Any, source: str = "<memory>") -> World:
     """Validate a world-file mapping and build the :class:`World`; raises :class:`WorldFileError`."""
     top = _Fields(data, source, "")
@@ -412,19 +449,8 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
     start_xy = start_f.get("xy", kind=_point)
     start_yaw = math.radians(start_f.get("yaw_deg", 0.0, _number))
     start_f.finish()
-    raw_goals = top.get("goals")
-    if not isinstance(raw_goals, list) or not raw_goals:
-        raise top.error("goals", f"expected a non-empty list, got {raw_goals!r}")
-    goals = []
-    for i, raw in enumerate(raw_goals):
-        g = _Fields(raw, source, f"goals[{i}]")
-        goals.append(Goal(g.get("name", kind=_text), tuple(g.get("xy", kind=_point).tolist())))
-        g.finish()
+    goals = _goals(top)
     top.finish()
-    names = [g.name for g in goals]
-    if len(set(names)) != len(names):
-        dup = next(n for n in names if names.count(n) > 1)
-        raise WorldFileError(source, f"goals[{names.index(dup, names.index(dup) + 1)}].name", f"duplicate {dup!r}")
     footprints = shapely.polygons([s.polygon for s in solids])
     tree = shapely.STRtree(footprints)
     checks = [(f"goals[{i}].xy", g.xy) for i, g in enumerate(goals)] + [("start.xy", tuple(start_xy))]
