@@ -1,0 +1,142 @@
+"""Procedural office floors: determinism, validity, reachability, furniture spacing, save/load."""
+
+import itertools
+from collections import Counter
+
+import numpy as np
+import pytest
+import shapely
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uncertnav_env.world import load_world, save_world, world_from_dict
+from uncertnav_env.worldgen import OfficeGenConfig, generate_office, reachability
+
+CONFIG = OfficeGenConfig()
+
+
+def generate(seed, config=CONFIG):
+    return generate_office(np.random.default_rng(seed), config)
+
+
+def dump(world):
+    return yaml.safe_dump(dict(world.spec), sort_keys=False)
+
+
+def check_valid(world, config=CONFIG):
+    assert len(world.goals) == config.n_goals
+    reach = reachability(world, config.robot_radius, config.resolution)
+    assert reach.enclosed
+    assert reach.goals.all(), [g.name for g, ok in zip(world.goals, reach.goals, strict=True) if not ok]
+    polys = shapely.polygons([s.polygon for s in world.solids])
+    for goal in world.goals:
+        assert shapely.distance(polys, shapely.Point(goal.xy)).min() >= config.goal_clearance - 1e-3
+    x0, y0, x1, y1 = world.bounds
+    half = config.facade_thickness / 2
+    assert config.width[0] - 1e-3 <= x1 - x0 - 2 * half <= config.width[1] + 1e-3
+    assert config.depth[0] - 1e-3 <= y1 - y0 - 2 * half <= config.depth[1] + 1e-3
+    # the mapping is a valid world file on its own
+    again = world_from_dict(yaml.safe_load(dump(world)))
+    assert len(again.solids) == len(world.solids)
+
+
+def test_same_seed_same_world():
+    a, b = generate(7), generate(7)
+    assert dump(a) == dump(b)
+    for s, t in zip(a.solids, b.solids, strict=True):
+        np.testing.assert_array_equal(s.polygon, t.polygon)
+
+
+def test_different_seeds_different_worlds():
+    dumps = {dump(generate(seed)) for seed in range(6)}
+    assert len(dumps) == 6
+
+
+def test_generator_only_uses_the_given_rng():
+    rng = np.random.default_rng(3)
+    first = generate_office(rng)
+    second = generate_office(rng)
+    assert dump(first) != dump(second)
+    replay = np.random.default_rng(3)
+    assert dump(generate_office(replay)) == dump(first)
+    assert dump(generate_office(replay)) == dump(second)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_generated_worlds_are_valid_and_reachable(seed):
+    check_valid(generate(seed))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**63 - 1))
+def test_generated_worlds_are_valid_for_any_seed(seed):
+    check_valid(generate(seed))
+
+
+def test_generated_worlds_hold_every_obstacle_kind():
+    kinds = Counter()
+    parts = Counter()
+    for seed in range(8):
+        world = generate(seed)
+        kinds.update(o["kind"] for o in world.spec["obstacles"])
+        parts.update(s.part for s in world.invisible_solids(1.2, 0.3))
+    assert {"wall", "glass", "table", "bench", "shelf", "block"} <= set(kinds)
+    assert {"pane", "top", "seat", "board"} <= set(parts)
+
+
+def test_furniture_leaves_room_to_pass():
+    """Furniture (and pillars) keep at least the passage gap between each other: the robot fits between."""
+    for seed in range(8):
+        world = generate(seed)
+        pieces = {}
+        for solid in world.solids:
+            if world.spec["obstacles"][solid.obstacle]["kind"] in ("table", "bench", "shelf", "block"):
+                pieces.setdefault(solid.obstacle, []).append(shapely.Polygon(solid.polygon))
+        footprints = [shapely.union_all(p) for p in pieces.values()]
+        assert len(footprints) > 5
+        for a, b in itertools.combinations(footprints, 2):
+            assert (
+                a.equals(b) or a.distance(b) >= CONFIG.passage - 1e-3
+            )  # equal: a pillar shared by two rooms
+
+
+def test_config_is_respected():
+    config = OfficeGenConfig(width=(20.0, 20.0), depth=(14.0, 14.0), n_goals=5, tables=(2, 2), benches=(0, 0))
+    world = generate(1, config)
+    check_valid(world, config)
+    kinds = Counter(o["kind"] for o in world.spec["obstacles"])
+    assert kinds["table"] <= 2 and kinds["bench"] == 0
+
+
+@pytest.mark.parametrize("depth", [(14.0, 16.0), (30.0, 36.0)])
+def test_one_and_two_corridor_floors_are_valid(depth):
+    config = OfficeGenConfig(depth=depth)
+    for seed in range(3):
+        check_valid(generate(seed, config), config)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"width": (40.0, 30.0)}, "width"),
+        ({"tables": (-1, 3)}, "tables"),
+        ({"glass_front_probability": 1.5}, "glass_front_probability"),
+        ({"door_width": (0.3, 0.5)}, "door_width"),
+        ({"corridor_width": (1.0, 1.2)}, "corridor_width"),
+    ],
+)
+def test_bad_config_is_a_clear_error(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        OfficeGenConfig(**kwargs)
+
+
+def test_generated_world_save_load_round_trip(tmp_path):
+    world = generate(11)
+    path = tmp_path / "gen.yaml"
+    save_world(world, path)
+    loaded = load_world(path)
+    assert [g.xy for g in loaded.goals] == [g.xy for g in world.goals]
+    for s, t in zip(world.solids, loaded.solids, strict=True):
+        np.testing.assert_array_equal(s.polygon, t.polygon)
+        assert (s.material, s.part, s.z_min, s.z_max) == (t.material, t.part, t.z_min, t.z_max)
