@@ -10,9 +10,11 @@ attributed to the world-file obstacle, its part and material (:class:`Collision`
 
 Velocity control: at every substep the body-frame command ``(v, w)`` is turned into the world-frame velocity
 of the exact unicycle arc over that substep (chord direction ``yaw + w h / 2``, length ``v h sinc(w h / 2)``),
-so free driving reproduces the differential-drive kinematics exactly. While in contact, the component of
-the command that points into a touched surface is removed (no lateral slip is added; the robot slides along
-walls), and Pymunk's position correction pushes the disc back out of any overlap.
+so free driving reproduces the differential-drive kinematics exactly. Pymunk detects the contacts; they are
+resolved here, not by its impulse solver: after a substep the disc is pushed out of any overlap along the
+contact normal (to a resting overlap of 1 mm), and in the next substep the component of the command that
+points into a touched surface is removed, so the robot slides along walls. The whole state is the pose and
+the last contact normals, which pickle and deepcopy exactly (Pymunk's hidden solver biases do not).
 """
 
 from __future__ import annotations
@@ -32,11 +34,8 @@ MAX_SUBSTEP_TRAVEL = 0.02
 _ROBOT, _OBSTACLE = 1, 2
 """Collision types and filter categories of robot and obstacles (only robot-obstacle pairs collide)."""
 
-_COLLISION_SLOP = 1e-3
-"""Overlap [m] Pymunk tolerates before correcting it."""
-
-_CORRECTION_PER_SUBSTEP = 0.5
-"""Fraction of an overlap Pymunk's position correction removes per substep."""
+_RESTING_OVERLAP = 1e-3
+"""Overlap [m] left between the robot and a surface it is pressed against (keeps the contact alive)."""
 
 
 @dataclass(frozen=True)
@@ -80,8 +79,11 @@ class Collision:
 
 
 def _record_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, contacts: list) -> None:
-    """Pymunk ``pre_solve`` callback: remember the obstacle and the robot-to-obstacle contact normal."""
-    contacts.append((arbiter.shapes[1].collision, arbiter.normal))
+    """Pymunk ``pre_solve`` callback: record the obstacle, the robot-to-obstacle normal and the overlap depth
+    [m]; the contact is resolved by :meth:`Physics.step`, not by Pymunk's impulse solver."""
+    depth = -min(p.distance for p in arbiter.contact_point_set.points)
+    contacts.append((arbiter.shapes[1].collision, arbiter.normal, depth))
+    arbiter.process_collision = False
 
 
 def _convex_pieces(polygon: np.ndarray) -> list[np.ndarray]:
@@ -122,8 +124,6 @@ class Physics:
         self.world, self.robot, self.dt, self.substeps = world, robot, float(dt), substeps
         self._h = self.dt / substeps
         self.space = pymunk.Space()
-        self.space.collision_slop = _COLLISION_SLOP
-        self.space.collision_bias = (1.0 - _CORRECTION_PER_SUBSTEP) ** (1.0 / self._h)
         obstacle_filter = pymunk.ShapeFilter(categories=_OBSTACLE, mask=_ROBOT)
         seen: set[tuple] = set()
         for solid in world.collidable_solids(robot.height):
@@ -141,7 +141,7 @@ class Physics:
         self.shape = pymunk.Circle(self.body, robot.radius)
         self.shape.collision_type, self.shape.friction = _ROBOT, 0.0
         self.shape.filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_OBSTACLE)
-        self._contacts: list[tuple[Collision, pymunk.Vec2d]] = []
+        self._contacts: list[tuple[Collision, pymunk.Vec2d, float]] = []
         self.space.on_collision(_ROBOT, _OBSTACLE, pre_solve=_record_contact, data=self._contacts)
         self._query_filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_OBSTACLE)
         self.reset(world.start)
@@ -179,23 +179,31 @@ class Physics:
         or None when the robot touched nothing.
         """
         h, body, contacts, normals = self._h, self.body, self._contacts, self._normals
+        substep = self.space.step
         half = 0.5 * w * h
         chord = v * (math.sin(half) / half if half != 0.0 else 1.0)
+        heading = body.angle + half
         body.angular_velocity = w
         first = None
         for _ in range(self.substeps):
-            heading = body.angle + half
             vx, vy = chord * math.cos(heading), chord * math.sin(heading)
             for n in normals:  # no pushing into a surface touched in the previous substep
                 into = vx * n.x + vy * n.y
                 if into > 0.0:
                     vx, vy = vx - into * n.x, vy - into * n.y
             body.velocity = (vx, vy)
-            self.space.step(h)
+            substep(h)
+            heading += 2.0 * half
             if contacts:
                 if first is None:
                     first = contacts[0][0]
-                normals = [n for _, n in contacts]
+                normals = []
+                for _, n, depth in contacts:  # push out of the overlap along the contact normal
+                    if depth > _RESTING_OVERLAP:
+                        x, y = body.position
+                        push = depth - _RESTING_OVERLAP
+                        body.position = (x - push * n.x, y - push * n.y)
+                    normals.append(n)
                 contacts.clear()
             elif normals:
                 normals = []

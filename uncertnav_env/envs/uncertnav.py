@@ -210,11 +210,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._speed = np.array([rob.max_linear_speed, rob.max_angular_speed])
         bound = np.ones(2, np.float32) if action == "normalized" else self._speed.astype(np.float32)
         self.action_space = spaces.Box(-bound, bound, dtype=np.float32)
-        self._action_scale = 1.0 if action == "velocity" else self._speed
-        self._low, self._high = (
-            self.action_space.low.astype(np.float64),
-            self.action_space.high.astype(np.float64),
-        )
+        scale = (1.0, 1.0) if action == "velocity" else tuple(self._speed.tolist())
+        box = self.action_space
+        self._action_limits = (tuple(box.low.tolist()), tuple(box.high.tolist()), scale)
         self._goal = np.zeros(2)
         self._goal_distance = 0.0
         self._last: dict[str, np.ndarray] = {}
@@ -284,12 +282,18 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return xy
 
     def step(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (2,):
-            raise ValueError(f"step: expected an action of shape (2,) (v, w), got shape {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"step: action must be finite, got {a.tolist()}")
-        v, w = (np.minimum(np.maximum(a, self._low), self._high) * self._action_scale).tolist()
+        if type(action) is np.ndarray and action.shape == (2,):
+            v, w = action.tolist()
+        else:
+            a = np.asarray(action, dtype=np.float64)
+            if a.shape != (2,):
+                raise ValueError(f"step: expected an action of shape (2,) (v, w), got shape {a.shape}")
+            v, w = a.tolist()
+        if not (math.isfinite(v) and math.isfinite(w)):
+            raise ValueError(f"step: action must be finite, got {[v, w]}")
+        (v_lo, w_lo), (v_hi, w_hi), (v_scale, w_scale) = self._action_limits
+        v = min(max(v, v_lo), v_hi) * v_scale
+        w = min(max(w, w_lo), w_hi) * w_scale
         collision = self.physics.step(v, w)
         pose = self.physics.pose
         gx, gy = self._goal
