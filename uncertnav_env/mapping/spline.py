@@ -77,7 +77,7 @@ class QuadraticSpline:
         Map kernels interpolate it linearly and clamp the result (clamping the log-odds is clamping ``H``):
         one table lookup instead of two spline pieces and a logarithm. ``H`` is floored at 1e-300 where 0.
         """
-        t = np.linspace(self.lo, -3.0 * self.lo, round(-4.0 * self.lo * per_unit) + 1)
+        t = np.linspace(-self.support, 2.0 * self.support, round(3.0 * self.support * per_unit) + 1)
         h = np.clip(self.occupancy(t), 1e-300, 1.0)
         table = alpha * (np.log(h) - np.log1p(-h))
         table.setflags(write=False)

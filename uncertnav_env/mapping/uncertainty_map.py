@@ -104,7 +104,7 @@ class UncertaintyMap:
         ox, oy = g.origin
         _integrate_scans(
             self.log_odds, poses, angles, y, u, float(max_range), ox, oy, g.resolution,
-            self._table, s.lo, -3.0 * s.lo, m_low, m_high, cap,
+            self._table, -s.support, 2.0 * s.support, m_low, m_high, cap,
         )  # fmt: skip
 
     def free_probability(self) -> np.ndarray:
