@@ -137,43 +137,47 @@ class Lidar:
         self.segments, self.flags = segment_flags(world, config.height, self.robot_height)
         self.segments.setflags(write=False)
         self.flags.setflags(write=False)
-        grid = build_segment_grid(self.segments, self.flags, GRID_CELL_SIZE)
-        self._grid_args = (grid.geometry, grid.cell_start, grid.entries)
+        self.grid = build_segment_grid(self.segments, self.flags, GRID_CELL_SIZE)
         self.native_angles = config.native_angles
         self.beam_angles = config.beam_angles
         self._directions = np.column_stack([np.cos(self.native_angles), np.sin(self.native_angles)])
         self._pool = config.native_beams // config.n_beams
-        self._max_range = float(config.max_range)
-        self._cos_glass = math.cos(config.glass_return_angle)
+        self._sensor_args = (
+            float(config.max_range),
+            math.cos(config.glass_return_angle),
+            self.grid.geometry,
+            self.grid.cell_start,
+            self.grid.entries,
+        )
+        self._no_noise = np.zeros((0, 0), dtype=np.float32)
+        self._noise_std = float(config.noise_std)
 
     def scan(
         self, poses: np.ndarray, rng: np.random.Generator | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Scans ``(x, y)`` float32 [m], shaped ``(n_beams,)`` for a pose ``(3,)`` or ``(R, n_beams)`` for
         poses ``(R, 3)`` (x [m], y [m], yaw [rad]); noisy ``x`` when ``rng`` is given (class docstring)."""
-        x, y = self._cast(poses, self._pool, np.float32)
-        if rng is not None and self.config.noise_std > 0.0:
-            noise = rng.standard_normal(x.shape, dtype=np.float32)
-            returned = x < self._max_range
-            noise *= np.float32(self.config.noise_std)
-            np.add(x, noise, out=x, where=returned)
-            np.clip(x, 0.0, self._max_range, out=x)
-        return x, y
+        return self._cast(poses, self._pool, rng)
 
     def native_scan(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free ``(x, y)`` float32 [m] per native beam: ``(native_beams,)`` or ``(R, native_beams)``."""
-        return self._cast(poses, 1, np.float32)
+        return self._cast(poses, 1, None)
 
-    def _cast(self, poses: np.ndarray, pool: int, dtype: type) -> tuple[np.ndarray, np.ndarray]:
+    def _cast(
+        self, poses: np.ndarray, pool: int, rng: np.random.Generator | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(poses, dtype=np.float64)
         single = p.ndim == 1
         if p.shape[-1:] != (3,) or p.ndim > 2:
             raise ValueError(f"poses: expected shape (3,) or (R, 3) rows (x, y, yaw), got {p.shape}")
         p = np.ascontiguousarray(p.reshape(-1, 3))
-        n = self._directions.shape[0] // pool
-        x = np.empty((p.shape[0], n), dtype=dtype)
-        y = np.empty((p.shape[0], n), dtype=dtype)
-        bad = cast_scan(p, self._directions, pool, self._max_range, self._cos_glass, *self._grid_args, x, y)
+        shape = (p.shape[0], self._directions.shape[0] // pool)
+        x = np.empty(shape, dtype=np.float32)
+        y = np.empty(shape, dtype=np.float32)
+        noise = self._no_noise
+        if rng is not None and self.config.noise_std > 0.0:
+            noise = rng.standard_normal(shape, dtype=np.float32)
+        bad = cast_scan(p, self._directions, pool, *self._sensor_args, noise, self._noise_std, x, y)
         if bad >= 0:
             raise ValueError(f"poses[{bad}]: expected finite (x, y, yaw), got {p[bad].tolist()}")
         return (x[0], y[0]) if single else (x, y)

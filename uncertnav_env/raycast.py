@@ -169,15 +169,18 @@ def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entrie
             ex, ey, length = entries[k, 2], entries[k, 3], entries[k, 4]
             wx, wy = entries[k, 0] - ox, entries[k, 1] - oy
             denom = dx * ey - dy * ex  # cross(d, e) = |e| sin(angle between ray and segment)
-            if abs(denom) > _PARALLEL * length:
-                s = (wx * dy - wy * dx) / denom
-                if s < -_S_EPS or s > 1.0 + _S_EPS:
+            abs_denom = abs(denom)
+            if abs_denom > _PARALLEL * length:
+                # s = s_num / denom in [0, 1] and t = t_num / denom >= 0, tested without dividing
+                sign = 1.0 if denom > 0.0 else -1.0
+                s_num = sign * (wx * dy - wy * dx)
+                if s_num < -_S_EPS * abs_denom or s_num > (1.0 + _S_EPS) * abs_denom:
                     continue
-                t = (wx * ey - wy * ex) / denom
-                if t < -_T_EPS:
+                t_num = sign * (wx * ey - wy * ex)
+                if t_num < -_T_EPS * abs_denom:
                     continue
-                t = max(t, 0.0)
-                cos_incidence = abs(denom) / length  # |cos| of the angle between ray and segment normal
+                t = max(t_num / abs_denom, 0.0)
+                cos_incidence = abs_denom / length  # |cos| of the angle between ray and segment normal
             else:  # parallel: a hit only when collinear, at the nearer end (grazing: never a glass return)
                 if abs(wx * dy - wy * dx) > _T_EPS:
                     continue
@@ -209,14 +212,30 @@ def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entrie
 
 
 @njit(cache=True)
-def cast_scan(poses, directions, pool, max_range, cos_glass, geometry, cell_start, entries, out_x, out_y):
+def cast_scan(
+    poses,
+    directions,
+    pool,
+    max_range,
+    cos_glass,
+    geometry,
+    cell_start,
+    entries,
+    noise,
+    noise_std,
+    out_x,
+    out_y,
+):
     """Cast every ray of ``directions`` ``(A, 2)`` (unit vectors in the robot frame) from every pose of
     ``poses`` ``(R, 3)`` (x [m], y [m], yaw [rad]) and min-pool groups of ``pool`` consecutive rays.
 
     Writes ``out_x``, ``out_y`` ``(R, A // pool)`` (any float dtype): the lidar distance and the true distance
-    [m] (``max_range`` for no return). ``cos_glass`` is the cosine of the specular return angle. Returns -1,
-    or the index of the first pose that is not finite (its rows and those after it are left unwritten).
+    [m] (``max_range`` for no return). ``cos_glass`` is the cosine of the specular return angle. ``noise`` is
+    empty (no noise) or ``(R, A // pool)`` standard normal draws: each returned ``x`` becomes
+    ``clip(x + noise_std * noise, 0, max_range)``; ``y`` is never noisy. Returns -1, or the index of the first
+    pose that is not finite (its rows and those after it are left unwritten).
     """
+    noisy = noise.shape[0] > 0
     n_bins = directions.shape[0] // pool
     for r in range(poses.shape[0]):
         ox, oy, yaw = poses[r, 0], poses[r, 1], poses[r, 2]
@@ -232,6 +251,8 @@ def cast_scan(poses, directions, pool, max_range, cos_glass, geometry, cell_star
                 hx, hy = _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries)
                 min_x = min(min_x, hx)
                 min_y = min(min_y, hy)
+            if noisy and min_x < max_range:
+                min_x = min(max(min_x + noise_std * noise[r, b], 0.0), max_range)
             out_x[r, b] = min_x
             out_y[r, b] = min_y
     return -1
