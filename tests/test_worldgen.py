@@ -140,3 +140,27 @@ def test_generated_world_save_load_round_trip(tmp_path):
     for s, t in zip(world.solids, loaded.solids, strict=True):
         np.testing.assert_array_equal(s.polygon, t.polygon)
         assert (s.material, s.part, s.z_min, s.z_max) == (t.material, t.part, t.z_min, t.z_max)
+
+
+def test_furniture_that_cuts_the_floor_apart_is_resampled():
+    """A cabinet placed across the main corridor cuts the floor in two; the generator must move it."""
+    from uncertnav_env.worldgen import _Floor, _Piece
+
+    floor = _Floor(np.random.default_rng(2), CONFIG)
+    floor.layout()
+    corridor = next(r for r in floor.regions if r.name == "corridor0")
+    x = floor.width / 2 + 3.0
+    box = (x, corridor.box[1], x + 0.6, corridor.box[3])
+    entry = {
+        "kind": "block",
+        "polygon": [[box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]]],
+    }
+    floor.pieces.append(_Piece("cabinet", entry, box))
+    cut_world = world_from_dict(
+        floor.mapping("cut", [{"name": "east", "xy": [floor.width - 1.0, floor.start[1]]}])
+    )
+    assert not reachability(cut_world).goals.any()
+    _, reach = floor.connected("fixed")
+    assert all(p.box != box for p in floor.pieces)
+    rows, cols = reach.cell(np.asarray(floor.anchors)).T
+    assert reach.reached[rows, cols].all()

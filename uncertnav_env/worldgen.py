@@ -355,7 +355,7 @@ class _Floor:
                 self.segment(kind, (x, yb), (x, yc))
             self.regions.append(_Region("cross_corridor", "corridor", (xc + wh, yb, xc + cw - wh, yc)))
             for y0, y1 in corridors:
-                self.keepouts.append((xc - 0.3, y0, xc + cw + 0.3, y1))
+                self.keepouts.append((xc - 0.3, y0 - 1.3, xc + cw + 0.3, y1 + 1.3))
             self.anchors.append((xc + cw / 2, (yb + yc) / 2))
         else:
             s = (d - cw) / 2 + self.u((-0.5, 0.5))
@@ -406,7 +406,7 @@ class _Floor:
             else:
                 length = width = self.u((0.3, 0.5))
             rx0, ry0, rx1, ry1 = region.box
-            along_x = region.kind == "corridor" and rx1 - rx0 > ry1 - ry0 or rng.random() < 0.5
+            along_x = rx1 - rx0 > ry1 - ry0 if region.kind == "corridor" else rng.random() < 0.5
             ex, ey = (length, width) if along_x else (width, length)
             if kind == "table" and rng.random() < 0.5:  # free-standing
                 cx = rng.uniform(
@@ -469,9 +469,26 @@ class _Floor:
             "obstacles": self.obstacles + [p.entry for p in self.pieces],
         }
 
+    def blocker(self, reach: Reachability, cut: list[tuple[float, float]]) -> int:
+        """Index of a piece that borders both the reached region and a cut-off anchor's region (else the
+        piece nearest to the first cut-off anchor)."""
+        labels, _ = scipy.ndimage.label(reach.free)
+        rows, cols = reach.cell(np.asarray(cut)).T
+        cut_labels = np.unique(labels[rows, cols])
+        grow = self.cfg.robot_radius + 3 * self.cfg.resolution
+        for i, p in enumerate(self.pieces):
+            (r0, c0), (r1, c1) = reach.cell(
+                np.array([[p.box[0] - grow, p.box[1] - grow], [p.box[2] + grow, p.box[3] + grow]])
+            )
+            window = (slice(max(r0, 0), r1 + 1), slice(max(c0, 0), c1 + 1))
+            if reach.reached[window].any() and np.isin(labels[window], cut_labels[cut_labels > 0]).any():
+                return i
+        centres = np.array([[(p.box[0] + p.box[2]) / 2, (p.box[1] + p.box[3]) / 2] for p in self.pieces])
+        return int(np.argmin(np.hypot(*(centres - np.asarray(cut[0])).T)))
+
     def connected(self, name: str, rounds: int = 6) -> tuple[World, Reachability]:
-        """Build the world; while furniture cuts a door, corridor or room off, resample the piece nearest to
-        the cut-off anchor (finally drop it). Returns the world (with the start as provisional goal)."""
+        """Build the world; while furniture cuts a door, corridor or room off, resample the piece that blocks
+        (finally drop it). Returns the world (with the start as provisional goal) and its reachability."""
         start_goal = [{"name": "start", "xy": [_r(self.start[0]), _r(self.start[1])]}]
         for attempt in range(rounds + len(self.pieces) + 1):
             world = world_from_dict(self.mapping(name, start_goal), source="<generate_office>")
@@ -484,9 +501,7 @@ class _Floor:
                 raise RuntimeError(
                     f"generate_office: structure leaves {cut[0]} unreachable (a generator bug)"
                 )
-            centres = np.array([[(p.box[0] + p.box[2]) / 2, (p.box[1] + p.box[3]) / 2] for p in self.pieces])
-            worst = int(np.argmin(np.hypot(*(centres - np.asarray(cut[0])).T)))
-            removed = self.pieces.pop(worst)
+            removed = self.pieces.pop(self.blocker(reach, cut))
             replacement = self.place(removed.kind) if attempt < rounds else None
             if replacement is not None:
                 self.pieces.append(replacement)
