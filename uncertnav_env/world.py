@@ -190,6 +190,12 @@ def _positive(f: _Fields, key: str, v: Any) -> float:
     return x
 
 
+def _count(f: _Fields, key: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise f.error(key, f"expected a whole number >= 1, got {v!r}")
+    return v
+
+
 def _text(f: _Fields, key: str, v: Any) -> str:
     if not isinstance(v, str) or not v.strip():
         raise f.error(key, f"expected a non-empty string, got {v!r}")
@@ -340,7 +346,7 @@ def _build_shelf(f: _Fields, idx: int) -> list[Solid]:
     yaw = math.radians(f.get("yaw_deg", 0.0, _number))
     height = f.get("height", 1.8, _positive)
     lowest = f.get("lowest_board", 0.4, _positive)
-    boards = int(f.get("boards", 4, _positive))
+    boards = f.get("boards", 4, _count)
     post = f.get("post_size", 0.04, _positive)
     if lowest >= height:
         raise f.error("lowest_board", f"must be below height {height}, got {lowest}")
