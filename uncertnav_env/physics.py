@@ -86,13 +86,16 @@ def _record_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, contacts: list
     arbiter.process_collision = False
 
 
-def _convex_pieces(polygon: np.ndarray) -> list[np.ndarray]:
-    """The footprint itself when convex, else its constrained Delaunay triangles (Pymunk polys are convex)."""
-    geom = shapely.Polygon(polygon)
-    if geom.convex_hull.area - geom.area <= 1e-9 * max(geom.area, 1.0):
-        return [polygon]
-    triangles = shapely.constrained_delaunay_triangles(geom)
-    return [np.asarray(t.exterior.coords)[:3] for t in shapely.get_parts(triangles)]
+def _convex_pieces(polygon: np.ndarray) -> list[list[tuple[float, float]]]:
+    """The CCW footprint when convex, else its constrained Delaunay triangles (Pymunk polys are convex)."""
+    pts = [tuple(p) for p in polygon.tolist()]
+    k = len(pts)
+    for i in range(k):  # a CCW polygon is convex when it never turns clockwise
+        (ax, ay), (bx, by), (cx, cy) = pts[i], pts[(i + 1) % k], pts[(i + 2) % k]
+        if (bx - ax) * (cy - by) - (by - ay) * (cx - bx) < -1e-12:
+            triangles = shapely.get_parts(shapely.constrained_delaunay_triangles(shapely.Polygon(polygon)))
+            return [[tuple(p) for p in t.exterior.coords[:3]] for t in triangles]
+    return [pts]
 
 
 class Physics:
@@ -133,7 +136,7 @@ class Physics:
             seen.add(key)
             collision = Collision(solid.obstacle, solid.part, solid.material)
             for piece in _convex_pieces(solid.polygon):
-                shape = pymunk.Poly(self.space.static_body, piece.tolist())
+                shape = pymunk.Poly(self.space.static_body, piece)
                 shape.collision_type, shape.filter, shape.friction = _OBSTACLE, obstacle_filter, 0.0
                 shape.collision = collision
                 self.space.add(shape)

@@ -63,11 +63,14 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | Key              | Shape | Min      | Max       | Meaning                                          |
     |------------------|-------|----------|-----------|--------------------------------------------------|
     | ``laser``        | (N,)  | 0        | R         | lidar ranges x [m], beams from -fov/2 to +fov/2  |
-    | ``goal``         | (2,)  | [0, -pi] | [inf, pi] | goal distance [m], bearing [rad] from heading    |
+    | ``goal``         | (2,)  | [0, -pi] | [D, pi]   | goal distance [m], bearing [rad] from heading    |
     | ``hallucinated`` | (N,)  | 0        | R         | y-hat [m] of network H (with ``uncertainty``)    |
-    | ``uncertainty``  | (N,)  | 0        | inf       | u-hat [m] of U or MC Dropout (same)              |
+    | ``uncertainty``  | (N,)  | 0        | R         | u-hat [m] of U or MC Dropout (same)              |
 
     The goal bearing is counter-clockwise positive, like the beam angles, and wraps at +-pi (goal behind).
+    D = ``max_goal_distance``, the floor's diagonal rounded up (for ``"procedural"``: of the largest floor the
+    generator makes); farther goals read D. y-hat and u-hat are clipped to [0, R] (a scale beyond the range
+    says nothing more).
 
     ## Rewards
 
@@ -176,12 +179,17 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.render_mode = render_mode
         self.procedural = isinstance(world, str) and world == PROCEDURAL
         if self.procedural:
-            from uncertnav_env.worldgen import generate_office
+            from uncertnav_env.worldgen import OfficeGenConfig, generate_office
 
             self._generate = generate_office
             self.world = generate_office(np.random.default_rng(0))
+            extent = math.hypot(OfficeGenConfig().width[1], OfficeGenConfig().depth[1])
         else:
             self.world = world if isinstance(world, World) else load_world(world)
+            x0, y0, x1, y1 = self.world.bounds
+            extent = math.hypot(x1 - x0, y1 - y0)
+        self.max_goal_distance = float(math.ceil(extent))
+        """Upper bound [m] of the observed goal distance (the floor's diagonal; farther reads as this)."""
         self._build(self.world)
 
         cfg, rob = self.lidar_config, self.robot_config
@@ -191,7 +199,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "laser": spaces.Box(0.0, r, (n,), np.float32),
             "goal": spaces.Box(
                 np.array([0.0, -math.pi], np.float32),
-                np.array([np.inf, math.pi], np.float32),
+                np.array([self.max_goal_distance, math.pi], np.float32),
                 dtype=np.float32,
             ),
         }
@@ -205,7 +213,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                     f"max range {self._estimator.max_range} m, the lidar gives {n} beams of {cfg.max_range} m"
                 )
             obs_spaces["hallucinated"] = spaces.Box(0.0, r, (n,), np.float32)
-            obs_spaces["uncertainty"] = spaces.Box(0.0, np.inf, (n,), np.float32)
+            obs_spaces["uncertainty"] = spaces.Box(0.0, r, (n,), np.float32)
         self.observation_space = spaces.Dict(obs_spaces)
         self._speed = np.array([rob.max_linear_speed, rob.max_angular_speed])
         bound = np.ones(2, np.float32) if action == "normalized" else self._speed.astype(np.float32)
@@ -316,12 +324,15 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         gx, gy = self._goal
         bearing = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
         bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
-        obs = {"laser": x, "goal": np.array((self._goal_distance, bearing), dtype=np.float32)}
+        obs = {
+            "laser": x,
+            "goal": np.array((min(self._goal_distance, self.max_goal_distance), bearing), dtype=np.float32),
+        }
         if self._estimator is not None:
             rng = self.np_random if self._estimator.stochastic else None
             y_hat, u_hat = self._estimator.predict(x, rng)
             obs["hallucinated"] = np.clip(y_hat, 0.0, self.lidar_config.max_range, out=y_hat)
-            obs["uncertainty"] = np.maximum(u_hat, 0.0, out=u_hat)
+            obs["uncertainty"] = np.clip(u_hat, 0.0, self.lidar_config.max_range, out=u_hat)
         self._last = obs
         self._last_pose, self._last_y = pose, y
         hit = collision is not None
