@@ -1,0 +1,309 @@
+"""Throughput benchmark of issue 2: lidar rays/s against a naive per-beam Pymunk loop, side by side on the
+same world and poses; how the lidar's cost grows with the number of segments; ``UncertNav-v0`` reset time and
+env steps/s; and a physics step with our lidar against one with the naive Pymunk lidar.
+
+    python benchmarks/throughput.py [--world university_floor] [--seed 0] [--out results.json]
+
+Seeded (poses, actions, noise); prints one JSON document and also writes it to ``--out``. Rates are the median
+over ``--repeats`` timed runs after a warm-up (the first numba call compiles or loads its cache); the machine
+may be shared, so the best run is reported too. Targets (issue 2): >= 2 M native rays/s; >= 5x the naive
+Pymunk loop; >= 10,000 env steps/s; reset <= 20 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pymunk
+import shapely
+
+from uncertnav_env.atomic import atomic_write_text
+from uncertnav_env.lidar import Lidar, LidarConfig
+from uncertnav_env.physics import Physics, RobotConfig
+from uncertnav_env.raycast import OPAQUE, SPECULAR
+from uncertnav_env.world import World, available_worlds, load_world
+
+TARGETS = {"lidar_rays_per_s": 2e6, "speedup_vs_naive_pymunk": 5.0, "env_steps_per_s": 1e4, "reset_ms": 20.0}
+
+
+class NaivePymunkLidar:
+    """The baseline: one ``pymunk.Space.segment_query_first`` per native beam over the lidar-visible segments
+    (x only; an oblique glass hit re-queries from just behind it), min-pooled like :class:`Lidar`."""
+
+    def __init__(self, lidar: Lidar):
+        cfg = lidar.config
+        self.space = pymunk.Space()
+        for (x0, y0, x1, y1), flags in zip(lidar.segments.tolist(), lidar.flags.tolist(), strict=True):
+            if flags & (OPAQUE | SPECULAR):
+                shape = pymunk.Segment(self.space.static_body, (x0, y0), (x1, y1), 0.0)
+                shape.specular = bool(flags & SPECULAR)
+                self.space.add(shape)
+        self.angles = cfg.native_angles.tolist()
+        self.pool, self.max_range = cfg.native_beams // cfg.n_beams, cfg.max_range
+        self.cos_glass = math.cos(cfg.glass_return_angle)
+        self.filter = pymunk.ShapeFilter()
+
+    def scan(self, pose: np.ndarray) -> np.ndarray:
+        ox, oy, yaw = pose.tolist()
+        query, max_range, out = self.space.segment_query_first, self.max_range, []
+        for a in self.angles:
+            dx, dy = math.cos(yaw + a), math.sin(yaw + a)
+            end = (ox + max_range * dx, oy + max_range * dy)
+            start, travelled, d = (ox, oy), 0.0, max_range
+            while (hit := query(start, end, 0.0, self.filter)) is not None:
+                here = travelled + hit.alpha * (max_range - travelled)
+                n = hit.normal
+                if not hit.shape.specular or abs(dx * n.x + dy * n.y) >= self.cos_glass:
+                    d = here
+                    break
+                travelled = here + 1e-6
+                start = (ox + travelled * dx, oy + travelled * dy)
+            out.append(d)
+        return np.array(out).reshape(-1, self.pool).min(axis=1)
+
+
+def per_pose(scan: Callable[[np.ndarray], object], poses: np.ndarray, rays: int) -> Callable[[], int]:
+    """A run for :func:`timed_rate`: one ``scan`` call per pose; returns the number of rays cast."""
+
+    def run() -> int:
+        for pose in poses:
+            scan(pose)
+        return len(poses) * rays
+
+    return run
+
+
+def timed_rate(run: Callable[[], int], repeats: int, min_seconds: float) -> dict:
+    """Items per second of ``run`` (which returns how many items it processed): median and best of runs."""
+    run()  # warm-up
+    rates = []
+    for _ in range(repeats):
+        items, start = 0, time.perf_counter()
+        while (elapsed := time.perf_counter() - start) < min_seconds or items == 0:
+            items += run()
+        rates.append(items / elapsed)
+    return {"median": statistics.median(rates), "best": max(rates)}
+
+
+def free_poses(world: World, n: int, rng: np.random.Generator, clearance: float) -> np.ndarray:
+    """``n`` poses uniformly in the world's bounds, at least ``clearance`` [m] from every collidable solid."""
+    footprints = shapely.STRtree(shapely.polygons([s.polygon for s in world.collidable_solids(1.2)]))
+    x0, y0, x1, y1 = world.bounds
+    poses = []
+    while len(poses) < n:
+        xy = rng.uniform((x0, y0), (x1, y1))
+        if not len(footprints.query(shapely.Point(xy), predicate="dwithin", distance=clearance)):
+            poses.append((*xy, rng.uniform(-math.pi, math.pi)))
+    return np.array(poses)
+
+
+def tiled(world: World, k: int) -> World:
+    """``world`` repeated on a ``k x k`` grid of its own extent (k^2 times the segments)."""
+    x0, y0, x1, y1 = world.bounds
+    w, h = x1 - x0 + 1.0, y1 - y0 + 1.0
+    solids = tuple(
+        dataclasses.replace(s, polygon=s.polygon + (i * w, j * h))
+        for i in range(k)
+        for j in range(k)
+        for s in world.solids
+    )
+    return dataclasses.replace(world, name=f"{world.name}_x{k * k}", solids=solids)
+
+
+def bench_lidar(world: World, lidar: Lidar, poses: np.ndarray, args: argparse.Namespace) -> dict:
+    native = lidar.config.native_beams
+    ours = timed_rate(per_pose(lidar.scan, poses, native), args.repeats, 0.5)
+    batched = timed_rate(lambda: lidar.native_scan(poses)[0].size, args.repeats, 0.5)
+    naive = NaivePymunkLidar(lidar)
+    few = poses[: args.naive_poses]
+    naive_rate = timed_rate(per_pose(naive.scan, few, native), args.repeats, 0.5)
+    ours_x = lidar.scan(few)[0]
+    naive_x = np.array([naive.scan(p) for p in few])
+    return {
+        "world": world.name,
+        "segments": int(len(lidar.segments)),
+        "lidar_visible_segments": int(np.count_nonzero(lidar.flags & (OPAQUE | SPECULAR))),
+        "grid_cells": lidar.grid.n_cells,
+        "grid_entries": int(len(lidar.grid.entries)),
+        "n_beams": lidar.config.n_beams,
+        "native_beams": native,
+        "poses": len(poses),
+        "ours_native_rays_per_s_per_pose_calls": ours,
+        "ours_native_rays_per_s_batched": batched,
+        "ours_scan_us_per_pose": 1e6 * native / ours["median"],
+        "naive_pymunk_native_rays_per_s": naive_rate,
+        "naive_pymunk_scan_us_per_pose": 1e6 * native / naive_rate["median"],
+        "naive_pymunk_note": "x only (ours computes x and y per ray); same poses and beams",
+        "speedup_per_pose_calls": ours["median"] / naive_rate["median"],
+        "speedup_batched": batched["median"] / naive_rate["median"],
+        "max_abs_x_difference_vs_naive_m": float(np.max(np.abs(ours_x - naive_x))),
+    }
+
+
+def bench_scaling(world: World, config: LidarConfig, args: argparse.Namespace) -> list[dict]:
+    rows = []
+    rng = np.random.default_rng(args.seed + 1)
+    for k in args.tiles:
+        big = tiled(world, k)
+        lidar = Lidar(big, config)
+        poses = free_poses(big, args.poses, rng, 0.25)
+        rate = timed_rate(
+            lambda lidar=lidar, poses=poses: lidar.native_scan(poses)[0].size, args.repeats, 0.3
+        )
+        rows.append(
+            {
+                "tiles": k * k,
+                "segments": int(len(lidar.segments)),
+                "grid_entries": int(len(lidar.grid.entries)),
+                "ns_per_ray": 1e9 / rate["median"],
+                "native_rays_per_s": rate,
+            }
+        )
+    for row in rows:
+        row["segments_ratio"] = row["segments"] / rows[0]["segments"]
+        row["cost_ratio"] = row["ns_per_ray"] / rows[0]["ns_per_ray"]
+    return rows
+
+
+def bench_env(world_name: str, args: argparse.Namespace) -> dict:
+    import gymnasium
+
+    import uncertnav_env  # noqa: F401  (registers the ids)
+
+    env = gymnasium.make("UncertNav-v0", world=world_name)
+    env.reset(seed=args.seed)
+    reset_ms = []
+    for i in range(args.resets):
+        start = time.perf_counter()
+        env.reset(seed=args.seed + 1 + i)
+        reset_ms.append(1e3 * (time.perf_counter() - start))
+    box = env.action_space
+    actions = (
+        np.random.default_rng(args.seed).uniform(box.low, box.high, (args.env_steps, 2)).astype(np.float32)
+    )
+    rates, episodes = [], 0
+    for _ in range(args.repeats):
+        env.reset(seed=args.seed)
+        start = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+                episodes += 1
+        rates.append(len(actions) / (time.perf_counter() - start))
+    env.close()
+    return {
+        "id": "UncertNav-v0",
+        "world": world_name,
+        "wrappers": "as gymnasium.make returns it (TimeLimit, OrderEnforcing, PassiveEnvChecker)",
+        "reset_ms": {"median": statistics.median(reset_ms), "max": max(reset_ms)},
+        "steps_per_s": {"median": statistics.median(rates), "best": max(rates)},
+        "steps_per_s_note": f"random uniform actions, resets on episode end included ({episodes} episodes)",
+    }
+
+
+def bench_step_variants(world: World, lidar: Lidar, args: argparse.Namespace) -> dict:
+    """A physics step followed by a scan: our lidar (with noise, as the env) vs the naive Pymunk lidar."""
+    physics = Physics(world, RobotConfig())
+    naive = NaivePymunkLidar(lidar)
+    robot = physics.robot
+    rng = np.random.default_rng(args.seed)
+    n = args.variant_steps
+    speed = np.array([robot.max_linear_speed, robot.max_angular_speed])
+    commands = rng.uniform(-speed, speed, (n, 2))
+
+    def run(scan: Callable[[np.ndarray], object], steps: int) -> int:
+        physics.reset(world.start)
+        for v, w in commands[:steps].tolist():
+            if physics.step(v, w) is not None:
+                physics.reset(world.start)
+            scan(physics.pose)
+        return steps
+
+    ours = timed_rate(lambda: run(lambda p: lidar.scan(p, rng), n), args.repeats, 0.5)
+    physics_only = timed_rate(lambda: run(lambda p: None, n), args.repeats, 0.5)
+    naive_rate = timed_rate(lambda: run(naive.scan, n // 10), args.repeats, 0.5)
+    return {
+        "physics_step_plus_our_lidar_per_s": ours,
+        "physics_step_only_per_s": physics_only,
+        "physics_step_plus_naive_pymunk_lidar_per_s": naive_rate,
+        "speedup": ours["median"] / naive_rate["median"],
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--world", default="university_floor", help="built-in world name or world file")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="also write the JSON here")
+    parser.add_argument("--poses", type=int, default=200, help="free-space poses for the lidar timings")
+    parser.add_argument("--naive-poses", type=int, default=40, help="poses timed with the naive Pymunk loop")
+    parser.add_argument("--tiles", type=int, nargs="+", default=[1, 2, 3, 4], help="k of the k x k tilings")
+    parser.add_argument("--env-steps", type=int, default=20000)
+    parser.add_argument("--variant-steps", type=int, default=5000)
+    parser.add_argument("--resets", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--skip-env", action="store_true", help="lidar parts only")
+    args = parser.parse_args(argv)
+
+    world_name = args.world
+    if world_name not in available_worlds() and not Path(world_name).exists():
+        world_name = "teaching_room"
+        print(f"world {args.world!r} not found; falling back to {world_name!r}", file=sys.stderr)
+    world = load_world(world_name)
+    config = LidarConfig()
+    lidar = Lidar(world, config)
+    poses = free_poses(world, args.poses, np.random.default_rng(args.seed), 0.25)
+    result = {
+        "benchmark": "throughput",
+        "seed": args.seed,
+        "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpus": _cpus()},
+        "lidar_config": dataclasses.asdict(config),
+        "lidar": bench_lidar(world, lidar, poses, args),
+        "scaling": bench_scaling(world, config, args),
+    }
+    if not args.skip_env:
+        result["env"] = bench_env(world_name, args)
+        result["step_variants"] = bench_step_variants(world, lidar, args)
+    result["targets"] = _targets(result)
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out:
+        atomic_write_text(args.out, text + "\n")
+    return result
+
+
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0
+
+
+def _targets(result: dict) -> dict:
+    lidar = result["lidar"]
+    measured = {
+        "lidar_rays_per_s": lidar["ours_native_rays_per_s_per_pose_calls"]["median"],
+        "speedup_vs_naive_pymunk": lidar["speedup_per_pose_calls"],
+    }
+    if "env" in result:
+        measured["env_steps_per_s"] = result["env"]["steps_per_s"]["median"]
+        measured["reset_ms"] = result["env"]["reset_ms"]["median"]
+    out = {}
+    for name, value in measured.items():
+        target = TARGETS[name]
+        met = value <= target if name == "reset_ms" else value >= target
+        out[name] = {"measured": value, "target": target, "met": bool(met)}
+    return out
+
+
+if __name__ == "__main__":
+    main()
