@@ -18,7 +18,9 @@ def _benchmark_parser() -> argparse.ArgumentParser:
         description="The paper's collision benchmark (Table II): mapping run, every map type, 400 goal-to-goal "
         "trips on each, scored three ways; writes results.json/.csv, table.md and Figs. 6-7.",
     )
-    p.add_argument("--world", default="university_floor", help="built-in world name or world file (simulator mode)")
+    p.add_argument(
+        "--world", default="university_floor", help="built-in world name or world file (simulator mode)"
+    )
     p.add_argument("--trips", type=int, default=400, help="trips per map (default 400)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="one full run per seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/collision"), help="output folder")
@@ -26,12 +28,16 @@ def _benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper-only", action="store_true", help="only the paper's four maps")
     p.add_argument("--pose-noise", type=float, nargs=2, metavar=("XY_M", "YAW_RAD"), default=(0.0, 0.0),
                    help="std of pose noise on the mapping poses [m] [rad] (default: known poses)")  # fmt: skip
-    p.add_argument("--update-readme", type=Path, metavar="README", help="rewrite the results block of this README")
+    p.add_argument(
+        "--update-readme", type=Path, metavar="README", help="rewrite the results block of this README"
+    )
     ext = p.add_argument_group("external maps (no simulator)")
     ext.add_argument("--slam-map", type=Path, help="ROS map_server YAML of the SLAM map")
     ext.add_argument("--uncertainty-map", action="append", default=[], metavar="NAME=YAML",
                      help="an uncertainty map (ROS map_server YAML); repeat for several")  # fmt: skip
-    ext.add_argument("--ground-truth", type=Path, help="ROS map YAML whose occupied cells are the invisible obstacles")
+    ext.add_argument(
+        "--ground-truth", type=Path, help="ROS map YAML whose occupied cells are the invisible obstacles"
+    )
     ext.add_argument("--goals", type=Path, help="goals file (YAML: format uncertnav-goals)")
     return p
 
@@ -99,7 +105,9 @@ def update_readme(readme: Path, table: str, paths: dict[str, Path]) -> None:
 def demo_main(argv: list[str] | None = None) -> int:
     from uncertnav_env.envs.rollout import demo
 
-    p = argparse.ArgumentParser(prog="uncertnav-demo", description="Seeded demo rollout with a rendered picture.")
+    p = argparse.ArgumentParser(
+        prog="uncertnav-demo", description="Seeded demo rollout with a rendered picture."
+    )
     p.add_argument("--world", default="university_floor")
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
@@ -112,7 +120,9 @@ def demo_main(argv: list[str] | None = None) -> int:
 def collect_main(argv: list[str] | None = None) -> int:
     from uncertnav_env import data
 
-    p = argparse.ArgumentParser(prog="uncertnav-collect", description="Record the training and validation sets.")
+    p = argparse.ArgumentParser(
+        prog="uncertnav-collect", description="Record the training and validation sets."
+    )
     p.add_argument("--out", type=Path, default=Path("data"))
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)

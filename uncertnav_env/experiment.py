@@ -29,25 +29,26 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy import ndimage
 from tqdm import tqdm
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
 from uncertnav_env.lidar import Lidar, LidarConfig
-from uncertnav_env.mapping.ground_truth import rasterize_solids
 from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.mapping.ground_truth import rasterize_solids
 from uncertnav_env.mapping.laser_map import LaserOccupancyMap, perturb_poses
-from uncertnav_env.mapping.rosmap import RosMap
+from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 from uncertnav_env.planning.navfn import NavfnPlanner
-from uncertnav_env.world import World, load_world
+from uncertnav_env.world import World, load_goals, load_world
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,9 @@ PAPER_METHODS: tuple[MapMethod, ...] = (
     MapMethod("laplace", "Ours", "Laplace", "laplace", spline="laplace"),
 )
 EXTRA_METHODS: tuple[MapMethod, ...] = (
-    MapMethod("hallucinated", "Hallucinated", "no uncertainty", "hallucination", spline="laplace", fixed_scale=0.05),
+    MapMethod(
+        "hallucinated", "Hallucinated", "no uncertainty", "hallucination", spline="laplace", fixed_scale=0.05
+    ),
     MapMethod("oracle", "Oracle", "true distance", "oracle", spline="laplace", fixed_scale=0.05),
 )
 PAPER_TABLE_II = {"slam": (23, 5.75), "mc_dropout": (76, 19.0), "gaussian": (71, 17.75), "laplace": (0, 0.0)}
@@ -99,6 +102,7 @@ class BenchmarkConfig:
         uncertainty_thresholds: (occupied, free) of the scale-mode uncertainty maps (paper: 0.75 / 0.02).
         costmap: robot radius, inflation radius, cost scaling (paper: 0.18 / 0.4 / 5.0).
         drive: also drive every distinct plan in Pymunk (score (c)).
+        drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
         extra_methods: include the maps beyond the paper (hallucinated-only, oracle).
     """
 
@@ -107,14 +111,15 @@ class BenchmarkConfig:
     seeds: tuple[int, ...] = (0,)
     resolution: float = 0.05
     alpha: float = 0.01
-    scan_period: float = 0.2
-    tour_speed: float = 0.6
+    scan_period: float = 0.1
+    tour_speed: float = 0.4
     pose_noise_xy: float = 0.0
     pose_noise_yaw: float = 0.0
     slam_thresholds: tuple[float, float] = (0.65, 0.196)
     uncertainty_thresholds: tuple[float, float] = (0.75, 0.02)
     costmap: CostmapParams = field(default_factory=CostmapParams)
     drive: bool = True
+    drive_speed: float = 1.0
     extra_methods: bool = True
 
     def __post_init__(self) -> None:
@@ -166,27 +171,33 @@ def trip_sequence(n_goals: int, trips: int, rng: np.random.Generator) -> np.ndar
 class Scenario:
     """Everything the trips need: the grid, the goals, the costmap of each method, and the scoring rasters.
 
-    ``invisible``: cells of obstacles the lidar cannot see (metric (a)); ``obstacle``: cells of every obstacle the
-    robot can hit (metric (b), after dilation by the robot radius); ``safe_costs``: the costmap of the shortest
-    safe path (every obstacle known) for SPL.
+    ``maps``: the ROS map of each method key (``"slam"``: the trinary SLAM map; others: the scale-mode
+    uncertainty map that is the costmap's second static layer); ``invisible``: cells of obstacles the lidar cannot
+    see (metric (a)); ``obstacle``: cells of every obstacle the robot can hit (metric (b), after dilation by the
+    robot radius); ``safe_costs``: the costmap of the shortest safe path (every obstacle known) for SPL.
     """
 
     name: str
     grid: GridSpec
     goals: np.ndarray
     goal_names: list[str]
+    maps: dict[str, RosMap]
     costs: dict[str, np.ndarray]
-    occupancy: dict[str, np.ndarray]
     invisible: np.ndarray
     obstacle: np.ndarray
     safe_costs: np.ndarray
     mapping_poses: np.ndarray | None = None
 
 
-def ros_values(occupancy: np.ndarray, grid: GridSpec, mode: str, thresholds: tuple[float, float]) -> np.ndarray:
-    """ROS map values of an occupancy-probability map after the map_server image round trip (8-bit pixels)."""
-    occupied, free = thresholds
-    return RosMap.from_occupancy(occupancy, grid, mode=mode, occupied_thresh=occupied, free_thresh=free).ros_values()
+def method_costs(maps: dict[str, RosMap], params: CostmapParams) -> dict[str, np.ndarray]:
+    """The global costmap of every method: the SLAM static layer, plus the method's uncertainty map as a
+    non-trinary second static layer (combined by maximum), inflated (SPEC.md section 5)."""
+    slam = maps["slam"]
+    slam_values = slam.ros_values()
+    return {
+        key: build_costmap(slam_values, [] if key == "slam" else [m.ros_values()], slam.grid, params)
+        for key, m in maps.items()
+    }
 
 
 def obstacle_costs(mask: np.ndarray, grid: GridSpec, params: CostmapParams) -> np.ndarray:
@@ -200,11 +211,15 @@ def obstacle_costs(mask: np.ndarray, grid: GridSpec, params: CostmapParams) -> n
 
 @dataclass
 class MappingRun:
-    """Recorded mapping run: poses ``(M, 3)`` [m, m, rad], laser x and true distance y ``(M, N)`` [m]."""
+    """Recorded mapping run: poses ``(M, 3)`` [m, m, rad]; laser x and true distance y ``(M, N)`` [m] in the
+    networks' N bins; and the full-resolution laser ``slam_x`` ``(M, native_beams)`` [m] at ``slam_angles``
+    [rad] that the SLAM map is built from, as gmapping uses the raw scan."""
 
     poses: np.ndarray
     x: np.ndarray
     y: np.ndarray
+    slam_x: np.ndarray
+    slam_angles: np.ndarray
     collisions: int
 
 
@@ -259,14 +274,22 @@ def record_mapping_run(
             record(0.0, turn_rate)
     pose_arr = np.array(poses)
     x, y = lidar.scan(pose_arr, rng)
-    return MappingRun(pose_arr, x, y, collisions)
+    full = replace(lidar.config, n_beams=lidar.config.native_beams)
+    slam_lidar = Lidar(world, full, robot_height=lidar.robot_height)
+    slam_x, _ = slam_lidar.scan(pose_arr, rng)
+    return MappingRun(pose_arr, x, y, slam_x, slam_lidar.beam_angles, collisions)
 
 
 def build_method_maps(
-    run: MappingRun, lidar: Lidar, grid: GridSpec, config: BenchmarkConfig, rng: np.random.Generator,
+    run: MappingRun,
+    lidar: Lidar,
+    grid: GridSpec,
+    config: BenchmarkConfig,
+    rng: np.random.Generator,
     progress: Callable[[str], None] = lambda _: None,
-) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Occupancy-probability maps per method key, and the trinary SLAM map (ROS values)."""
+) -> dict[str, RosMap]:
+    """The ROS map of every method: the trinary SLAM map and the scale-mode uncertainty maps, encoded as the
+    8-bit map_server images the paper's costmap read."""
     from uncertnav_env.models import load_estimator  # torch is imported only when maps are built
 
     poses = run.poses
@@ -275,9 +298,10 @@ def build_method_maps(
     angles, max_range = lidar.beam_angles, lidar.config.max_range
     progress("SLAM map")
     slam = LaserOccupancyMap(grid)
-    slam.integrate(poses, angles, run.x, max_range)
-    occupancy = {"slam": slam.occupancy()}
-    slam_values = slam.trinary(*config.slam_thresholds)
+    slam.integrate(poses, run.slam_angles, run.slam_x, max_range)
+    occupied, free = config.slam_thresholds
+    maps = {"slam": RosMap.from_ros_values(slam.trinary(occupied, free), grid, occupied, free)}
+    occupied, free = config.uncertainty_thresholds
     for method in config.methods:
         if method.estimator is None:
             continue
@@ -295,8 +319,8 @@ def build_method_maps(
         scale = u_hat if u_hat is not None else method.fixed_scale
         umap = UncertaintyMap(grid, alpha=config.alpha, model=method.spline)
         umap.integrate(poses, angles, y_hat, scale, max_range)
-        occupancy[method.key] = umap.occupancy()
-    return occupancy, slam_values
+        maps[method.key] = RosMap.from_occupancy(umap.occupancy(), grid, "scale", occupied, free)
+    return maps
 
 
 def simulator_scenario(config: BenchmarkConfig, seed: int, progress: Callable[[str], None]) -> Scenario:
@@ -308,14 +332,8 @@ def simulator_scenario(config: BenchmarkConfig, seed: int, progress: Callable[[s
     rng = np.random.default_rng(seed)
     progress("mapping run")
     run = record_mapping_run(world, lidar, robot, grid, config, rng)
-    occupancy, slam_values = build_method_maps(run, lidar, grid, config, rng, progress)
+    maps = build_method_maps(run, lidar, grid, config, rng, progress)
     progress("costmaps")
-    costs = {}
-    for method in config.methods:
-        layers = [] if method.estimator is None else [
-            ros_values(occupancy[method.key], grid, "scale", config.uncertainty_thresholds)
-        ]
-        costs[method.key] = build_costmap(slam_values, layers, grid, config.costmap)
     obstacle = rasterize_solids(world.collidable_solids(robot.height), grid)
     invisible = rasterize_solids(world.invisible_solids(robot.height, lidar.config.height), grid)
     return Scenario(
@@ -323,8 +341,8 @@ def simulator_scenario(config: BenchmarkConfig, seed: int, progress: Callable[[s
         grid=grid,
         goals=world.goal_points,
         goal_names=[g.name for g in world.goals],
-        costs=costs,
-        occupancy=occupancy,
+        maps=maps,
+        costs=method_costs(maps, config.costmap),
         invisible=invisible,
         obstacle=obstacle,
         safe_costs=obstacle_costs(obstacle, grid, config.costmap),
@@ -405,7 +423,7 @@ def run_trips(
     planner = NavfnPlanner(scenario.costs[method.key], grid)
     safe_planner = NavfnPlanner(scenario.safe_costs, grid)
     disc = ndimage.distance_transform_edt(~scenario.obstacle) * grid.resolution <= config.costmap.robot_radius
-    follower_cfg = FollowerConfig(max_linear_speed=0.5, lookahead=0.3, goal_tolerance=0.15)
+    follower_cfg = FollowerConfig(max_linear_speed=config.drive_speed, lookahead=0.4, goal_tolerance=0.15)
     cache: dict[tuple[int, int], TripResult] = {}
     plans: dict[tuple[int, int], np.ndarray] = {}
     plan_time = 0.0
@@ -484,7 +502,9 @@ def evaluate(
     """Run the trips of ``seed`` on every method; returns table rows, plans and per-trip results per method."""
     sequence = trip_sequence(len(scenario.goals), config.trips, np.random.default_rng([seed, 400]))
     rows, plans, trips = [], {}, {}
-    with tqdm(total=config.trips * len(methods), desc=f"trips (seed {seed})", unit="trip", leave=False) as bar:
+    with tqdm(
+        total=config.trips * len(methods), desc=f"trips (seed {seed})", unit="trip", leave=False
+    ) as bar:
         for method in methods:
             results, method_plans, plan_time = run_trips(scenario, method, sequence, config, physics, bar)
             rows.append({"seed": seed, **summarize(method, results, plan_time)})
@@ -513,7 +533,11 @@ def format_table(rows: Sequence[dict]) -> str:
     lines = []
     for r in rows:
         ci = r["collisions_ci95"]
-        driven = f"{r['driven_collisions']} ({r['driven_collisions_pct']:.2f}%)" if "driven_collisions" in r else "n/a"
+        driven = (
+            f"{r['driven_collisions']} ({r['driven_collisions_pct']:.2f}%)"
+            if "driven_collisions" in r
+            else "n/a"
+        )
         paper = f"{r['paper_collisions']} ({r['paper_pct']:.2f}%)" if "paper_collisions" in r else "-"
         seed = f" (seed {r['seed']})" if r.get("seed") is not None and r.get("n_seeds", 1) > 1 else ""
         lines.append(
@@ -544,8 +568,10 @@ def write_outputs(
     methods: Sequence[MapMethod],
     plans: dict[str, dict[tuple[int, int], np.ndarray]],
     trips: dict[str, list[TripResult]],
+    write_maps: bool = True,
 ) -> dict[str, Path]:
-    """Write results.json, results.csv, table.md and the two figures; returns their paths."""
+    """Write results.json, results.csv, table.md, the two figures and (``write_maps``) the maps as ROS files;
+    returns their paths."""
     from uncertnav_env import figures  # matplotlib only when writing figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -561,6 +587,8 @@ def write_outputs(
     atomic_write_text(paths["table"], format_table(rows))
     atomic_write_bytes(paths["fig_maps"], figures.maps_figure(scenario, methods))
     atomic_write_bytes(paths["fig_paths"], figures.paths_figure(scenario, methods, plans, trips))
+    if write_maps:
+        paths |= {f"map_{k}": p for k, p in write_scenario_maps(out_dir / "maps", scenario).items()}
     return paths
 
 
@@ -585,7 +613,11 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
         "mode": "simulator",
         "config": _jsonable(asdict(config)),
         "world": scenario.name,
-        "grid": {"origin": scenario.grid.origin, "resolution": scenario.grid.resolution, "shape": scenario.grid.shape},
+        "grid": {
+            "origin": scenario.grid.origin,
+            "resolution": scenario.grid.resolution,
+            "shape": scenario.grid.shape,
+        },
         "goals": dict(zip(scenario.goal_names, scenario.goals.tolist(), strict=True)),
         "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
         "wall_time_s": time.perf_counter() - t_start,
@@ -606,50 +638,64 @@ def _jsonable(obj):
 # External maps (no simulator)
 
 
-def _ros_occupancy(values: np.ndarray) -> np.ndarray:
-    """Occupancy probability for drawing a ROS value grid (-1 unknown -> 0.5)."""
-    return np.where(values < 0, 0.5, values / 100.0)
-
-
 def external_scenario(
-    slam_map: Path, uncertainty_maps: dict[str, Path], ground_truth: Path, goals_file: Path, config: BenchmarkConfig
+    slam_map: Path,
+    uncertainty_maps: dict[str, Path],
+    ground_truth: Path,
+    goals_file: Path,
+    config: BenchmarkConfig,
 ) -> tuple[Scenario, list[MapMethod]]:
     """Scenario from ROS map_server files: a SLAM map, any number of uncertainty maps (same grid), a ground-truth
     map whose occupied cells are the invisible obstacles, and a goals file. Obstacles for the disc score and the
     shortest safe path: ground truth plus the SLAM map's occupied cells."""
-    from uncertnav_env.mapping.rosmap import read_ros_map
-    from uncertnav_env.world import load_goals
-
-    slam = read_ros_map(slam_map)
-    grid = slam.grid
-    slam_values = slam.ros_values()
+    if "slam" in uncertainty_maps:
+        raise ValueError("'slam' names the SLAM map; give the uncertainty maps other names")
+    maps = {"slam": read_ros_map(slam_map)} | {name: read_ros_map(p) for name, p in uncertainty_maps.items()}
+    grid = maps["slam"].grid
     gt = read_ros_map(ground_truth)
-    others = {name: read_ros_map(path) for name, path in uncertainty_maps.items()}
-    for path, m in [(ground_truth, gt), *((uncertainty_maps[n], m) for n, m in others.items())]:
+    for path, m in [(ground_truth, gt), *((uncertainty_maps[n], maps[n]) for n in uncertainty_maps)]:
         if m.grid != grid:
             raise ValueError(f"{path}: grid {m.grid} differs from the SLAM map's {grid} ({slam_map})")
     goals = load_goals(goals_file)
     invisible = gt.ros_values() == 100
-    obstacle = invisible | (slam_values == 100)
-    methods = [PAPER_METHODS[0]] + [MapMethod(name, name, "external map", "external") for name in others]
-    costs = {"slam": build_costmap(slam_values, [], grid, config.costmap)}
-    occupancy = {"slam": _ros_occupancy(slam_values)}
-    for name, m in others.items():
-        values = m.ros_values()
-        costs[name] = build_costmap(slam_values, [values], grid, config.costmap)
-        occupancy[name] = _ros_occupancy(values)
+    obstacle = invisible | (maps["slam"].ros_values() == 100)
+    methods = [PAPER_METHODS[0]] + [
+        MapMethod(name, name, "external map", "external") for name in uncertainty_maps
+    ]
     scenario = Scenario(
-        name=slam_map.stem,
+        name=Path(slam_map).stem,
         grid=grid,
         goals=np.array([g.xy for g in goals]),
         goal_names=[g.name for g in goals],
-        costs=costs,
-        occupancy=occupancy,
+        maps=maps,
+        costs=method_costs(maps, config.costmap),
         invisible=invisible,
         obstacle=obstacle,
         safe_costs=obstacle_costs(obstacle, grid, config.costmap),
     )
     return scenario, methods
+
+
+def write_scenario_maps(folder: Path, scenario: Scenario) -> dict[str, Path]:
+    """Write every map of ``scenario`` as ROS map_server files, the ground truth of the invisible obstacles as a
+    trinary map, and the goals file: exactly the inputs of the external-maps mode (``--slam-map`` ...)."""
+    paths = {}
+    for key, m in scenario.maps.items():
+        paths[key] = folder / f"{key}.yaml"
+        write_ros_map(paths[key], m)
+    gt_values = np.where(scenario.invisible, 100, 0).astype(np.int8)
+    paths["ground_truth"] = folder / "ground_truth.yaml"
+    write_ros_map(paths["ground_truth"], RosMap.from_ros_values(gt_values, scenario.grid))
+    goals = {
+        "format": "uncertnav-goals",
+        "version": 1,
+        "goals": [
+            {"name": n, "xy": xy} for n, xy in zip(scenario.goal_names, scenario.goals.tolist(), strict=True)
+        ],
+    }
+    paths["goals"] = folder / "goals.yaml"
+    atomic_write_text(paths["goals"], yaml.safe_dump(goals, sort_keys=False, default_flow_style=None))
+    return paths
 
 
 def run_external_benchmark(
@@ -677,4 +723,4 @@ def run_external_benchmark(
         "world": scenario.name,
         "wall_time_s": time.perf_counter() - t_start,
     }
-    return rows, write_outputs(out_dir, rows, meta, scenario, methods, plans, trips)
+    return rows, write_outputs(out_dir, rows, meta, scenario, methods, plans, trips, write_maps=False)

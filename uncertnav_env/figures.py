@@ -12,7 +12,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
-
 from scipy import ndimage  # noqa: E402
 
 from uncertnav_env.experiment import MapMethod, Scenario, TripResult, densify  # noqa: E402
@@ -24,7 +23,7 @@ _BLUE = "#1f5fd6"
 
 def _slam_gray(scenario: Scenario) -> np.ndarray:
     """RGB of the SLAM map: occupied black, free white, unknown grey (from its occupancy probability)."""
-    occ = scenario.occupancy["slam"]
+    occ = scenario.maps["slam"].occupancy()
     g = np.where(occ > 0.65, 0.0, np.where(occ < 0.196, 1.0, 0.75))
     return np.repeat(g[..., None], 3, axis=2)
 
@@ -36,7 +35,7 @@ def _overlay(rgb: np.ndarray, mask_or_alpha: np.ndarray, colour: np.ndarray) -> 
 
 def _uncertainty_rgb(scenario: Scenario, key: str) -> np.ndarray:
     """SLAM map in grey with the uncertainty map's occupancy above 0.5 in degrees of red (paper Fig. 6)."""
-    occ = scenario.occupancy[key]
+    occ = scenario.maps[key].occupancy()
     alpha = np.clip((occ - 0.5) * 2.0, 0.0, 1.0) ** 0.6 * 0.95
     return _overlay(_slam_gray(scenario), alpha, _RED * 0.9)
 
@@ -82,8 +81,15 @@ def maps_figure(scenario: Scenario, methods: Sequence[MapMethod]) -> bytes:
     handles = [Patch(color=_RED, label="invisible obstacles (ground truth)")]
     axes[0].legend(handles=handles + axes[0].get_legend_handles_labels()[0], fontsize=6, loc="lower right")
     for i, (ax, m) in enumerate(zip(axes[1:], others, strict=True)):
-        _show(ax, _uncertainty_rgb(scenario, m.key), scenario, f"({chr(98 + i)}) {m.map_label} ({m.model_label})")
-    fig.suptitle("Maps built from the mapping run (uncertainty maps: occupancy > 0.5 in degrees of red)", fontsize=11)
+        _show(
+            ax,
+            _uncertainty_rgb(scenario, m.key),
+            scenario,
+            f"({chr(98 + i)}) {m.map_label} ({m.model_label})",
+        )
+    fig.suptitle(
+        "Maps built from the mapping run (uncertainty maps: occupancy > 0.5 in degrees of red)", fontsize=11
+    )
     return _png(fig)
 
 
@@ -112,7 +118,7 @@ def paths_figure(
     grid = scenario.grid
     labels, n_obstacles = ndimage.label(scenario.invisible, structure=np.ones((3, 3)))
     for ax, m in zip(axes, methods, strict=True):
-        occ = scenario.occupancy[m.key]
+        occ = scenario.maps[m.key].occupancy()
         base = np.repeat((1.0 - 0.6 * occ)[..., None], 3, axis=2)
         if m.estimator is None:
             base = _slam_gray(scenario)
@@ -131,5 +137,8 @@ def paths_figure(
             ax.plot(*path[0], "o", color=_BLUE, ms=3)
             ax.plot(*path[-1], "*", color=_BLUE, ms=6)
     names = ", ".join(f"{scenario.goal_names[a]}->{scenario.goal_names[b]}" for a, b in pairs)
-    fig.suptitle(f"Sample plans ({names}); invisible obstacles in green, red where a drawn plan enters one", fontsize=10)
+    fig.suptitle(
+        f"Sample plans ({names}); invisible obstacles in green, red where a drawn plan enters one",
+        fontsize=10,
+    )
     return _png(fig)
