@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from uncertnav_env.lidar import Lidar, LidarConfig
+from uncertnav_env.raycast import COLLIDABLE, OPAQUE, SPECULAR, build_segment_grid, cast_scan
 from uncertnav_env.world import World, available_worlds, load_world, world_from_dict
 
 ROBOT_HEIGHT = 1.2
@@ -80,10 +81,20 @@ def check_against_reference(lidar: Lidar, world: World, pose: np.ndarray) -> Non
     np.testing.assert_allclose(yb, y_ref.reshape(-1, pool).min(axis=1), atol=ATOL, rtol=0)
 
 
+class Loaded:
+    """A built-in world and its lidar (short repr: hypothesis prints it with failing examples)."""
+
+    def __init__(self, name: str):
+        self.world = load_world(name)
+        self.lidar = Lidar(self.world)
+
+    def __repr__(self) -> str:
+        return f"Loaded({self.world.name!r})"
+
+
 @pytest.fixture(scope="module", params=available_worlds())
 def builtin(request):
-    world = load_world(request.param)
-    return world, Lidar(world)
+    return Loaded(request.param)
 
 
 def test_every_builtin_world_is_tested():
@@ -93,8 +104,7 @@ def test_every_builtin_world_is_tested():
 @FAST
 @given(data=st.data())
 def test_matches_shapely_reference_in_builtin_worlds(builtin, data):
-    world, lidar = builtin
-    check_against_reference(lidar, world, data.draw(pose_in(world)))
+    check_against_reference(builtin.lidar, builtin.world, data.draw(pose_in(builtin.world)))
 
 
 @FAST
@@ -115,6 +125,90 @@ def test_matches_reference_for_other_heights_and_specular_angles(data, height, a
         LidarConfig(n_beams=90, native_beams=360, fov=2 * math.pi, height=height, glass_return_angle=angle),
     )
     check_against_reference(lidar, world, data.draw(pose_in(world, margin=3.0)))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The kernel itself
+
+
+def kernel_scan(segments, flags, poses, angles, max_range=10.0, cell=1.0, cos_glass=1.0):
+    grid = build_segment_grid(np.asarray(segments, float), np.asarray(flags), cell)
+    poses = np.atleast_2d(np.asarray(poses, float))
+    dirs = np.column_stack([np.cos(angles), np.sin(angles)])
+    x = np.empty((len(poses), len(angles)))
+    y = np.empty_like(x)
+    no_noise = np.zeros((0, 0))
+    args = (grid.geometry, grid.cell_start, grid.entries, no_noise, 0.0, x, y)
+    assert cast_scan(poses, dirs, 1, max_range, cos_glass, *args) == -1
+    return x, y
+
+
+def test_segment_met_in_an_early_cell_does_not_hide_a_nearer_one():
+    """A long segment crossing the ray's first cell is hit far away (t = 4.5); the traversal must go on
+    through the cells before that distance and find the short segment at t = 2."""
+    long = [0.0, 3.0, 10.0, -2.0]  # y = 3 - x / 2 meets y = 0.5 at x = 5
+    short = [2.5, 0.0, 2.5, 1.0]
+    for cell in (0.3, 1.0, 4.0, 20.0):
+        x, y = kernel_scan(
+            [long, short], [OPAQUE | COLLIDABLE] * 2, [0.5, 0.5, 0.0], np.array([0.0]), cell=cell
+        )
+        assert x[0, 0] == pytest.approx(2.0) and y[0, 0] == pytest.approx(2.0)
+        x, _ = kernel_scan([long], [OPAQUE], [0.5, 0.5, 0.0], np.array([0.0]), cell=cell)
+        assert x[0, 0] == pytest.approx(4.5)
+
+
+def test_x_and_y_from_one_traversal_with_separate_flags():
+    glass = [3.0, -5.0, 3.0, 5.0]  # specular only (no COLLIDABLE: tests the flags independently)
+    top = [2.0, -5.0, 2.0, 5.0]  # collidable only (a table-top edge)
+    wall = [6.0, -5.0, 6.0, 5.0]
+    segs, flags = [glass, top, wall], [SPECULAR, COLLIDABLE, OPAQUE]
+    angles = np.radians([0.0, 5.0, 30.0])
+    x, y = kernel_scan(segs, flags, [0.0, 0.0, 0.0], angles, cos_glass=math.cos(math.radians(10)))
+    np.testing.assert_allclose(x[0], [3.0, 3.0 / math.cos(angles[1]), 6.0 / math.cos(angles[2])])
+    np.testing.assert_allclose(y[0], 2.0 / np.cos(angles))
+    x, y = kernel_scan(segs, flags, [0.0, 0.0, 0.0], angles, max_range=1.5)
+    np.testing.assert_array_equal(x, 1.5)
+    np.testing.assert_array_equal(y, 1.5)
+
+
+def test_no_segments_and_bad_segment_input():
+    x, y = kernel_scan(np.zeros((0, 4)), np.zeros(0, int), [[1.0, 2.0, 0.0], [-50.0, 3.0, 1.0]], np.zeros(3))
+    np.testing.assert_array_equal(x, 10.0)
+    np.testing.assert_array_equal(y, 10.0)
+    with pytest.raises(ValueError, match="flags: expected 1 entries"):
+        build_segment_grid(np.zeros((1, 4)), np.zeros(2, int))
+    with pytest.raises(ValueError, match="segments: coordinates must be finite"):
+        build_segment_grid(np.array([[0.0, 0.0, np.inf, 1.0]]), np.ones(1, int))
+    with pytest.raises(ValueError, match="cell_size"):
+        build_segment_grid(np.zeros((1, 4)), np.ones(1, int), 0.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seg=st.lists(st.floats(-5.0, 5.0, allow_nan=False), min_size=4, max_size=4),
+    cell=st.sampled_from([0.25, 0.7, 1.0, 3.0]),
+)
+def test_grid_buckets_each_segment_in_every_cell_it_touches(seg, cell):
+    anchor = [-6.0, -6.0, 6.0, 6.0]  # fixes the grid extent
+    grid = build_segment_grid(np.array([anchor, seg]), np.array([OPAQUE, OPAQUE]), cell)
+    x0, y0, size, nx, ny = grid.geometry
+    nx, ny = int(nx), int(ny)
+    row = [seg[0], seg[1], seg[2] - seg[0], seg[3] - seg[1]]
+    got = {
+        c
+        for c in range(nx * ny)
+        if any(np.allclose(e[:4], row) for e in grid.entries[grid.cell_start[c] : grid.cell_start[c + 1]])
+    }
+    line = shapely.LineString([seg[:2], seg[2:]]) if seg[:2] != seg[2:] else shapely.Point(seg[:2])
+    boxes = [
+        shapely.box(x0 + ix * size, y0 + iy * size, x0 + (ix + 1) * size, y0 + (iy + 1) * size)
+        for iy in range(ny)
+        for ix in range(nx)
+    ]
+    touched = {c for c, b in enumerate(boxes) if b.intersects(line)}
+    assert touched <= got  # every cell the segment touches holds it
+    near = {c for c, b in enumerate(boxes) if b.distance(line) <= 1e-5}
+    assert got <= near  # and no cell away from it
 
 
 # ---------------------------------------------------------------------------------------------------------
