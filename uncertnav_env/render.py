@@ -39,6 +39,7 @@ HALLUCINATED: RGB = (150, 40, 200)
 UNCERTAINTY: RGB = (215, 170, 240)
 ROBOT: RGB = (30, 90, 220)
 GOAL: RGB = (240, 0, 160)
+GOAL_POINT: RGB = (200, 120, 180)
 PATH: RGB = (120, 160, 240)
 TEXT: RGB = (20, 20, 20)
 
@@ -56,6 +57,7 @@ _LEGEND: tuple[tuple[str, RGB, str], ...] = (
     ("robot", ROBOT, "dot"),
     ("robot path", PATH, "line"),
     ("goal", GOAL, "dot"),
+    ("other goals", GOAL_POINT, "dot"),
 )
 _LEGEND_WIDTH = 190
 _ROW = 18
@@ -89,8 +91,16 @@ class Renderer:
         draw = ImageDraw.Draw(self.background)
         for solid in sorted(world.solids, key=lambda s: _DRAW_ORDER.get(s.part, 1)):
             fill = PART_COLOURS.get(solid.part, PART_COLOURS["block"])
-            outline = tuple(int(c * 0.7) for c in fill) if solid.part in ("top", "seat", "board") else None
-            draw.polygon([tuple(p) for p in self.to_pixels(solid.polygon)], fill=fill, outline=outline)
+            outline = tuple(int(c * 0.7) for c in fill) if solid.part in ("top", "seat", "board") else fill
+            # thin parts (2 cm glass, 5 cm legs) get an outline of at least 2 px so they stay visible
+            width = 2 if solid.part in ("pane", "leg", "mullion", "post") else 1
+            draw.polygon(
+                [tuple(p) for p in self.to_pixels(solid.polygon)], fill=fill, outline=outline, width=width
+            )
+        for goal in world.goals:
+            gx, gy = self.to_pixels(goal.xy)
+            draw.line((gx - 3, gy - 3, gx + 3, gy + 3), fill=GOAL_POINT, width=1)
+            draw.line((gx - 3, gy + 3, gx + 3, gy - 3), fill=GOAL_POINT, width=1)
         self._draw_legend(draw, w)
 
     def to_pixels(self, xy) -> np.ndarray:
@@ -124,10 +134,11 @@ class Renderer:
         uncertainty: np.ndarray | None = None,
         goal_tolerance: float = 0.0,
         paths=(),
+        max_range: float = math.inf,
     ) -> np.ndarray:
         """One picture ``(H, W, 3)`` uint8 of the robot at ``pose`` (x, y [m], yaw [rad]) with its goal and
         scan (ranges [m] per beam at ``beam_angles`` [rad] relative to the heading) and earlier ``paths``
-        (``(K, 2)`` world points [m] each)."""
+        (``(K, 2)`` world points [m] each). Ranges at ``max_range`` [m] (no return) get no end point."""
         img = self.background.copy()
         draw = ImageDraw.Draw(img)
         for path in paths:
@@ -150,7 +161,8 @@ class Renderer:
                 draw.line((*a, *b), fill=UNCERTAINTY, width=3)
         for ranges, colour in ((laser, LASER), (true_distance, TRUE), (hallucinated, HALLUCINATED)):
             if ranges is not None:
-                for ex, ey in ends(ranges):
+                ranges = np.asarray(ranges)
+                for ex, ey in ends(ranges)[ranges < max_range]:
                     draw.rectangle((ex - 1, ey - 1, ex + 1, ey + 1), fill=colour)
         gx, gy = self.to_pixels(goal_xy)
         tol = max(goal_tolerance * self.scale, 4.0)

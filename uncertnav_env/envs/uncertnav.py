@@ -380,6 +380,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             last.get("uncertainty"),
             self.goal_tolerance,
             paths,
+            self.lidar_config.max_range,
         )
 
     def close(self):
