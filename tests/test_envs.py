@@ -285,3 +285,17 @@ print("ok")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.strip().endswith("ok")
+
+
+def test_demo_prints_statistics_and_writes_a_picture(tmp_path, capsys):
+    from PIL import Image
+
+    from uncertnav_env.envs import demo
+
+    out = tmp_path / "demo.png"
+    stats = demo("teaching_room", episodes=2, seed=0, out_png=out, max_steps=40)
+    assert [s["episode"] for s in stats] == [0, 1] and all(0 < s["steps"] <= 40 for s in stats)
+    printed = capsys.readouterr().out
+    assert "episode 0:" in printed and "episode 1:" in printed and str(out) in printed
+    assert Image.open(out).size[0] > 500
+    assert stats == demo("teaching_room", episodes=2, seed=0, out_png=None, max_steps=40)
