@@ -409,54 +409,77 @@ def drive_trip(physics: Physics, path: np.ndarray, follower_cfg: FollowerConfig)
     return False, follower.done(physics.pose)
 
 
+class Referee:
+    """Scores plans on one scenario: the three collision checks and the shortest safe path (cached per pair).
+
+    Built once per scenario and shared by every method, so the disc raster and the safe-path fields are computed
+    once."""
+
+    def __init__(self, scenario: Scenario, config: BenchmarkConfig, physics: Physics | None):
+        self.scenario, self.physics = scenario, physics
+        grid = scenario.grid
+        clearance = ndimage.distance_transform_edt(~scenario.obstacle) * grid.resolution
+        self.disc = clearance <= config.costmap.robot_radius
+        """Cells where the robot's disc centred there would touch an obstacle (metric (b))."""
+        self.follower = FollowerConfig(
+            max_linear_speed=config.drive_speed, lookahead=0.4, goal_tolerance=0.15
+        )
+        self._safe = NavfnPlanner(scenario.safe_costs, grid)
+        self._safe_lengths: dict[tuple[int, int], float] = {}
+
+    def safe_length(self, a: int, b: int) -> float:
+        """Length [m] of the shortest safe path from goal ``a`` to goal ``b`` (NaN if there is none)."""
+        if (a, b) not in self._safe_lengths:
+            goals = self.scenario.goals
+            safe = self._safe.plan(goals[a], goals[b])
+            self._safe_lengths[a, b] = path_length(safe) if safe is not None else math.nan
+        return self._safe_lengths[a, b]
+
+    def score(self, a: int, b: int, path: np.ndarray | None) -> TripResult:
+        """Score the plan ``path`` (or its absence) of the trip from goal ``a`` to goal ``b``."""
+        if path is None:
+            return TripResult(a, b, False, False, False, None, None, math.nan, self.safe_length(a, b))
+        grid = self.scenario.grid
+        dense = densify(path, grid.resolution / 2)
+        driven = drive_trip(self.physics, path, self.follower) if self.physics is not None else (None, None)
+        return TripResult(
+            a,
+            b,
+            planned=True,
+            invisible_hit=path_hits(dense, self.scenario.invisible, grid),
+            disc_hit=path_hits(dense, self.disc, grid),
+            driven_hit=driven[0],
+            reached=driven[1],
+            length=path_length(path),
+            safe_length=self.safe_length(a, b),
+        )
+
+
 def run_trips(
-    scenario: Scenario,
+    referee: Referee,
     method: MapMethod,
     sequence: np.ndarray,
-    config: BenchmarkConfig,
-    physics: Physics | None,
     bar: tqdm | None = None,
 ) -> tuple[list[TripResult], dict[tuple[int, int], np.ndarray], float]:
-    """Plan and score every trip of ``sequence`` on ``method``'s costmap. Distinct (start, goal) pairs are planned
-    and scored once (planning is deterministic). Returns the results, the plans and the planning time [s]."""
-    grid = scenario.grid
-    planner = NavfnPlanner(scenario.costs[method.key], grid)
-    safe_planner = NavfnPlanner(scenario.safe_costs, grid)
-    disc = ndimage.distance_transform_edt(~scenario.obstacle) * grid.resolution <= config.costmap.robot_radius
-    follower_cfg = FollowerConfig(max_linear_speed=config.drive_speed, lookahead=0.4, goal_tolerance=0.15)
+    """Plan and score every trip of ``sequence`` on ``method``'s costmap. Every trip is planned (and timed: the
+    cached potential field of its goal makes repeated goals cheap, as in the paper's 400 trips among 15 goals);
+    distinct (start, goal) pairs are scored once, since planning is deterministic. Returns the results, the plans
+    and the planning time [s]."""
+    scenario = referee.scenario
+    planner = NavfnPlanner(scenario.costs[method.key], scenario.grid)
     cache: dict[tuple[int, int], TripResult] = {}
     plans: dict[tuple[int, int], np.ndarray] = {}
     plan_time = 0.0
     results = []
-    for a, b in zip(sequence[:-1], sequence[1:], strict=True):
-        key = (int(a), int(b))
-        if key not in cache:
-            t0 = time.perf_counter()
-            path = planner.plan(scenario.goals[a], scenario.goals[b])
-            plan_time += time.perf_counter() - t0
-            safe = safe_planner.plan(scenario.goals[a], scenario.goals[b])
-            safe_len = path_length(safe) if safe is not None else math.nan
-            if path is None:
-                cache[key] = TripResult(*key, False, False, False, None, None, math.nan, safe_len)
-            else:
-                plans[key] = path
-                dense = densify(path, grid.resolution / 2)
-                driven = drive_trip(physics, path, follower_cfg) if physics is not None else (None, None)
-                cache[key] = TripResult(
-                    *key,
-                    planned=True,
-                    invisible_hit=path_hits(dense, scenario.invisible, grid),
-                    disc_hit=path_hits(dense, disc, grid),
-                    driven_hit=driven[0],
-                    reached=driven[1],
-                    length=path_length(path),
-                    safe_length=safe_len,
-                )
-        else:
-            t0 = time.perf_counter()
-            planner.plan(scenario.goals[a], scenario.goals[b])  # timed like every other trip (cached field)
-            plan_time += time.perf_counter() - t0
-        results.append(cache[key])
+    for a, b in zip(sequence[:-1].tolist(), sequence[1:].tolist(), strict=True):
+        t0 = time.perf_counter()
+        path = planner.plan(scenario.goals[a], scenario.goals[b])
+        plan_time += time.perf_counter() - t0
+        if (a, b) not in cache:
+            cache[a, b] = referee.score(a, b, path)
+            if path is not None:
+                plans[a, b] = path
+        results.append(cache[a, b])
         if bar is not None:
             bar.update(1)
     return results, plans, plan_time
@@ -502,11 +525,12 @@ def evaluate(
     """Run the trips of ``seed`` on every method; returns table rows, plans and per-trip results per method."""
     sequence = trip_sequence(len(scenario.goals), config.trips, np.random.default_rng([seed, 400]))
     rows, plans, trips = [], {}, {}
+    referee = Referee(scenario, config, physics)
     with tqdm(
         total=config.trips * len(methods), desc=f"trips (seed {seed})", unit="trip", leave=False
     ) as bar:
         for method in methods:
-            results, method_plans, plan_time = run_trips(scenario, method, sequence, config, physics, bar)
+            results, method_plans, plan_time = run_trips(referee, method, sequence, bar)
             rows.append({"seed": seed, **summarize(method, results, plan_time)})
             plans[method.key], trips[method.key] = method_plans, results
     return rows, plans, trips
