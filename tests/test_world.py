@@ -280,3 +280,23 @@ def test_free_cells_agree_with_exact_distances():
     clear = np.abs(dist - ROBOT_RADIUS) > ROBOT_RADIUS * (1 - math.cos(math.pi / 16)) + 1e-9
     np.testing.assert_array_equal(reach.free[rows, cols][clear], (dist > ROBOT_RADIUS)[clear])
     assert clear.mean() > 0.9
+
+
+def test_solids_of_different_vertex_counts_load():
+    """An L-shaped block (6 vertices) beside 4-vertex walls: footprints of mixed sizes are validated together."""
+    data = {
+        "format": "uncertnav-world",
+        "version": 1,
+        "name": "mixed",
+        "start": {"xy": [0.5, 0.5]},
+        "goals": [{"name": "a", "xy": [3.0, 3.0]}],
+        "obstacles": [
+            {"kind": "block", "polygon": [[1, 1], [2, 1], [2, 1.5], [1.5, 1.5], [1.5, 2], [1, 2]]},
+            {"kind": "wall", "points": [[0, 0], [5, 0]]},
+        ],
+    }
+    world = world_from_dict(data)
+    assert [len(s.polygon) for s in world.solids] == [6, 4]
+    data["goals"] = [{"name": "a", "xy": [1.2, 1.8]}]  # inside the L's upright bar
+    with pytest.raises(WorldFileError, match=r"goals\[0\]\.xy.*inside obstacles\[0\]"):
+        world_from_dict(data)

@@ -457,7 +457,7 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
     start_f.finish()
     goals = _goals(top)
     top.finish()
-    footprints = shapely.polygons([s.polygon for s in solids])
+    footprints = [shapely.Polygon(s.polygon) for s in solids]
     tree = shapely.STRtree(footprints)
     checks = [(f"goals[{i}].xy", g.xy) for i, g in enumerate(goals)] + [("start.xy", tuple(start_xy))]
     for where, xy in checks:
