@@ -134,35 +134,38 @@ def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entrie
     best_y = max_range
     x0, y0, cell = geometry[0], geometry[1], geometry[2]
     nx, ny = int(geometry[3]), int(geometry[4])
+    x1, y1 = x0 + nx * cell, y0 + ny * cell
     # Clip the ray [0, max_range] to the grid box (slab method).
     t0, t1 = 0.0, max_range
+    inv_x = inv_y = 0.0
     if dx != 0.0:
-        ta, tb = (x0 - ox) / dx, (x0 + nx * cell - ox) / dx
+        inv_x = 1.0 / dx
+        ta, tb = (x0 - ox) * inv_x, (x1 - ox) * inv_x
         t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
-    elif ox < x0 or ox > x0 + nx * cell:
+    elif ox < x0 or ox > x1:
         return best_x, best_y
     if dy != 0.0:
-        ta, tb = (y0 - oy) / dy, (y0 + ny * cell - oy) / dy
+        inv_y = 1.0 / dy
+        ta, tb = (y0 - oy) * inv_y, (y1 - oy) * inv_y
         t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
-    elif oy < y0 or oy > y0 + ny * cell:
+    elif oy < y0 or oy > y1:
         return best_x, best_y
     if t0 > t1:
         return best_x, best_y
-    ix = min(max(int(math.floor((ox + t0 * dx - x0) / cell)), 0), nx - 1)
-    iy = min(max(int(math.floor((oy + t0 * dy - y0) / cell)), 0), ny - 1)
+    inv_cell = 1.0 / cell
+    ix = min(max(int(math.floor((ox + t0 * dx - x0) * inv_cell)), 0), nx - 1)
+    iy = min(max(int(math.floor((oy + t0 * dy - y0) * inv_cell)), 0), ny - 1)
     # Amanatides-Woo set-up: ray parameter of the next x / y cell border and the step between borders.
+    step_x, t_max_x, t_delta_x = 0, np.inf, np.inf
     if dx > 0.0:
-        step_x, t_max_x, t_delta_x = 1, (x0 + (ix + 1) * cell - ox) / dx, cell / dx
+        step_x, t_max_x, t_delta_x = 1, (x0 + (ix + 1) * cell - ox) * inv_x, cell * inv_x
     elif dx < 0.0:
-        step_x, t_max_x, t_delta_x = -1, (x0 + ix * cell - ox) / dx, -cell / dx
-    else:
-        step_x, t_max_x, t_delta_x = 0, np.inf, np.inf
+        step_x, t_max_x, t_delta_x = -1, (x0 + ix * cell - ox) * inv_x, -cell * inv_x
+    step_y, t_max_y, t_delta_y = 0, np.inf, np.inf
     if dy > 0.0:
-        step_y, t_max_y, t_delta_y = 1, (y0 + (iy + 1) * cell - oy) / dy, cell / dy
+        step_y, t_max_y, t_delta_y = 1, (y0 + (iy + 1) * cell - oy) * inv_y, cell * inv_y
     elif dy < 0.0:
-        step_y, t_max_y, t_delta_y = -1, (y0 + iy * cell - oy) / dy, -cell / dy
-    else:
-        step_y, t_max_y, t_delta_y = 0, np.inf, np.inf
+        step_y, t_max_y, t_delta_y = -1, (y0 + iy * cell - oy) * inv_y, -cell * inv_y
     while True:
         c = iy * nx + ix
         for k in range(cell_start[c], cell_start[c + 1]):
