@@ -65,17 +65,11 @@ def traversal_costs(costs: np.ndarray, allow_unknown: bool = False) -> np.ndarra
 # Potential field
 
 
-@njit(cache=True)
-def _cell_update(pot, h, k, rows, cols):
-    """navfn's quadratic two-neighbour update of flat cell ``k`` with traversal cost ``h``."""
-    r = k // cols
-    c = k - r * cols
-    left = pot[k - 1] if c > 0 else np.inf
-    right = pot[k + 1] if c < cols - 1 else np.inf
-    up = pot[k - cols] if r > 0 else np.inf
-    down = pot[k + cols] if r < rows - 1 else np.inf
-    tc = min(left, right)
-    ta = min(up, down)
+@njit(cache=True, inline="always")
+def _cell_update(pot, h, m, stride):
+    """navfn's quadratic two-neighbour update of flat cell ``m`` (of a padded grid) with traversal cost ``h``."""
+    tc = min(pot[m - 1], pot[m + 1])
+    ta = min(pot[m - stride], pot[m + stride])
     if tc < ta:
         ta, tc = tc, ta
     dc = tc - ta
@@ -86,8 +80,9 @@ def _cell_update(pot, h, k, rows, cols):
 
 
 @njit(cache=True)
-def _propagate(h, goal_r, goal_c, width):
-    """Potential (float64, flat) of every cell from the goal; inf where blocked or unreachable.
+def _propagate(hp, goal, width):
+    """Potential (float64, flat, padded) of every cell from flat padded cell ``goal``; inf where blocked or
+    unreachable. ``hp`` is the traversal-cost grid with a one-cell COST_OBS border (no bounds checks).
 
     Dijkstra order through a circular bucket queue (Dial's algorithm) of bucket ``width``, each bucket an
     intrusive doubly linked list of cells (no heap, no stale entries). An update exceeds the neighbour that
@@ -96,76 +91,74 @@ def _propagate(h, goal_r, goal_c, width):
     every cell is final when taken from its bucket, and the result is bit-identical to a binary-heap
     Dijkstra (tested against one).
     """
-    rows, cols = h.shape
-    n = rows * cols
-    hf = h.ravel()
+    stride = hp.shape[1]
+    n = hp.size
+    hf = hp.ravel()
     pot = np.full(n, np.inf)
-    g = goal_r * cols + goal_c
-    if hf[g] >= COST_OBS:
+    if hf[goal] >= COST_OBS:
         return pot
     n_buckets = int(COST_UNKNOWN_ALLOWED / width) + 3  # queued potentials span less: an update adds <= h
     head = np.full(n_buckets, -1, np.int32)
-    nxt = np.empty(n, np.int32)
-    prv = np.empty(n, np.int32)
-    state = np.zeros(n, np.int8)  # 0 unseen, 1 queued, 2 final
-    pot[g] = 0.0
-    nxt[g] = -1
-    prv[g] = -1
-    head[0] = g
-    state[g] = 1
+    link = np.empty(2 * n, np.int32)  # link[2k]: next cell in k's bucket, link[2k + 1]: previous
+    state = np.zeros(n, np.int8)  # 0 unseen, 1 queued, 2 final or blocked
+    for k in range(n):
+        if hf[k] >= COST_OBS:
+            state[k] = 2
+    pot[goal] = 0.0
+    link[2 * goal] = -1
+    link[2 * goal + 1] = -1
+    head[0] = goal
+    state[goal] = 1
     queued = 1
     bucket = 0
+    offsets = (-1, 1, -stride, stride)
     while queued > 0:
         slot = bucket % n_buckets
         while head[slot] != -1:
             k = head[slot]
-            head[slot] = nxt[k]
-            if nxt[k] != -1:
-                prv[nxt[k]] = -1
+            after = link[2 * k]
+            head[slot] = after
+            if after != -1:
+                link[2 * after + 1] = -1
             state[k] = 2
             queued -= 1
-            r = k // cols
-            c = k - r * cols
-            for j in range(4):
-                if j == 0:
-                    if c == 0:
-                        continue
-                    m = k - 1
-                elif j == 1:
-                    if c == cols - 1:
-                        continue
-                    m = k + 1
-                elif j == 2:
-                    if r == 0:
-                        continue
-                    m = k - cols
-                else:
-                    if r == rows - 1:
-                        continue
-                    m = k + cols
-                if state[m] == 2 or hf[m] >= COST_OBS:
+            for off in offsets:
+                m = k + off
+                if state[m] == 2:
                     continue
-                new = _cell_update(pot, np.float64(hf[m]), m, rows, cols)
+                new = _cell_update(pot, np.float64(hf[m]), m, stride)
                 if new < pot[m]:
                     if state[m] == 1:  # unlink from its current bucket
-                        if prv[m] != -1:
-                            nxt[prv[m]] = nxt[m]
+                        before, after = link[2 * m + 1], link[2 * m]
+                        if before != -1:
+                            link[2 * before] = after
                         else:
-                            head[int(pot[m] / width) % n_buckets] = nxt[m]
-                        if nxt[m] != -1:
-                            prv[nxt[m]] = prv[m]
+                            head[int(pot[m] / width) % n_buckets] = after
+                        if after != -1:
+                            link[2 * after + 1] = before
                     else:
                         state[m] = 1
                         queued += 1
                     pot[m] = new
                     b = int(new / width) % n_buckets
-                    nxt[m] = head[b]
-                    prv[m] = -1
-                    if head[b] != -1:
-                        prv[head[b]] = m
+                    after = head[b]
+                    link[2 * m] = after
+                    link[2 * m + 1] = -1
+                    if after != -1:
+                        link[2 * after + 1] = m
                     head[b] = m
         bucket += 1
     return pot
+
+
+def _padded(h: np.ndarray) -> np.ndarray:
+    return np.pad(h, 1, constant_values=COST_OBS)
+
+
+def _field(hp: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+    """float32 potential ``(rows, cols)`` from the padded traversal costs ``hp``."""
+    pot = _propagate(hp, (goal[0] + 1) * hp.shape[1] + goal[1] + 1, BUCKET_WIDTH).reshape(hp.shape)
+    return pot[1:-1, 1:-1].astype(np.float32)
 
 
 def potential(costs: np.ndarray, goal_cell: tuple[int, int], allow_unknown: bool = False) -> np.ndarray:
@@ -174,8 +167,7 @@ def potential(costs: np.ndarray, goal_cell: tuple[int, int], allow_unknown: bool
     0 at the goal, inf at blocked and unreachable cells (everywhere when the goal itself is blocked).
     """
     h = traversal_costs(costs, allow_unknown)
-    gr, gc = _check_cell(goal_cell, h.shape, "goal_cell")
-    return _propagate(h, gr, gc, BUCKET_WIDTH).astype(np.float32).reshape(h.shape)
+    return _field(_padded(h), _check_cell(goal_cell, h.shape, "goal_cell"))
 
 
 def _check_cell(cell: tuple[int, int], shape: tuple[int, ...], name: str) -> tuple[int, int]:
@@ -377,14 +369,14 @@ class NavfnPlanner:
         self.grid = grid
         self.allow_unknown = allow_unknown
         self._h = traversal_costs(costs, allow_unknown)
+        self._hp = _padded(self._h)
         self._fields: dict[tuple[int, int], np.ndarray] = {}
 
     def potential_to(self, goal_cell: tuple[int, int]) -> np.ndarray:
         """The (cached) :func:`potential` field of ``goal_cell``."""
         key = _check_cell(goal_cell, self._h.shape, "goal_cell")
         if key not in self._fields:
-            field = _propagate(self._h, key[0], key[1], BUCKET_WIDTH)
-            self._fields[key] = field.astype(np.float32).reshape(self._h.shape)
+            self._fields[key] = _field(self._hp, key)
         return self._fields[key]
 
     def blocked(self, xy: np.ndarray) -> bool:
