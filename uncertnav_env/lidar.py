@@ -97,7 +97,7 @@ def _real(value: object) -> float:
     return value if math.isfinite(value) else math.nan
 
 
-def segment_flags(world: World, lidar_height: float, robot_height: float) -> tuple[np.ndarray, np.ndarray]:
+def flagged_segments(world: World, lidar_height: float, robot_height: float) -> tuple[np.ndarray, np.ndarray]:
     """All solid edges ``(S, 4)`` rows ``x0, y0, x1, y1`` [m] that matter to a lidar at ``lidar_height`` [m]
     or to a robot of ``robot_height`` [m], with their :mod:`~uncertnav_env.raycast` flags ``(S,)``."""
     edges, flags = [np.zeros((0, 4))], [np.zeros(0, dtype=np.int64)]
@@ -119,7 +119,9 @@ class Lidar:
     """Simulated 2D lidar over a :class:`~uncertnav_env.world.World`, also measuring the true distance ``y``.
 
     The solid edges and the acceleration grid are built once; each :meth:`scan` is one compiled kernel call
-    (:func:`~uncertnav_env.raycast.cast_scan`) over all poses and beams.
+    (:func:`~uncertnav_env.raycast.cast_scan`) over all poses and beams. Read-only attributes: ``segments``
+    ``(S, 4)`` [m] and ``flags`` ``(S,)`` (:func:`flagged_segments`), ``grid``
+    (:class:`~uncertnav_env.raycast.SegmentGrid`), ``native_angles`` and ``beam_angles`` [rad].
 
     Noise model (only when :meth:`scan` gets an ``rng``): independent Gaussian range noise of standard
     deviation ``noise_std`` [m] on each returned ``x`` bin, clipped to ``[0, max_range]``; bins with no return
@@ -134,12 +136,12 @@ class Lidar:
             )
         self.config = config
         self.robot_height = float(robot_height)
-        self.segments, self.flags = segment_flags(world, config.height, self.robot_height)
-        self.segments.setflags(write=False)
-        self.flags.setflags(write=False)
+        self.segments, self.flags = flagged_segments(world, config.height, self.robot_height)
         self.grid = build_segment_grid(self.segments, self.flags, GRID_CELL_SIZE)
         self.native_angles = config.native_angles
         self.beam_angles = config.beam_angles
+        for array in (self.segments, self.flags, self.native_angles, self.beam_angles):
+            array.setflags(write=False)
         self._directions = np.column_stack([np.cos(self.native_angles), np.sin(self.native_angles)])
         self._pool = config.native_beams // config.n_beams
         self._sensor_args = (
