@@ -106,7 +106,6 @@ def draw_goals(planner: NavfnPlanner, costs: np.ndarray, rng: np.random.Generato
     free = np.argwhere(costs == 0)
     first = free[rng.integers(len(free))]
     reach = np.isfinite(planner.potential_to(tuple(first)))
-    planner._fields.clear()  # the timed run must compute every field itself
     candidates = free[reach[free[:, 0], free[:, 1]]]
     return np.vstack([first, candidates[rng.choice(len(candidates), n - 1, replace=False)]])
 
@@ -127,11 +126,12 @@ def run_trips(costs: np.ndarray, grid: GridSpec, goals: np.ndarray, trips: list[
     planner = NavfnPlanner(costs, grid)
     setup = time.perf_counter() - t0
     goal_xy = grid.cell_center(goals)
-    field_s, extract_s, lengths, failures = [], [], [], 0
+    field_s, extract_s, lengths, failures, seen = [], [], [], 0, set()
     t_all = time.perf_counter()
     for a, b in trips:
         key = (int(goals[b, 0]), int(goals[b, 1]))
-        if key not in planner._fields:
+        if key not in seen:  # time the field apart from the extraction that follows
+            seen.add(key)
             t = time.perf_counter()
             planner.potential_to(key)
             field_s.append(time.perf_counter() - t)
@@ -143,7 +143,7 @@ def run_trips(costs: np.ndarray, grid: GridSpec, goals: np.ndarray, trips: list[
         else:
             lengths.append(float(np.hypot(*np.diff(path, axis=0).T).sum()))
     total = time.perf_counter() - t_all + setup
-    reachable = float(np.isfinite(next(iter(planner._fields.values()))).mean())
+    reachable = float(np.isfinite(planner.potential_to(next(iter(seen)))).mean())
     return {
         "trips": len(trips),
         "failures": failures,
@@ -168,23 +168,22 @@ def run_trips(costs: np.ndarray, grid: GridSpec, goals: np.ndarray, trips: list[
 
 
 def csgraph_reference(costs: np.ndarray, goals: np.ndarray, trips, planner: NavfnPlanner, n_sources: int):
-    """8-connected Dijkstra on the navfn cell costs (edge = step length x mean of the two cell costs)."""
+    """Plain 8-connected Dijkstra on the navfn cell costs (edge = step length x mean of the two cell costs;
+    diagonal steps between two blocked cells allowed, as in a textbook grid graph)."""
     t0 = time.perf_counter()
     h = traversal_costs(costs).astype(np.float64)
     rows, cols = h.shape
     idx = np.arange(rows * cols).reshape(rows, cols)
     passable = h < COST_OBS
     src, dst, w = [], [], []
-    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = idx[max(0, -dr) : rows - max(0, dr), max(0, -dc) : cols - max(0, dc)]
-        b = idx[max(0, dr) :, max(0, dc) :][: a.shape[0], : a.shape[1]] if dc >= 0 else idx[dr:, : cols + dc]
-        if dc < 0:
-            a = idx[: rows - dr, -dc:]
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):  # each undirected edge once
+        c0, c1 = max(0, -dc), cols - max(0, dc)
+        a = idx[: rows - dr, c0:c1].ravel()
+        b = idx[dr:, c0 + dc : c1 + dc].ravel()
         ok = passable.ravel()[a] & passable.ravel()[b]
-        length = math.hypot(dr, dc)
         src.append(a[ok])
         dst.append(b[ok])
-        w.append(length * 0.5 * (h.ravel()[a[ok]] + h.ravel()[b[ok]]))
+        w.append(math.hypot(dr, dc) * 0.5 * (h.ravel()[a[ok]] + h.ravel()[b[ok]]))
     src, dst, w = np.concatenate(src), np.concatenate(dst), np.concatenate(w)
     graph = coo_matrix((w, (src, dst)), shape=(rows * cols,) * 2).tocsr()
     build = time.perf_counter() - t0
@@ -248,7 +247,7 @@ def main(argv: list[str] | None = None) -> dict:
     t = time.perf_counter()
     costs = build_costmap(static, [], grid)
     costmap_ms = 1e3 * (time.perf_counter() - t)
-    goals = draw_goals(NavfnPlanner(costs, grid), costs, rng, N_GOALS)
+    goals = draw_goals(NavfnPlanner(costs, grid), costs, rng, N_GOALS)  # its own planner: no fields reused
     trips = trip_sequence(rng, N_GOALS, args.trips)
     synthetic = run_trips(costs, grid, goals, trips)
     planner = synthetic.pop("planner")

@@ -340,7 +340,8 @@ def test_planner_world_path_is_deterministic_and_stays_free():
 
 def test_planner_reuses_one_field_per_goal():
     grid = GridSpec((0.0, 0.0), 0.05, (60, 80))
-    planner = NavfnPlanner(_rooms(grid), grid)
+    costs = _rooms(grid)
+    planner = NavfnPlanner(costs, grid)
     goals = [np.array([0.5, 0.5]), np.array([3.5, 2.5]), np.array([0.6, 2.4])]
     for a in goals:
         for b in goals:
@@ -348,7 +349,7 @@ def test_planner_reuses_one_field_per_goal():
                 assert planner.plan(a, b) is not None
     g = tuple(grid.world_to_cell(goals[1]))
     assert planner.potential_to(g) is planner.potential_to(g)
-    assert len(planner._fields) == 3
+    np.testing.assert_array_equal(planner.potential_to(g), potential(costs, g))
 
 
 def test_planner_returns_none_for_blocked_outside_or_unreachable_endpoints():
