@@ -60,8 +60,18 @@ def predict_all(est, x: np.ndarray, rng: np.random.Generator, batch: int) -> tup
     return np.concatenate(ys), (None if us[0] is None else np.concatenate(us))
 
 
+def explained_fraction(u: np.ndarray, y_hat: np.ndarray, max_range: float, bins: int = 50) -> float:
+    """Correlation ratio eta^2: the fraction of the variance of log u-hat explained by y-hat (binned), i.e. how
+    far u-hat is a function of y-hat alone (1 for MC Dropout's variance-follows-mean, 0 for independence)."""
+    lu = np.log(u.ravel())
+    idx = np.minimum((y_hat.ravel() / max_range * bins).astype(np.int64), bins - 1)
+    counts = np.bincount(idx, minlength=bins)
+    means = np.bincount(idx, weights=lu, minlength=bins) / np.maximum(counts, 1)
+    return float(np.sum(counts * (means - lu.mean()) ** 2) / np.sum((lu - lu.mean()) ** 2))
+
+
 def model_figures(
-    name: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray, invisible: np.ndarray
+    name: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray, invisible: np.ndarray, max_range: float
 ) -> dict:
     dist = get_distribution("gaussian" if name == "mc_dropout" else name)
     t = {
@@ -72,6 +82,7 @@ def model_figures(
     out = {
         "distribution": dist.name,
         "log_likelihood": float(ll.mean()),
+        "log_likelihood_scaled": float(ll.mean() + np.log(max_range)),
         "log_likelihood_visible": float(ll[~invisible].mean()),
         "log_likelihood_invisible": float(ll[invisible].mean()) if invisible.any() else None,
         "log_likelihood_median": float(np.median(ll)),
@@ -80,6 +91,9 @@ def model_figures(
         "mean_u_hat_m": float(u_hat.mean()),
         "median_u_hat_m": float(np.median(u_hat)),
         "corr_u_hat_y_hat": float(np.corrcoef(u_hat.ravel(), y_hat.ravel())[0, 1]),
+        "corr_log_u_hat_y_hat": float(np.corrcoef(np.log(u_hat.ravel()), y_hat.ravel())[0, 1]),
+        "log_u_hat_explained_by_y_hat": explained_fraction(u_hat, y_hat, max_range),
+        "corr_abs_error_y_hat": float(np.corrcoef(np.abs(y_hat - y).ravel(), y_hat.ravel())[0, 1]),
     }
     for level in (0.5, 0.9):
         lo, hi = dist.central_interval(level, t["y"], t["u"])
@@ -186,7 +200,7 @@ def main(argv: list[str] | None = None) -> dict:
         for _, _, name in ROWS:
             y_hat, u_hat = predict_all(estimators[name], x, rng, 32 if name == "mc_dropout" else 1024)
             outputs[name] = (y_hat, u_hat)
-            entry["models"][name] = model_figures(name, y_hat, u_hat, y, invisible)
+            entry["models"][name] = model_figures(name, y_hat, u_hat, y, invisible, data.max_range)
         results["sets"][split] = entry
         if split == "val2f":
             fig_panels = [("Ours (Laplace)", *outputs["laplace"]), ("MC Dropout", *outputs["mc_dropout"])]
@@ -210,9 +224,17 @@ def main(argv: list[str] | None = None) -> dict:
             for i, s in enumerate(SETS)
         ]
         lines.append(f"{algo:<12}{model:<10}{cells[0]:>22}{cells[1]:>22}")
+    offset = np.log(estimators["laplace"].max_range)
+    lines.append(
+        f"(above in metres; the same on values scaled to [0, 1] by the max range, i.e. + {offset:.2f}:)"
+    )
+    for algo, model, name in ROWS:
+        cells = [f"{results['sets'][s]['models'][name]['log_likelihood_scaled']:12.2f}" for s in SETS]
+        lines.append(f"{algo:<12}{model:<10}{cells[0]:>13}{cells[1]:>22}")
     lines.append("")
     lines.append(
-        f"{'set':<7}{'model':<12}{'MAE yhat':>9}{'MAE inv':>9}{'cov50':>7}{'cov90':>7}{'corr(u,y)':>10}{'LL vis':>9}{'LL inv':>9}"
+        f"{'set':<7}{'model':<12}{'MAE yhat':>9}{'MAE inv':>9}{'cov50':>7}{'cov90':>7}{'r(u,y)':>8}"
+        f"{'eta2':>6}{'r(|e|,y)':>9}{'LL vis':>10}{'LL inv':>10}"
     )
     for s in SETS:
         e = results["sets"][s]
@@ -222,8 +244,8 @@ def main(argv: list[str] | None = None) -> dict:
             m = e["models"][name]
             lines.append(
                 f"{s:<7}{name:<12}{m['mae_y_hat_m']:9.3f}{m['mae_y_hat_invisible_m']:9.3f}{m['coverage_50']:7.2f}"
-                f"{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:10.2f}{m['log_likelihood_visible']:12.2f}"
-                f"{m['log_likelihood_invisible']:12.2f}"
+                f"{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:8.2f}{m['log_u_hat_explained_by_y_hat']:6.2f}"
+                f"{m['corr_abs_error_y_hat']:9.2f}{m['log_likelihood_visible']:10.2f}{m['log_likelihood_invisible']:10.2f}"
             )
     t = results["timings"]
     lines.append("")

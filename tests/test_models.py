@@ -70,7 +70,7 @@ def test_network_shapes_and_ranges(batch):
             assert y.shape == (batch, 1, 128) and y.dtype == torch.float32
             assert float(y.max()) <= 1.0 and float(y.min()) >= 0.0
     u.eval()
-    out = u(torch.rand(batch, 2, 128))
+    out = u(torch.rand(batch, 2, 128)).detach()
     assert out.shape == (batch, 1, 128) and out.dtype == torch.float32
     assert float(out.min()) >= u.min_scale
 

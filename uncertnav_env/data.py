@@ -235,9 +235,11 @@ class _Driver:
         self.right = (self.angles < -math.radians(10)) & (self.angles > -math.radians(100))
         self.wander = 0.0
         self.last_goal = -1
-        self._new_trip(None)
+        self.new_trip(None)
 
-    def _new_trip(self, pose: np.ndarray | None) -> None:
+    def new_trip(self, pose: np.ndarray | None) -> None:
+        """Pick the next target (a goal other than the last and the current place, or a random reachable
+        cell), plan to it and draw the trip's cruise speed."""
         p, rng, d = self.planner, self.rng, self.drive
         here = None if pose is None else int(p.flat(pose[:2])[0])
         goals = [g for g in p.goal_cells if g != self.last_goal and g != here]
@@ -281,7 +283,7 @@ class _Driver:
         if self.spin_left > 0:
             self.spin_left -= d.dt
             if self.spin_left <= 0:
-                self._new_trip(pose)
+                self.new_trip(pose)
             return 0.0, self.spin_rate
         target = self.planner.centre(self.target)
         dist = float(np.hypot(*(target - pose[:2])))
@@ -294,7 +296,7 @@ class _Driver:
                 self.spin_rate = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0) * d.max_turn_rate)
                 self.spin_left = float(rng.uniform(0.3, 1.0)) * 2 * math.pi / abs(self.spin_rate)
             else:
-                self._new_trip(pose)
+                self.new_trip(pose)
             return 0.0, 0.0
         wp = self._waypoint(pose)
         err = _wrap(math.atan2(wp[1] - pose[1], wp[0] - pose[0]) - pose[2])
@@ -334,7 +336,7 @@ def collect_world(
         physics.reset((*driver.planner.centre(cell), float(rng.uniform(-math.pi, math.pi))))
     elif start != "world":
         raise ValueError(f"start: expected 'random' or 'world', got {start!r}")
-    driver._new_trip(physics.pose)
+    driver.new_trip(physics.pose)
     n = lidar_config.n_beams
     pose = np.empty((n_scans, 3), np.float32)
     xs = np.empty((n_scans, n), np.float32)
