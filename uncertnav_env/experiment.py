@@ -387,11 +387,13 @@ def path_hits(path: np.ndarray, mask: np.ndarray, grid: GridSpec) -> bool:
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:
     """Waypoints at most ``step`` [m] apart along ``path`` (so point scoring cannot skip a thin obstacle)."""
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        n = max(1, math.ceil(math.dist(a, b) / step))
-        out.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
-    return np.vstack(out)
+    if len(path) < 2:
+        return path
+    seg = np.diff(path, axis=0)
+    n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step).astype(np.int64))
+    which = np.repeat(np.arange(len(seg)), n)
+    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + 1) / n[which]
+    return np.vstack([path[:1], path[which] + seg[which] * frac[:, None]])
 
 
 def drive_trip(physics: Physics, path: np.ndarray, follower_cfg: FollowerConfig) -> tuple[bool, bool]:
@@ -616,22 +618,39 @@ def write_outputs(
     return paths
 
 
+class StageTimer:
+    """Seconds spent per named stage (the ``progress`` callback of the pipeline), shown on a progress bar."""
+
+    def __init__(self, bar: tqdm):
+        self.bar, self.seconds = bar, {}
+        self._stage, self._since = None, time.perf_counter()
+
+    def __call__(self, stage: str | None) -> None:
+        now = time.perf_counter()
+        if self._stage is not None:
+            self.seconds[self._stage] = self.seconds.get(self._stage, 0.0) + now - self._since
+        self._stage, self._since = stage, now
+        if stage is not None:
+            self.bar.set_postfix_str(stage)
+
+
 def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], dict[str, Path]]:
     """The whole simulator-mode benchmark; returns the table rows and the written files."""
     t_start = time.perf_counter()
     rows: list[dict] = []
     stage_bar = tqdm(total=len(config.seeds), desc="seeds", unit="seed", leave=False)
+    timer = StageTimer(stage_bar)
+    world = load_world(config.world)
+    physics = (
+        Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
+    )
     for seed in config.seeds:
-        scenario = simulator_scenario(config, seed, lambda s: stage_bar.set_postfix_str(s))
-        physics = None
-        if config.drive:
-            world = load_world(config.world)
-            physics = Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1)
+        scenario = simulator_scenario(config, seed, timer)
+        timer("trips")
         seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
-        for r in seed_rows:
-            r["n_seeds"] = len(config.seeds)
-        rows += seed_rows
+        rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
         stage_bar.update(1)
+    timer(None)
     stage_bar.close()
     meta = {
         "mode": "simulator",
@@ -644,6 +663,7 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
         },
         "goals": dict(zip(scenario.goal_names, scenario.goals.tolist(), strict=True)),
         "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
+        "stage_seconds": timer.seconds,
         "wall_time_s": time.perf_counter() - t_start,
     }
     paths = write_outputs(out_dir, rows, meta, scenario, config.methods, plans, trips)

@@ -53,6 +53,9 @@ NETWORK_CLASSES: dict[str, type[nn.Module]] = {
     "HallucinationNet": HallucinationNet,
     "UncertaintyNet": UncertaintyNet,
 }
+MC_CHUNK_PASSES = 4096
+"""Forward passes per MC Dropout batch (scans x passes): large enough to amortise call overhead, small
+enough to stay in cache."""
 MC_MIN_STD = 1e-4
 """Floor [scaled units, x max_range for metres] on the MC Dropout sample std (all 50 samples can coincide,
 e.g. clamped at max range), so its Gaussian likelihood stays finite; equal to U's default ``min_scale``."""
@@ -211,10 +214,15 @@ class MCDropoutEstimator(Estimator):
             gen = self._generator
         else:
             gen = torch.Generator().manual_seed(int(rng.integers(0, 2**63 - 1)))
-        b = x.shape[0]
-        samples = self._fast["h"](x.repeat(self.passes, 1, 1), stochastic=True, generator=gen)
-        samples = samples.reshape(self.passes, b, 1, self.n_beams)
-        return samples.mean(dim=0), samples.std(dim=0).clamp(min=MC_MIN_STD)
+        means, stds = [], []
+        # Chunks of ~4k forward passes keep the activations in cache (one 50 x 8k-scan batch is GBs).
+        for chunk in x.split(max(1, MC_CHUNK_PASSES // self.passes)):
+            b = chunk.shape[0]
+            samples = self._fast["h"](chunk.repeat(self.passes, 1, 1), stochastic=True, generator=gen)
+            samples = samples.reshape(self.passes, b, 1, self.n_beams)
+            means.append(samples.mean(dim=0))
+            stds.append(samples.std(dim=0).clamp(min=MC_MIN_STD))
+        return torch.cat(means), torch.cat(stds)
 
 
 def _build_network(path: Path, role: str, entry: Any) -> nn.Module:
