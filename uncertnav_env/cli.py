@@ -29,6 +29,9 @@ def _benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose-noise", type=float, nargs=2, metavar=("XY_M", "YAW_RAD"), default=(0.0, 0.0),
                    help="std of pose noise on the mapping poses [m] [rad] (default: known poses)")  # fmt: skip
     p.add_argument(
+        "--weights", type=Path, help="folder of retrained weights files (default: the shipped ones)"
+    )
+    p.add_argument(
         "--update-readme", type=Path, metavar="README", help="rewrite the results block of this README"
     )
     ext = p.add_argument_group("external maps (no simulator)")
@@ -69,6 +72,7 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             extra_methods=not args.paper_only,
             pose_noise_xy=args.pose_noise[0],
             pose_noise_yaw=args.pose_noise[1],
+            weights_dir=None if args.weights is None else str(args.weights),
         )
         rows, paths = experiment.run_benchmark(config, args.out)
     table = experiment.format_table(rows)
@@ -136,12 +140,14 @@ def train_main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="uncertnav-train", description="Train one network from scratch.")
     p.add_argument("model", choices=["hallucination", "mc_dropout", "gaussian", "laplace"])
     p.add_argument("--data", type=Path, default=Path("data"))
-    p.add_argument("--out", type=Path, help="weights file (default: the shipped one in the package)")
+    p.add_argument("--out", type=Path, help="weights file (default: weights/MODEL.pt)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int)
     args = p.parse_args(argv)
     kwargs = {"epochs": args.epochs} if args.epochs else {}
-    training.train_model(args.model, args.data, args.out, seed=args.seed, **kwargs)
+    out = args.out or Path("weights") / f"{args.model}.pt"
+    training.train_model(args.model, args.data, out, seed=args.seed, **kwargs)
+    print(f"wrote {out}; use it with `uncertnav-benchmark --weights {out.parent}`")
     return 0
 
 

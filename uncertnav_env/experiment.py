@@ -101,6 +101,7 @@ class BenchmarkConfig:
         slam_thresholds: (occupied, free) thresholds of the trinary SLAM map (ROS map_saver: 0.65 / 0.196).
         uncertainty_thresholds: (occupied, free) of the scale-mode uncertainty maps (paper: 0.75 / 0.02).
         costmap: robot radius, inflation radius, cost scaling (paper: 0.18 / 0.4 / 5.0).
+        weights_dir: folder of the networks' weights files (None: the shipped weights).
         drive: also drive every distinct plan in Pymunk (score (c)).
         drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
         extra_methods: include the maps beyond the paper (hallucinated-only, oracle).
@@ -118,6 +119,7 @@ class BenchmarkConfig:
     slam_thresholds: tuple[float, float] = (0.65, 0.196)
     uncertainty_thresholds: tuple[float, float] = (0.75, 0.02)
     costmap: CostmapParams = field(default_factory=CostmapParams)
+    weights_dir: str | None = None
     drive: bool = True
     drive_speed: float = 1.0
     extra_methods: bool = True
@@ -309,7 +311,7 @@ def build_method_maps(
         if method.estimator == "oracle":
             y_hat, u_hat = run.y, None
         else:
-            estimator = load_estimator(method.estimator)
+            estimator = load_estimator(method.estimator, weights_dir=config.weights_dir)
             if estimator.max_range != max_range or estimator.n_beams != len(angles):
                 raise ValueError(
                     f"estimator {method.estimator!r} was trained for {estimator.n_beams} beams and "
