@@ -133,3 +133,19 @@ def test_update_readme_rewrites_only_the_results_block(teaching_run, tmp_path):
     text = readme.read_text()
     assert text.startswith("# title\n") and text.endswith("\n\ntail\n")
     assert "old" not in text and "| table |" in text and "fig6_maps.png" in text
+
+
+def test_several_seeds_add_pooled_rows(teaching_run, tmp_path):
+    maps = teaching_run / "maps"
+    args = ["--slam-map", str(maps / "slam.yaml"), "--ground-truth", str(maps / "ground_truth.yaml")]
+    args += ["--goals", str(maps / "goals.yaml"), "--trips", "7", "--seeds", "3", "4", "--out", str(tmp_path)]
+    args += ["--uncertainty-map", f"laplace={maps / 'laplace.yaml'}"]
+    assert benchmark_main(args) == 0
+    rows = json.loads((tmp_path / "results.json").read_text())["rows"]
+    assert [r["seed"] for r in rows] == [3, 3, 4, 4, "all", "all"]
+    for key in ("slam", "laplace"):
+        per_seed = [r for r in rows if r["key"] == key and r["seed"] != "all"]
+        pooled = next(r for r in rows if r["key"] == key and r["seed"] == "all")
+        assert pooled["trips"] == 14
+        assert pooled["collisions"] == sum(r["collisions"] for r in per_seed)
+    assert "(all seeds)" in (tmp_path / "table.md").read_text()

@@ -519,6 +519,18 @@ def summarize(method: MapMethod, results: Sequence[TripResult], plan_time: float
     return row
 
 
+def pool_seeds(
+    methods: Sequence[MapMethod], per_seed: Sequence[dict[str, list[TripResult]]], rows: list[dict]
+) -> list[dict]:
+    """Rows over the trips of every seed together (``seed: "all"``), for runs with several seeds."""
+    pooled = []
+    for m in methods:
+        results = [r for trips in per_seed for r in trips[m.key]]
+        plan_s = sum(r["plan_ms_per_trip"] * r["trips"] for r in rows if r["key"] == m.key) / 1000.0
+        pooled.append({"seed": "all", **summarize(m, results, plan_s), "n_seeds": len(per_seed)})
+    return pooled
+
+
 def evaluate(
     scenario: Scenario,
     methods: Sequence[MapMethod],
@@ -567,7 +579,9 @@ def format_table(rows: Sequence[dict]) -> str:
             else "n/a"
         )
         paper = f"{r['paper_collisions']} ({r['paper_pct']:.2f}%)" if "paper_collisions" in r else "-"
-        seed = f" (seed {r['seed']})" if r.get("seed") is not None and r.get("n_seeds", 1) > 1 else ""
+        seed = ""
+        if r.get("n_seeds", 1) > 1:
+            seed = " (all seeds)" if r["seed"] == "all" else f" (seed {r['seed']})"
         lines.append(
             f"| {r['map']}{seed} | {r['model']} | {r['collisions']} | {r['collisions_pct']:.2f}% | "
             f"{ci[0]:.1f}-{ci[1]:.1f}% | {r['disc_collisions']} ({r['disc_collisions_pct']:.2f}%) | {driven} | "
@@ -642,6 +656,7 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
     rows: list[dict] = []
     stage_bar = tqdm(total=len(config.seeds), desc="seeds", unit="seed", leave=False)
     timer = StageTimer(stage_bar)
+    per_seed = []
     world = load_world(config.world)
     physics = (
         Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
@@ -651,7 +666,10 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
         timer("trips")
         seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
         rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
+        per_seed.append(trips)
         stage_bar.update(1)
+    if len(config.seeds) > 1:
+        rows += pool_seeds(config.methods, per_seed, rows)
     timer(None)
     stage_bar.close()
     meta = {
@@ -756,9 +774,13 @@ def run_external_benchmark(
     t_start = time.perf_counter()
     scenario, methods = external_scenario(slam_map, uncertainty_maps, ground_truth, goals_file, config)
     rows: list[dict] = []
+    per_seed = []
     for seed in config.seeds:
         seed_rows, plans, trips = evaluate(scenario, methods, config, seed, physics=None)
         rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
+        per_seed.append(trips)
+    if len(config.seeds) > 1:
+        rows += pool_seeds(methods, per_seed, rows)
     meta = {
         "mode": "external maps",
         "slam_map": str(slam_map),
