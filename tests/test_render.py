@@ -101,3 +101,16 @@ def test_human_mode_without_pygame_names_the_extra(monkeypatch):
     e = UncertNavEnv("teaching_room", render_mode="human")
     with pytest.raises(ImportError, match=r"uncertnav_env\[human\]"):
         e.reset(seed=0)
+
+
+def test_human_mode_opens_a_window_and_shows_frames(monkeypatch):
+    pygame = pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # a real pygame display, without a screen
+    env = UncertNavEnv("teaching_room", render_mode="human")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    surface = pygame.display.get_surface()
+    frame = env.render_frame()
+    assert surface is not None and surface.get_size() == (frame.shape[1], frame.shape[0])
+    env.close()
+    assert pygame.display.get_surface() is None

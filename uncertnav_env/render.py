@@ -197,8 +197,7 @@ class Window:
     def show(self, frame: np.ndarray) -> None:
         pg = self._pygame
         if self._screen is None:
-            pg.init()
-            pg.display.init()
+            pg.display.init()  # the display only: no audio or joystick subsystems
             pg.display.set_caption(self.title)
             self._screen = pg.display.set_mode((frame.shape[1], frame.shape[0]))
         pg.event.pump()
