@@ -28,6 +28,8 @@ def _benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper-only", action="store_true", help="only the paper's four maps")
     p.add_argument("--pose-noise", type=float, nargs=2, metavar=("XY_M", "YAW_RAD"), default=(0.0, 0.0),
                    help="std of pose noise on the mapping poses [m] [rad] (default: known poses)")  # fmt: skip
+    p.add_argument("--tour-speed", type=float, default=0.4, help="mapping-run speed [m/s] (default 0.4)")
+    p.add_argument("--scan-period", type=float, default=0.1, help="mapping-run scan period [s] (default 0.1)")
     p.add_argument(
         "--weights", type=Path, help="folder of retrained weights files (default: the shipped ones)"
     )
@@ -72,6 +74,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             extra_methods=not args.paper_only,
             pose_noise_xy=args.pose_noise[0],
             pose_noise_yaw=args.pose_noise[1],
+            tour_speed=args.tour_speed,
+            scan_period=args.scan_period,
             weights_dir=None if args.weights is None else str(args.weights),
         )
         rows, paths = experiment.run_benchmark(config, args.out)
