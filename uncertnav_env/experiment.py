@@ -17,7 +17,7 @@ Pipeline (SPEC.md section 5):
    driven in Pymunk colliding. Also success, SPL-style path efficiency against the shortest safe path, and
    planning time. Wilson 95% confidence intervals on every proportion.
 
-The same evaluation runs on externally supplied ROS maps (:func:`evaluate_external_maps`): no simulator, so only
+The same evaluation runs on externally supplied ROS maps (:func:`run_external_benchmark`): no simulator, so only
 (a), (b), success and SPL.
 """
 

@@ -21,8 +21,7 @@ from numba import njit
 from scipy.special import expit
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.mapping.traversal import buffer_size, traverse
-from uncertnav_env.mapping.uncertainty_map import _scan_inputs
+from uncertnav_env.mapping.traversal import buffer_size, scan_inputs, traverse
 
 
 class LaserOccupancyMap:
@@ -58,7 +57,7 @@ class LaserOccupancyMap:
         ``pose`` rows are ``(x [m], y [m], yaw [rad])``; ``beam_angles`` (N,) [rad] relative to the heading;
         ``x`` measured ranges [m] (>= 0; ``>= max_range`` means no return); ``max_range`` [m].
         """
-        poses, angles, ranges, _ = _scan_inputs(
+        poses, angles, ranges, _ = scan_inputs(
             pose, beam_angles, x, None, max_range, "LaserOccupancyMap.integrate"
         )
         g = self.grid

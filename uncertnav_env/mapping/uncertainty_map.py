@@ -40,7 +40,7 @@ from scipy.special import expit
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import SplineModel, spline_for
-from uncertnav_env.mapping.traversal import buffer_size, traverse
+from uncertnav_env.mapping.traversal import buffer_size, scan_inputs, traverse
 
 
 class UncertaintyMap:
@@ -92,7 +92,7 @@ class UncertaintyMap:
         ``y_hat`` estimated distances [m] (>= 0); ``u_hat`` their scale [m] (> 0), same shape or a scalar;
         ``max_range`` [m] of the sensor.
         """
-        poses, angles, y, u = _scan_inputs(
+        poses, angles, y, u = scan_inputs(
             pose, beam_angles, y_hat, u_hat, max_range, "UncertaintyMap.integrate"
         )
         if not (np.all(np.isfinite(u)) and np.all(u > 0.0)):
@@ -114,44 +114,6 @@ class UncertaintyMap:
     def occupancy(self) -> np.ndarray:
         """P(occupied) ``= 1 - free_probability()`` in [0, 1], ``(rows, cols)``; 0.5 where unknown."""
         return expit(self.log_odds)
-
-
-def _scan_inputs(
-    pose: np.ndarray,
-    beam_angles: np.ndarray,
-    ranges: np.ndarray,
-    u: np.ndarray | float | None,
-    max_range,
-    who,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Validate and bring scans to ``poses (P, 3)``, ``angles (N,)``, ``ranges (P, N)``, ``u (P, N)``."""
-    poses = np.asarray(pose, dtype=np.float64)
-    angles = np.ascontiguousarray(beam_angles, dtype=np.float64)
-    r = np.asarray(ranges, dtype=np.float64)
-    if angles.ndim != 1:
-        raise ValueError(f"{who}: beam_angles must have shape (N,), got {angles.shape}")
-    single = poses.ndim == 1
-    poses = np.atleast_2d(poses)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"{who}: pose must have shape (3,) or (P, 3), got {np.shape(pose)}")
-    want = (angles.size,) if single else (poses.shape[0], angles.size)
-    if r.shape != want:
-        raise ValueError(f"{who}: ranges must have shape {want} to match pose and beam_angles, got {r.shape}")
-    r = np.ascontiguousarray(r.reshape(poses.shape[0], angles.size))
-    if not (np.all(np.isfinite(poses)) and np.all(np.isfinite(angles))):
-        raise ValueError(f"{who}: pose and beam_angles must be finite")
-    if not (np.all(np.isfinite(r)) and np.all(r >= 0.0)):
-        raise ValueError(f"{who}: ranges must be finite and >= 0 [m]")
-    if not (math.isfinite(max_range) and max_range > 0.0):
-        raise ValueError(f"{who}: max_range must be finite and > 0 [m], got {max_range!r}")
-    if u is not None:
-        u = np.asarray(u, dtype=np.float64)
-        if u.ndim == 0:
-            u = np.full(r.shape, float(u))
-        elif u.shape != want:
-            raise ValueError(f"{who}: u_hat must be a scalar or have shape {want}, got {u.shape}")
-        u = np.ascontiguousarray(u.reshape(r.shape))
-    return np.ascontiguousarray(poses), angles, r, u
 
 
 @njit(cache=True)
