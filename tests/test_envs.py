@@ -299,3 +299,14 @@ def test_demo_prints_statistics_and_writes_a_picture(tmp_path, capsys):
     assert "episode 0:" in printed and "episode 1:" in printed and str(out) in printed
     assert Image.open(out).size[0] > 500
     assert stats == demo("teaching_room", episodes=2, seed=0, out_png=None, max_steps=40)
+
+
+def test_demo_expert_reaches_its_goals_and_the_reactive_controller_is_selectable():
+    from uncertnav_env.envs import demo
+
+    expert = demo("teaching_room", episodes=3, seed=0, out_png=None, max_steps=300)
+    assert all(s["success"] and s["collision_steps"] == 0 for s in expert)
+    reactive = demo("teaching_room", episodes=1, seed=0, out_png=None, max_steps=30, controller="reactive")
+    assert reactive[0]["steps"] <= 30
+    with pytest.raises(ValueError, match="controller"):
+        demo("teaching_room", episodes=1, out_png=None, controller="magic")

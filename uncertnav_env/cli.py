@@ -120,8 +120,12 @@ def demo_main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/demo.png"))
+    p.add_argument("--controller", choices=["expert", "reactive"], default="expert",
+                   help="expert: plans on the true map; reactive: steers by the lidar alone")  # fmt: skip
     args = p.parse_args(argv)
-    demo(world=args.world, episodes=args.episodes, seed=args.seed, out_png=args.out)
+    demo(
+        world=args.world, episodes=args.episodes, seed=args.seed, out_png=args.out, controller=args.controller
+    )
     return 0
 
 

@@ -46,6 +46,7 @@ from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap
+from uncertnav_env.planning.expert import ground_truth_planner
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 from uncertnav_env.planning.navfn import NavfnPlanner
 from uncertnav_env.world import World, load_goals, load_world
@@ -249,9 +250,7 @@ def record_mapping_run(
 ) -> MappingRun:
     """Drive through every goal in Pymunk, planning on the true map with a wide safety margin, and record scans."""
     physics = Physics(world, robot, dt=config.scan_period)
-    solid_mask = rasterize_solids(world.collidable_solids(robot.height), grid)
-    tour_params = CostmapParams(robot_radius=robot.radius + 0.15, inflation_radius=robot.radius + 0.8)
-    planner = NavfnPlanner(obstacle_costs(solid_mask, grid, tour_params), grid)
+    planner = ground_truth_planner(world, robot.radius, robot.height, grid)
     follower_cfg = FollowerConfig(max_linear_speed=config.tour_speed, lookahead=0.5, goal_tolerance=0.25)
     poses, collisions = [physics.pose], 0
 

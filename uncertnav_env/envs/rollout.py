@@ -1,4 +1,8 @@
-"""A seeded demo rollout: a reactive goal-seeking controller on one world, with statistics and a picture."""
+"""A seeded demo rollout on one world, with statistics and a picture.
+
+Two controllers: ``"expert"`` plans on the true map (every obstacle known, :mod:`uncertnav_env.planning.expert`)
+and follows the plan with pure pursuit, so it reaches its goals; ``"reactive"`` steers by the lidar alone and so
+runs into exactly what the lidar cannot see (glass, table tops), the problem the paper addresses."""
 
 from __future__ import annotations
 
@@ -13,6 +17,8 @@ from PIL import Image
 
 from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.envs.uncertnav import UncertNavEnv
+from uncertnav_env.planning.expert import ground_truth_planner
+from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 
 
 def goal_seeking_action(
@@ -41,21 +47,34 @@ def demo(
     out_png: str | os.PathLike[str] | None = "uncertnav_demo.png",
     max_steps: int = 600,
     collision: str = "continue",
+    controller: str = "expert",
 ) -> list[dict]:
-    """Run ``episodes`` seeded goal-seeking episodes on ``world``, print one line of statistics per episode
-    and write a picture of the last step with every episode's path to ``out_png``. Returns the statistics."""
+    """Run ``episodes`` seeded episodes on ``world`` with ``controller`` (``"expert"`` or ``"reactive"``, see the
+    module docstring), print one line of statistics per episode and write a picture of the last step with every
+    episode's path to ``out_png``. Returns the statistics."""
+    if controller not in ("expert", "reactive"):
+        raise ValueError(f"controller must be 'expert' or 'reactive', got {controller!r}")
     env = TimeLimit(UncertNavEnv(world, collision=collision, render_mode="rgb_array"), max_steps)
     base = env.unwrapped
     angles = base.lidar.beam_angles
+    robot = base.robot_config
+    limits = np.array([robot.max_linear_speed, robot.max_angular_speed])
+    planner = ground_truth_planner(base.world, robot.radius, robot.height) if controller == "expert" else None
     stats, paths = [], []
     obs, info = env.reset(seed=seed)
     for episode in range(episodes):
         if episode:
             obs, info = env.reset()
         path, ret, steps, collisions, materials = [info["pose"][:2]], 0.0, 0, 0, set()
+        plan = None if planner is None else planner.plan(info["pose"][:2], info["goal_xy"])
+        follower = None if plan is None else PathFollower(plan, FollowerConfig(max_linear_speed=0.8))
         done = False
         while not done:
-            obs, reward, terminated, truncated, info = env.step(goal_seeking_action(obs, angles))
+            if follower is not None:
+                action = (np.array(follower.command(info["pose"])) / limits).astype(np.float32)
+            else:
+                action = goal_seeking_action(obs, angles)
+            obs, reward, terminated, truncated, info = env.step(action)
             ret, steps, done = ret + float(reward), steps + 1, terminated or truncated
             path.append(info["pose"][:2])
             if info["collision"]:
