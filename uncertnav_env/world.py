@@ -162,7 +162,9 @@ class _Fields:
     def error(self, key: str, message: str) -> WorldFileError:
         return WorldFileError(self.source, f"{self.where}.{key}" if self.where else key, message)
 
-    def get(self, key: str, default: Any = ..., kind: Callable[[_Fields, str, Any], Any] | None = None) -> Any:
+    def get(
+        self, key: str, default: Any = ..., kind: Callable[[_Fields, str, Any], Any] | None = None
+    ) -> Any:
         self.used.add(key)
         if key not in self.data:
             if default is ...:
@@ -358,7 +360,9 @@ def _build_shelf(f: _Fields, idx: int) -> list[Solid]:
     for corner in rect:
         inward = (np.asarray(center) - corner) / np.linalg.norm(np.asarray(center) - corner)
         solids.append(
-            Solid(rectangle(corner + inward * post * 0.71, (post, post), yaw), "metal", 0.0, height, idx, "post")
+            Solid(
+                rectangle(corner + inward * post * 0.71, (post, post), yaw), "metal", 0.0, height, idx, "post"
+            )
         )
     return solids
 
@@ -437,7 +441,9 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
         raise top.error("format", f"expected {WORLD_FORMAT!r}, got {fmt!r}")
     version = top.get("version")
     if version != WORLD_FORMAT_VERSION:
-        raise top.error("version", f"unsupported version {version!r} (this package reads {WORLD_FORMAT_VERSION})")
+        raise top.error(
+            "version", f"unsupported version {version!r} (this package reads {WORLD_FORMAT_VERSION})"
+        )
     name = top.get("name", kind=_text)
     description = top.get("description", "")
     raw_obstacles = top.get("obstacles")
