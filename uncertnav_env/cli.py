@@ -48,7 +48,7 @@ def _benchmark_parser() -> argparse.ArgumentParser:
 
 
 def benchmark_main(argv: list[str] | None = None) -> int:
-    from uncertnav_env import experiment
+    from uncertnav_env import collision
 
     args = _benchmark_parser().parse_args(argv)
     external = [args.slam_map, args.ground_truth, args.goals]
@@ -61,12 +61,12 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             if not sep or not name or not path:
                 _benchmark_parser().error(f"--uncertainty-map expects NAME=YAML, got {item!r}")
             maps[name] = Path(path)
-        config = experiment.BenchmarkConfig(trips=args.trips, seeds=tuple(args.seeds), drive=False)
-        rows, paths = experiment.run_external_benchmark(
+        config = collision.BenchmarkConfig(trips=args.trips, seeds=tuple(args.seeds), drive=False)
+        rows, paths = collision.run_external_benchmark(
             config, args.slam_map, maps, args.ground_truth, args.goals, args.out
         )
     else:
-        config = experiment.BenchmarkConfig(
+        config = collision.BenchmarkConfig(
             world=args.world,
             trips=args.trips,
             seeds=tuple(args.seeds),
@@ -78,8 +78,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             scan_period=args.scan_period,
             weights_dir=None if args.weights is None else str(args.weights),
         )
-        rows, paths = experiment.run_benchmark(config, args.out)
-    table = experiment.format_table(rows)
+        rows, paths = collision.run_benchmark(config, args.out)
+    table = collision.format_table(rows)
     print(table)
     for kind, path in paths.items():
         print(f"{kind:>9}: {path}")

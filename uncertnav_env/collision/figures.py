@@ -14,7 +14,9 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from scipy import ndimage  # noqa: E402
 
-from uncertnav_env.experiment import MapMethod, Scenario, TripResult, densify  # noqa: E402
+from uncertnav_env.collision.config import MapMethod  # noqa: E402
+from uncertnav_env.collision.scenario import Scenario  # noqa: E402
+from uncertnav_env.collision.trips import TripResult, densify  # noqa: E402
 
 _RED = np.array([0.85, 0.05, 0.05])
 _GREEN = np.array([0.15, 0.75, 0.35])

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from uncertnav_env import experiment as ex
+from uncertnav_env import collision as ex
 from uncertnav_env.cli import benchmark_main, update_readme
 from uncertnav_env.mapping.grid import GridSpec
 

@@ -1,0 +1,52 @@
+"""The paper's navigation experiment (section IV-D, Table II) as one program: the collision benchmark.
+
+Pipeline (SPEC.md section 5):
+
+1. **Mapping run** (simulator mode): a "teleoperator" who sees every obstacle drives the robot in Pymunk through
+   all goals (planned on the ground-truth map, followed by pure pursuit, a full turn at every goal) while the lidar
+   records poses and scans.
+2. **Maps** from that run: the SLAM baseline (laser-only occupancy grid, trinary like a ROS SLAM map) and the
+   uncertainty maps of Algorithm 1 for MC Dropout, Ours-Gaussian and Ours-Laplace, plus two maps beyond the
+   paper: hallucinated distances without uncertainty, and the oracle map built from the true distance y.
+   Uncertainty maps pass through the ROS map_server image encoding (scale mode, occupied 0.75, free 0.02).
+3. **Planning**: costmap = SLAM static layer + uncertainty layer (non-trinary, by maximum) + inflation; navfn-like
+   planner; 400 goal-to-goal trips among the world's goals (seeded; never the same goal twice in a row; each trip
+   starts at the previous goal).
+4. **Scoring**, three ways: (a) the paper's metric: a planned waypoint (a point, no radius) inside a cell of an
+   obstacle the lidar cannot see; (b) the robot's disc swept along the plan touching any obstacle; (c) the trip
+   driven in Pymunk colliding. Also success, SPL-style path efficiency against the shortest safe path, and
+   planning time. Wilson 95% confidence intervals on every proportion.
+
+The same evaluation runs on externally supplied ROS maps (:func:`run_external_benchmark`): no simulator, so only
+(a), (b), success and SPL.
+"""
+
+from uncertnav_env.collision.config import (
+    EXTRA_METHODS,
+    PAPER_METHODS,
+    PAPER_TABLE_II,
+    BenchmarkConfig,
+    MapMethod,
+)
+from uncertnav_env.collision.report import format_table
+from uncertnav_env.collision.run import run_benchmark, run_external_benchmark
+from uncertnav_env.collision.scenario import Scenario, external_scenario
+from uncertnav_env.collision.trips import densify, path_hits, path_length, trip_sequence, wilson_interval
+
+__all__ = [
+    "EXTRA_METHODS",
+    "PAPER_METHODS",
+    "PAPER_TABLE_II",
+    "BenchmarkConfig",
+    "MapMethod",
+    "Scenario",
+    "densify",
+    "external_scenario",
+    "format_table",
+    "path_hits",
+    "path_length",
+    "run_benchmark",
+    "run_external_benchmark",
+    "trip_sequence",
+    "wilson_interval",
+]

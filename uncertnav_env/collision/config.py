@@ -1,0 +1,94 @@
+"""Configuration of the collision benchmark: the map methods (rows of Table II) and the run settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from uncertnav_env.planning.costmap import CostmapParams
+
+
+@dataclass(frozen=True)
+class MapMethod:
+    """One row of Table II: how the uncertainty layer of the costmap is made.
+
+    ``estimator``: None (SLAM map alone), a :func:`uncertnav_env.models.load_estimator` name, or ``"oracle"``
+    (the true distance y). ``spline``: the measurement model Q used in Algorithm 1. ``fixed_scale``: u-hat [m]
+    used when the estimator gives none (hallucinated-only and oracle maps).
+    """
+
+    key: str
+    map_label: str
+    model_label: str
+    estimator: str | None
+    spline: str = "laplace"
+    fixed_scale: float | None = None
+
+
+PAPER_METHODS: tuple[MapMethod, ...] = (
+    MapMethod("slam", "SLAM only", "no uncertainty", None),
+    MapMethod("mc_dropout", "MC Dropout", "Gaussian", "mc_dropout", spline="gaussian"),
+    MapMethod("gaussian", "Ours", "Gaussian", "gaussian", spline="gaussian"),
+    MapMethod("laplace", "Ours", "Laplace", "laplace", spline="laplace"),
+)
+EXTRA_METHODS: tuple[MapMethod, ...] = (
+    MapMethod(
+        "hallucinated", "Hallucinated", "no uncertainty", "hallucination", spline="laplace", fixed_scale=0.05
+    ),
+    MapMethod("oracle", "Oracle", "true distance", "oracle", spline="laplace", fixed_scale=0.05),
+)
+PAPER_TABLE_II = {"slam": (23, 5.75), "mc_dropout": (76, 19.0), "gaussian": (71, 17.75), "laplace": (0, 0.0)}
+"""The paper's Table II: collisions of 400 trips and percentage, per map."""
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """Settings of the collision benchmark (defaults: the paper's setup, SPEC.md section 5).
+
+    Attributes:
+        world: built-in world name or world-file path.
+        trips: goal-to-goal trips per map [count] (paper: 400).
+        seeds: one full run (mapping run, maps, trips) per seed.
+        resolution: map cell size [m] (paper: 0.05).
+        alpha: Algorithm 1's correlation factor (paper: 0.01).
+        scan_period: time between recorded scans in the mapping run [s].
+        tour_speed: top speed of the mapping run [m/s].
+        pose_noise_xy / pose_noise_yaw: std of odometry-like pose noise on the mapping poses [m] / [rad]
+            (0: known poses, like the paper's amcl-registered poses).
+        slam_thresholds: (occupied, free) thresholds of the trinary SLAM map (ROS map_saver: 0.65 / 0.196).
+        uncertainty_thresholds: (occupied, free) of the scale-mode uncertainty maps (paper: 0.75 / 0.02).
+        costmap: robot radius, inflation radius, cost scaling (paper: 0.18 / 0.4 / 5.0).
+        weights_dir: folder of the networks' weights files (None: the shipped weights).
+        drive: also drive every distinct plan in Pymunk (score (c)).
+        drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
+        extra_methods: include the maps beyond the paper (hallucinated-only, oracle).
+    """
+
+    world: str = "university_floor"
+    trips: int = 400
+    seeds: tuple[int, ...] = (0,)
+    resolution: float = 0.05
+    alpha: float = 0.01
+    scan_period: float = 0.1
+    tour_speed: float = 0.4
+    pose_noise_xy: float = 0.0
+    pose_noise_yaw: float = 0.0
+    slam_thresholds: tuple[float, float] = (0.65, 0.196)
+    uncertainty_thresholds: tuple[float, float] = (0.75, 0.02)
+    costmap: CostmapParams = field(default_factory=CostmapParams)
+    weights_dir: str | None = None
+    drive: bool = True
+    drive_speed: float = 1.0
+    extra_methods: bool = True
+
+    def __post_init__(self) -> None:
+        if self.trips < 1:
+            raise ValueError(f"BenchmarkConfig.trips must be >= 1, got {self.trips}")
+        if not self.seeds:
+            raise ValueError("BenchmarkConfig.seeds must name at least one seed")
+        for name in ("resolution", "alpha", "scan_period", "tour_speed"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"BenchmarkConfig.{name} must be > 0, got {getattr(self, name)!r}")
+
+    @property
+    def methods(self) -> tuple[MapMethod, ...]:
+        return PAPER_METHODS + (EXTRA_METHODS if self.extra_methods else ())

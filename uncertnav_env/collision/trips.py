@@ -1,0 +1,244 @@
+"""The trips: seeded goal sequences, planning, the three collision scores, SPL and Wilson intervals."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from tqdm import tqdm
+
+from uncertnav_env.collision.config import (
+    PAPER_TABLE_II,
+    BenchmarkConfig,
+    MapMethod,
+)
+from uncertnav_env.collision.scenario import (
+    Scenario,
+)
+from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.physics import Physics
+from uncertnav_env.planning.follower import FollowerConfig, PathFollower
+from uncertnav_env.planning.navfn import NavfnPlanner
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95% interval of a proportion k/n, as fractions."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def trip_sequence(n_goals: int, trips: int, rng: np.random.Generator) -> np.ndarray:
+    """Goal indices ``(trips + 1,)``: trip i goes from ``seq[i]`` to ``seq[i + 1]``; no goal twice in a row."""
+    if n_goals < 2:
+        raise ValueError(f"the benchmark needs at least 2 goals, the world has {n_goals}")
+    seq = np.empty(trips + 1, dtype=np.int64)
+    seq[0] = rng.integers(n_goals)
+    for i in range(1, trips + 1):
+        step = rng.integers(1, n_goals)  # uniform over the other goals
+        seq[i] = (seq[i - 1] + step) % n_goals
+    return seq
+
+
+@dataclass
+class TripResult:
+    """Scores of one planned trip on one map."""
+
+    start: int
+    goal: int
+    planned: bool
+    invisible_hit: bool
+    disc_hit: bool
+    driven_hit: bool | None
+    reached: bool | None
+    length: float
+    safe_length: float
+
+    @property
+    def success(self) -> bool:
+        """A plan exists and none of its waypoints lies in an invisible obstacle (the paper's metric)."""
+        return self.planned and not self.invisible_hit
+
+
+def path_length(path: np.ndarray) -> float:
+    return float(np.sum(np.hypot(*np.diff(path, axis=0).T))) if len(path) > 1 else 0.0
+
+
+def path_hits(path: np.ndarray, mask: np.ndarray, grid: GridSpec) -> bool:
+    """Whether any waypoint of ``path`` (K, 2) [m] lies in a True cell of ``mask``."""
+    rc = grid.world_to_cell(path)
+    inside = grid.contains(rc)
+    return bool(np.any(mask[rc[inside, 0], rc[inside, 1]]))
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """Waypoints at most ``step`` [m] apart along ``path`` (so point scoring cannot skip a thin obstacle)."""
+    if len(path) < 2:
+        return path
+    seg = np.diff(path, axis=0)
+    n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step).astype(np.int64))
+    which = np.repeat(np.arange(len(seg)), n)
+    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + 1) / n[which]
+    return np.vstack([path[:1], path[which] + seg[which] * frac[:, None]])
+
+
+def drive_trip(physics: Physics, path: np.ndarray, follower_cfg: FollowerConfig) -> tuple[bool, bool]:
+    """Drive ``path`` in Pymunk with pure pursuit; returns (collided, reached)."""
+    d = path[1] - path[0] if len(path) > 1 else np.array([1.0, 0.0])
+    physics.reset((path[0, 0], path[0, 1], math.atan2(d[1], d[0])))
+    follower = PathFollower(path, follower_cfg)
+    budget = int(3 * follower.length / (follower_cfg.max_linear_speed * physics.dt)) + 50
+    for _ in range(budget):
+        pose = physics.pose
+        if follower.done(pose):
+            return False, True
+        if physics.step(*follower.command(pose)) is not None:
+            return True, False
+    return False, follower.done(physics.pose)
+
+
+class Referee:
+    """Scores plans on one scenario: the three collision checks and the shortest safe path (cached per pair).
+
+    Built once per scenario and shared by every method, so the disc raster and the safe-path fields are computed
+    once."""
+
+    def __init__(self, scenario: Scenario, config: BenchmarkConfig, physics: Physics | None):
+        self.scenario, self.physics = scenario, physics
+        grid = scenario.grid
+        clearance = ndimage.distance_transform_edt(~scenario.obstacle) * grid.resolution
+        self.disc = clearance <= config.costmap.robot_radius
+        """Cells where the robot's disc centred there would touch an obstacle (metric (b))."""
+        self.follower = FollowerConfig(
+            max_linear_speed=config.drive_speed, lookahead=0.4, goal_tolerance=0.15
+        )
+        self._safe = NavfnPlanner(scenario.safe_costs, grid)
+        self._safe_lengths: dict[tuple[int, int], float] = {}
+
+    def safe_length(self, a: int, b: int) -> float:
+        """Length [m] of the shortest safe path from goal ``a`` to goal ``b`` (NaN if there is none)."""
+        if (a, b) not in self._safe_lengths:
+            goals = self.scenario.goals
+            safe = self._safe.plan(goals[a], goals[b])
+            self._safe_lengths[a, b] = path_length(safe) if safe is not None else math.nan
+        return self._safe_lengths[a, b]
+
+    def score(self, a: int, b: int, path: np.ndarray | None) -> TripResult:
+        """Score the plan ``path`` (or its absence) of the trip from goal ``a`` to goal ``b``."""
+        if path is None:
+            return TripResult(a, b, False, False, False, None, None, math.nan, self.safe_length(a, b))
+        grid = self.scenario.grid
+        dense = densify(path, grid.resolution / 2)
+        driven = drive_trip(self.physics, path, self.follower) if self.physics is not None else (None, None)
+        return TripResult(
+            a,
+            b,
+            planned=True,
+            invisible_hit=path_hits(dense, self.scenario.invisible, grid),
+            disc_hit=path_hits(dense, self.disc, grid),
+            driven_hit=driven[0],
+            reached=driven[1],
+            length=path_length(path),
+            safe_length=self.safe_length(a, b),
+        )
+
+
+def run_trips(
+    referee: Referee,
+    method: MapMethod,
+    sequence: np.ndarray,
+    bar: tqdm | None = None,
+) -> tuple[list[TripResult], dict[tuple[int, int], np.ndarray], float]:
+    """Plan and score every trip of ``sequence`` on ``method``'s costmap. Every trip is planned (and timed: the
+    cached potential field of its goal makes repeated goals cheap, as in the paper's 400 trips among 15 goals);
+    distinct (start, goal) pairs are scored once, since planning is deterministic. Returns the results, the plans
+    and the planning time [s]."""
+    scenario = referee.scenario
+    planner = NavfnPlanner(scenario.costs[method.key], scenario.grid)
+    cache: dict[tuple[int, int], TripResult] = {}
+    plans: dict[tuple[int, int], np.ndarray] = {}
+    plan_time = 0.0
+    results = []
+    for a, b in zip(sequence[:-1].tolist(), sequence[1:].tolist(), strict=True):
+        t0 = time.perf_counter()
+        path = planner.plan(scenario.goals[a], scenario.goals[b])
+        plan_time += time.perf_counter() - t0
+        if (a, b) not in cache:
+            cache[a, b] = referee.score(a, b, path)
+            if path is not None:
+                plans[a, b] = path
+        results.append(cache[a, b])
+        if bar is not None:
+            bar.update(1)
+    return results, plans, plan_time
+
+
+def summarize(method: MapMethod, results: Sequence[TripResult], plan_time: float) -> dict:
+    """One table row: counts, percentages and Wilson 95% intervals of the three collision scores, etc."""
+    n = len(results)
+    row: dict = {"key": method.key, "map": method.map_label, "model": method.model_label, "trips": n}
+
+    def prop(name: str, k: int, denom: int) -> None:
+        lo, hi = wilson_interval(k, denom)
+        row[name] = k
+        row[f"{name}_pct"] = 100.0 * k / denom if denom else math.nan
+        row[f"{name}_ci95"] = [100.0 * lo, 100.0 * hi]
+
+    prop("collisions", sum(r.invisible_hit for r in results), n)
+    prop("disc_collisions", sum(r.disc_hit for r in results), n)
+    driven = [r for r in results if r.driven_hit is not None]
+    if driven:
+        prop("driven_collisions", sum(r.driven_hit for r in driven), len(driven))
+        row["driven_reached_pct"] = 100.0 * sum(bool(r.reached) for r in driven) / len(driven)
+    prop("no_plan", sum(not r.planned for r in results), n)
+    row["success_pct"] = 100.0 * sum(r.success for r in results) / n
+    spl = [
+        (r.safe_length / max(r.length, r.safe_length)) if r.success and math.isfinite(r.safe_length) else 0.0
+        for r in results
+    ]
+    row["spl"] = float(np.mean(spl))
+    row["plan_ms_per_trip"] = 1000.0 * plan_time / n
+    if method.key in PAPER_TABLE_II:
+        row["paper_collisions"], row["paper_pct"] = PAPER_TABLE_II[method.key]
+    return row
+
+
+def pool_seeds(
+    methods: Sequence[MapMethod], per_seed: Sequence[dict[str, list[TripResult]]], rows: list[dict]
+) -> list[dict]:
+    """Rows over the trips of every seed together (``seed: "all"``), for runs with several seeds."""
+    pooled = []
+    for m in methods:
+        results = [r for trips in per_seed for r in trips[m.key]]
+        plan_s = sum(r["plan_ms_per_trip"] * r["trips"] for r in rows if r["key"] == m.key) / 1000.0
+        pooled.append({"seed": "all", **summarize(m, results, plan_s), "n_seeds": len(per_seed)})
+    return pooled
+
+
+def evaluate(
+    scenario: Scenario,
+    methods: Sequence[MapMethod],
+    config: BenchmarkConfig,
+    seed: int,
+    physics: Physics | None,
+) -> tuple[list[dict], dict[str, dict[tuple[int, int], np.ndarray]], dict[str, list[TripResult]]]:
+    """Run the trips of ``seed`` on every method; returns table rows, plans and per-trip results per method."""
+    sequence = trip_sequence(len(scenario.goals), config.trips, np.random.default_rng([seed, 400]))
+    rows, plans, trips = [], {}, {}
+    referee = Referee(scenario, config, physics)
+    with tqdm(
+        total=config.trips * len(methods), desc=f"trips (seed {seed})", unit="trip", leave=False
+    ) as bar:
+        for method in methods:
+            results, method_plans, plan_time = run_trips(referee, method, sequence, bar)
+            rows.append({"seed": seed, **summarize(method, results, plan_time)})
+            plans[method.key], trips[method.key] = method_plans, results
+    return rows, plans, trips
