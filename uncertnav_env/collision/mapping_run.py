@@ -8,14 +8,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from uncertnav_env.collision.config import (
-    BenchmarkConfig,
-)
-from uncertnav_env.collision.scenario import (
-    Scenario,
-    method_costs,
-    obstacle_costs,
-)
+from uncertnav_env.collision.config import BenchmarkConfig
+from uncertnav_env.collision.scenario import Scenario, method_costs, obstacle_costs
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.ground_truth import rasterize_solids

@@ -11,16 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
-from uncertnav_env.collision.config import (
-    MapMethod,
-)
-from uncertnav_env.collision.scenario import (
-    Scenario,
-    write_scenario_maps,
-)
-from uncertnav_env.collision.trips import (
-    TripResult,
-)
+from uncertnav_env.collision.config import MapMethod
+from uncertnav_env.collision.scenario import Scenario, write_scenario_maps
+from uncertnav_env.collision.trips import TripResult
 
 
 def format_table(rows: Sequence[dict]) -> str:

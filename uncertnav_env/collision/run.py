@@ -8,20 +8,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from uncertnav_env.collision.config import (
-    BenchmarkConfig,
-)
-from uncertnav_env.collision.mapping_run import (
-    simulator_scenario,
-)
+from uncertnav_env.collision.config import BenchmarkConfig
+from uncertnav_env.collision.mapping_run import simulator_scenario
 from uncertnav_env.collision.report import write_outputs
-from uncertnav_env.collision.scenario import (
-    external_scenario,
-)
-from uncertnav_env.collision.trips import (
-    evaluate,
-    pool_seeds,
-)
+from uncertnav_env.collision.scenario import external_scenario
+from uncertnav_env.collision.trips import evaluate, pool_seeds
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.world import load_world
 

@@ -10,11 +10,7 @@ import numpy as np
 import yaml
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.collision.config import (
-    PAPER_METHODS,
-    BenchmarkConfig,
-    MapMethod,
-)
+from uncertnav_env.collision.config import PAPER_METHODS, BenchmarkConfig, MapMethod
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap

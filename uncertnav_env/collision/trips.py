@@ -11,14 +11,8 @@ import numpy as np
 from scipy import ndimage
 from tqdm import tqdm
 
-from uncertnav_env.collision.config import (
-    PAPER_TABLE_II,
-    BenchmarkConfig,
-    MapMethod,
-)
-from uncertnav_env.collision.scenario import (
-    Scenario,
-)
+from uncertnav_env.collision.config import PAPER_TABLE_II, BenchmarkConfig, MapMethod
+from uncertnav_env.collision.scenario import Scenario
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.physics import Physics
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
