@@ -149,3 +149,11 @@ def test_several_seeds_add_pooled_rows(teaching_run, tmp_path):
         assert pooled["trips"] == 14
         assert pooled["collisions"] == sum(r["collisions"] for r in per_seed)
     assert "(all seeds)" in (tmp_path / "table.md").read_text()
+
+
+def test_config_rejects_methods_without_the_slam_map_or_with_duplicate_keys():
+    with pytest.raises(ValueError, match="must include 'slam'"):
+        ex.BenchmarkConfig(methods=ex.PAPER_METHODS[1:])
+    with pytest.raises(ValueError, match="unique keys"):
+        ex.BenchmarkConfig(methods=ex.PAPER_METHODS + ex.PAPER_METHODS[-1:])
+    assert [m.key for m in ex.BenchmarkConfig().methods] == [m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS]

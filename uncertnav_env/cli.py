@@ -71,7 +71,9 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             trips=args.trips,
             seeds=tuple(args.seeds),
             drive=not args.no_drive,
-            extra_methods=not args.paper_only,
+            methods=collision.PAPER_METHODS
+            if args.paper_only
+            else collision.PAPER_METHODS + collision.EXTRA_METHODS,
             pose_noise_xy=args.pose_noise[0],
             pose_noise_yaw=args.pose_noise[1],
             tour_speed=args.tour_speed,

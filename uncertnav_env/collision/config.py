@@ -13,7 +13,8 @@ class MapMethod:
 
     ``estimator``: None (SLAM map alone), a :func:`uncertnav_env.models.load_estimator` name, or ``"oracle"``
     (the true distance y). ``spline``: the measurement model Q used in Algorithm 1. ``fixed_scale``: u-hat [m]
-    used when the estimator gives none (hallucinated-only and oracle maps).
+    used when the estimator gives none (hallucinated-only and oracle maps). ``scale_factor``: multiplies the
+    estimator's u-hat before Algorithm 1 (1 in the paper's methods; for ablations of the measurement model).
     """
 
     key: str
@@ -22,6 +23,7 @@ class MapMethod:
     estimator: str | None
     spline: str = "laplace"
     fixed_scale: float | None = None
+    scale_factor: float = 1.0
 
 
 PAPER_METHODS: tuple[MapMethod, ...] = (
@@ -60,7 +62,8 @@ class BenchmarkConfig:
         weights_dir: folder of the networks' weights files (None: the shipped weights).
         drive: also drive every distinct plan in Pymunk (score (c)).
         drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
-        extra_methods: include the maps beyond the paper (hallucinated-only, oracle).
+        methods: the maps to compare (default: the paper's four and the two beyond it, hallucinated-only and
+            oracle).
     """
 
     world: str = "university_floor"
@@ -78,7 +81,7 @@ class BenchmarkConfig:
     weights_dir: str | None = None
     drive: bool = True
     drive_speed: float = 1.0
-    extra_methods: bool = True
+    methods: tuple[MapMethod, ...] = PAPER_METHODS + EXTRA_METHODS
 
     def __post_init__(self) -> None:
         if self.trips < 1:
@@ -88,7 +91,6 @@ class BenchmarkConfig:
         for name in ("resolution", "alpha", "scan_period", "tour_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"BenchmarkConfig.{name} must be > 0, got {getattr(self, name)!r}")
-
-    @property
-    def methods(self) -> tuple[MapMethod, ...]:
-        return PAPER_METHODS + (EXTRA_METHODS if self.extra_methods else ())
+        keys = [m.key for m in self.methods]
+        if "slam" not in keys or len(set(keys)) != len(keys):
+            raise ValueError(f"BenchmarkConfig.methods must include 'slam' and have unique keys, got {keys}")

@@ -127,7 +127,7 @@ def build_method_maps(
                     f"{estimator.max_range} m, the lidar has {len(angles)} beams and {max_range} m"
                 )
             y_hat, u_hat = estimator.predict(run.x)
-        scale = u_hat if u_hat is not None else method.fixed_scale
+        scale = u_hat * method.scale_factor if u_hat is not None else method.fixed_scale
         umap = UncertaintyMap(grid, alpha=config.alpha, model=method.spline)
         umap.integrate(poses, angles, y_hat, scale, max_range)
         maps[method.key] = RosMap.from_occupancy(umap.occupancy(), grid, "scale", occupied, free)
