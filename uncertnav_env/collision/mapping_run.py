@@ -19,7 +19,7 @@ from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.planning.expert import ground_truth_planner
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
-from uncertnav_env.world import World, load_world
+from uncertnav_env.world import World
 
 
 @dataclass
@@ -134,9 +134,10 @@ def build_method_maps(
     return maps
 
 
-def simulator_scenario(config: BenchmarkConfig, seed: int, progress: Callable[[str], None]) -> Scenario:
-    """Mapping run + maps + costmaps + scoring rasters for one seed on ``config.world``."""
-    world = load_world(config.world)
+def simulator_scenario(
+    world: World, config: BenchmarkConfig, seed: int, progress: Callable[[str], None]
+) -> Scenario:
+    """Mapping run + maps + costmaps + scoring rasters for one seed on ``world`` (loaded once per benchmark)."""
     robot = RobotConfig(radius=config.costmap.robot_radius)
     lidar = Lidar(world, LidarConfig(), robot_height=robot.height)
     grid = GridSpec.around(world.bounds, config.resolution, margin=1.0)

@@ -45,7 +45,7 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
         Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
     )
     for seed in config.seeds:
-        scenario = simulator_scenario(config, seed, timer)
+        scenario = simulator_scenario(world, config, seed, timer)
         timer("trips")
         seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
         rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
