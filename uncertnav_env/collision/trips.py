@@ -17,17 +17,7 @@ from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.physics import Physics
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 from uncertnav_env.planning.navfn import NavfnPlanner
-
-
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score 95% interval of a proportion k/n, as fractions."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+from uncertnav_env.stats import wilson_interval  # re-exported: it lives in uncertnav_env.stats
 
 
 def trip_sequence(n_goals: int, trips: int, rng: np.random.Generator) -> np.ndarray:
