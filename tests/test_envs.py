@@ -31,6 +31,7 @@ INFO_KEYS = {
     "collision_obstacle",
     "cost",
     "is_success",
+    "reward_terms",
 }
 HAS_PYGAME = importlib.util.find_spec("pygame") is not None
 
@@ -159,7 +160,8 @@ def test_info_and_observation_contents():
     assert np.all(info["true_distance"] <= obs["laser"] + 0.05)  # y <= x up to the noise
     np.testing.assert_allclose(obs["goal"], [math.hypot(6.5, 0.5), math.atan2(0.5, 6.5)], rtol=1e-6)
     np.testing.assert_array_equal(info["goal_xy"], [8.5, 6.5])
-    assert info["collision"] is False and info["cost"] == 0.0 and info["collision_material"] is None
+    assert info["collision"] is False and info["cost"] == 0.0 and info["collision_material"] == ""
+    assert info["collision_part"] == "" and info["collision_obstacle"] == -1
     env.reset(options={"start": (2.0, 6.0, math.pi / 2), "goal": (2.0, 5.0)})
     obs, _, _, _, _ = env.step(np.zeros(2, np.float32))
     assert obs["goal"][1] == pytest.approx(-math.pi, abs=1e-6) or obs["goal"][1] == pytest.approx(math.pi)

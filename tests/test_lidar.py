@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from uncertnav_env.lidar import Lidar, LidarConfig
-from uncertnav_env.raycast import COLLIDABLE, OPAQUE, SPECULAR, build_segment_grid, cast_scan
+from uncertnav_env.raycast import COLLIDABLE, OPAQUE, SPECULAR, build_segment_grid, cast_scan, stack_grids
 from uncertnav_env.world import World, available_worlds, load_world, world_from_dict
 
 ROBOT_HEIGHT = 1.2
@@ -137,9 +137,10 @@ def kernel_scan(segments, flags, poses, angles, max_range=10.0, cell=1.0, cos_gl
     dirs = np.column_stack([np.cos(angles), np.sin(angles)])
     x = np.empty((len(poses), len(angles)))
     y = np.empty_like(x)
-    no_noise = np.zeros((0, 0))
-    args = (grid.geometry, grid.cell_start, grid.entries, no_noise, 0.0, x, y)
-    assert cast_scan(poses, dirs, 1, max_range, cos_glass, *args) == -1
+    no_noise, one_world = np.zeros((0, 0)), np.zeros(0, dtype=np.int64)
+    s = stack_grids([grid])
+    stack = (s.geometries, s.cell_base, s.cell_start, s.entries)
+    assert cast_scan(poses, one_world, dirs, 1, max_range, cos_glass, stack, no_noise, 0.0, x, y) == -1
     return x, y
 
 

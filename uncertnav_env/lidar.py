@@ -25,7 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uncertnav_env.raycast import COLLIDABLE, OPAQUE, SPECULAR, build_segment_grid, cast_scan
+from uncertnav_env.raycast import (
+    COLLIDABLE,
+    OPAQUE,
+    SPECULAR,
+    build_segment_grid,
+    cast_scan,
+    cast_scan_parallel,
+    stack_grids,
+)
 from uncertnav_env.world import World
 
 GRID_CELL_SIZE = 1.0
@@ -144,42 +152,87 @@ class Lidar:
             array.setflags(write=False)
         self._directions = np.column_stack([np.cos(self.native_angles), np.sin(self.native_angles)])
         self._pool = config.native_beams // config.n_beams
-        self._sensor_args = (
-            float(config.max_range),
-            math.cos(config.glass_return_angle),
-            self.grid.geometry,
-            self.grid.cell_start,
-            self.grid.entries,
-        )
-        self._no_noise = np.zeros((0, 0), dtype=np.float32)
+        self._max_range = float(config.max_range)
+        self._cos_glass = math.cos(config.glass_return_angle)
         self._noise_std = float(config.noise_std)
+        self._stack = stack_grids([self.grid])
+        self._no_noise = np.zeros((0, 0), dtype=np.float32)
+        self._no_world = np.zeros(0, dtype=np.int64)
 
     def scan(
         self, poses: np.ndarray, rng: np.random.Generator | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Scans ``(x, y)`` float32 [m], shaped ``(n_beams,)`` for a pose ``(3,)`` or ``(R, n_beams)`` for
         poses ``(R, 3)`` (x [m], y [m], yaw [rad]); noisy ``x`` when ``rng`` is given (class docstring)."""
-        return self._cast(poses, self._pool, rng)
+        p = _poses(poses)
+        noise = self.draw_noise(rng, p.shape[0])
+        x, y = self._cast(p, self._pool, noise, self._no_world, self._stack, cast_scan)
+        return (x[0], y[0]) if np.ndim(poses) == 1 else (x, y)
 
     def native_scan(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free ``(x, y)`` float32 [m] per native beam: ``(native_beams,)`` or ``(R, native_beams)``."""
-        return self._cast(poses, 1, None)
+        x, y = self._cast(_poses(poses), 1, self._no_noise, self._no_world, self._stack, cast_scan)
+        return (x[0], y[0]) if np.ndim(poses) == 1 else (x, y)
 
-    def _cast(
-        self, poses: np.ndarray, pool: int, rng: np.random.Generator | None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        p = np.asarray(poses, dtype=np.float64)
-        single = p.ndim == 1
-        if p.shape[-1:] != (3,) or p.ndim > 2:
-            raise ValueError(f"poses: expected shape (3,) or (R, 3) rows (x, y, yaw), got {p.shape}")
-        p = np.ascontiguousarray(p.reshape(-1, 3))
+    def draw_noise(self, rng: np.random.Generator | None, rows: int = 1) -> np.ndarray:
+        """The standard normal draws ``(rows, n_beams)`` float32 that :meth:`scan` takes from ``rng`` (empty
+        when ``rng`` is None or the lidar is noise-free): drawing them apart lets a batch of robots, each
+        with its own generator, be scanned in one call (:func:`scan_batch`)."""
+        if rng is None or self._noise_std <= 0.0:
+            return self._no_noise
+        return rng.standard_normal((rows, self.config.n_beams), dtype=np.float32)
+
+    def _cast(self, p, pool, noise, world, stack, kernel) -> tuple[np.ndarray, np.ndarray]:
         shape = (p.shape[0], self._directions.shape[0] // pool)
         x = np.empty(shape, dtype=np.float32)
         y = np.empty(shape, dtype=np.float32)
-        noise = self._no_noise
-        if rng is not None and self.config.noise_std > 0.0:
-            noise = rng.standard_normal(shape, dtype=np.float32)
-        bad = cast_scan(p, self._directions, pool, *self._sensor_args, noise, self._noise_std, x, y)
+        args = (stack.geometries, stack.cell_base, stack.cell_start, stack.entries)
+        bad = kernel(p, world, self._directions, pool, self._max_range, self._cos_glass, args, noise,
+                     self._noise_std, x, y)  # fmt: skip
         if bad >= 0:
             raise ValueError(f"poses[{bad}]: expected finite (x, y, yaw), got {p[bad].tolist()}")
-        return (x[0], y[0]) if single else (x, y)
+        return x, y
+
+
+PARALLEL_MIN_POSES = 8
+"""Batches of at least this many poses are spread over numba's threads by :func:`scan_batch`."""
+
+
+class LidarBatch:
+    """Scans a batch of robots in one kernel call: robot ``r`` at ``poses[r]`` seen by ``lidars[r]``. The
+    lidars may be of different worlds (procedural floors) but share one :class:`LidarConfig`; the stacked
+    grids are rebuilt only when the set of lidars changes. Batches of at least :data:`PARALLEL_MIN_POSES`
+    are spread over numba's threads."""
+
+    def __init__(self) -> None:
+        self._unique: list[Lidar] = []  # kept alive, so their ids stay unique
+        self._index: dict[int, int] = {}
+        self._stack = None
+
+    def scan(self, lidars: list[Lidar], poses: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, y)`` float32 ``(R, n_beams)`` [m]; ``noise`` is ``(R, n_beams)`` (the rows of
+        :meth:`Lidar.draw_noise`) or empty. Row ``r`` equals ``lidars[r].scan(poses[r], rng)`` when
+        ``noise[r]`` holds that ``rng``'s draws."""
+        first = lidars[0]
+        if any(lidar.config != first.config for lidar in lidars):
+            raise ValueError("LidarBatch.scan: every lidar must have the same LidarConfig")
+        if len(self._index) != len({id(lidar) for lidar in lidars}) or any(
+            id(lidar) not in self._index for lidar in lidars
+        ):
+            self._unique = list({id(lidar): lidar for lidar in lidars}.values())
+            self._index = {id(lidar): i for i, lidar in enumerate(self._unique)}
+            self._stack = stack_grids([lidar.grid for lidar in self._unique])
+        world = first._no_world
+        if len(self._unique) > 1:
+            world = np.fromiter((self._index[id(lidar)] for lidar in lidars), np.int64, len(lidars))
+        p = _poses(poses)
+        kernel = cast_scan_parallel if len(p) >= PARALLEL_MIN_POSES else cast_scan
+        return first._cast(p, first._pool, noise, world, self._stack, kernel)
+
+
+def _poses(poses: np.ndarray) -> np.ndarray:
+    """``poses`` as a contiguous float64 ``(R, 3)`` array (shape checked)."""
+    p = np.asarray(poses, dtype=np.float64)
+    if p.shape[-1:] != (3,) or p.ndim > 2:
+        raise ValueError(f"poses: expected shape (3,) or (R, 3) rows (x, y, yaw), got {p.shape}")
+    return np.ascontiguousarray(p.reshape(-1, 3))

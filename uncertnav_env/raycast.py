@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 OPAQUE = 1
 """Segment flag: the lidar returns from it at any incidence."""
@@ -214,48 +214,90 @@ def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entrie
     return best_x, best_y
 
 
+@dataclass(frozen=True, eq=False)
+class GridStack:
+    """Several :class:`SegmentGrid` (one per world) laid end to end, so one kernel call can cast rays in
+    different worlds: grid ``w`` has geometry ``geometries[w]``; its cell ``c`` holds the entries
+    ``cell_start[cell_base[w] + c] : cell_start[cell_base[w] + c + 1]`` of the concatenated ``entries``."""
+
+    geometries: np.ndarray
+    cell_base: np.ndarray
+    cell_start: np.ndarray
+    entries: np.ndarray
+
+
+def stack_grids(grids: list[SegmentGrid] | tuple[SegmentGrid, ...]) -> GridStack:
+    """Concatenate ``grids`` into one :class:`GridStack` (one grid: no copy of its entries)."""
+    if len(grids) == 1:
+        g = grids[0]
+        return GridStack(g.geometry[None, :], np.zeros(1, dtype=np.int64), g.cell_start, g.entries)
+    sizes = np.array([len(g.cell_start) for g in grids], dtype=np.int64)
+    cell_base = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    entry_base = np.concatenate([[0], np.cumsum([len(g.entries) for g in grids])[:-1]]).astype(np.int64)
+    cell_start = np.concatenate([g.cell_start + off for g, off in zip(grids, entry_base, strict=True)])
+    entries = np.ascontiguousarray(np.vstack([g.entries.reshape(-1, 6) for g in grids]))
+    return GridStack(np.vstack([g.geometry for g in grids]), cell_base, cell_start, entries)
+
+
 @njit(cache=True)
-def cast_scan(
-    poses,
-    directions,
-    pool,
-    max_range,
-    cos_glass,
-    geometry,
-    cell_start,
-    entries,
-    noise,
-    noise_std,
-    out_x,
-    out_y,
-):
+def _scan_pose(r, poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y):
+    """Cast and min-pool every ray of pose ``r`` (see :func:`cast_scan`); False if the pose is not finite."""
+    geometries, cell_base, cell_start, entries = stack
+    ox, oy, yaw = poses[r, 0], poses[r, 1], poses[r, 2]
+    if not (math.isfinite(ox) and math.isfinite(oy) and math.isfinite(yaw)):
+        return False
+    w = world[r] if world.shape[0] > 0 else 0
+    geometry, cells = geometries[w], cell_start[cell_base[w] :]
+    c, s = math.cos(yaw), math.sin(yaw)
+    for b in range(directions.shape[0] // pool):
+        min_x = max_range
+        min_y = max_range
+        for j in range(b * pool, (b + 1) * pool):
+            dx = c * directions[j, 0] - s * directions[j, 1]
+            dy = s * directions[j, 0] + c * directions[j, 1]
+            hx, hy = _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cells, entries)
+            min_x = min(min_x, hx)
+            min_y = min(min_y, hy)
+        if noise.shape[0] > 0 and min_x < max_range:
+            min_x = min(max(min_x + noise_std * noise[r, b], 0.0), max_range)
+        out_x[r, b] = min_x
+        out_y[r, b] = min_y
+    return True
+
+
+@njit(cache=True)
+def cast_scan(poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y):
     """Cast every ray of ``directions`` ``(A, 2)`` (unit vectors in the robot frame) from every pose of
     ``poses`` ``(R, 3)`` (x [m], y [m], yaw [rad]) and min-pool groups of ``pool`` consecutive rays.
 
-    Writes ``out_x``, ``out_y`` ``(R, A // pool)`` (any float dtype): the lidar distance and the true distance
-    [m] (``max_range`` for no return). ``cos_glass`` is the cosine of the specular return angle. ``noise`` is
-    empty (no noise) or ``(R, A // pool)`` standard normal draws: each returned ``x`` becomes
+    ``stack`` is the tuple ``(geometries, cell_base, cell_start, entries)`` of a :class:`GridStack`; pose
+    ``r`` is cast in grid ``world[r]`` (``world`` empty: grid 0 for all). Writes ``out_x``, ``out_y``
+    ``(R, A // pool)`` (any float dtype): the lidar distance and the true distance [m] (``max_range`` for no
+    return). ``cos_glass`` is the cosine of the specular return angle. ``noise`` is empty (no noise) or
+    ``(R, A // pool)`` standard normal draws: each returned ``x`` becomes
     ``clip(x + noise_std * noise, 0, max_range)``; ``y`` is never noisy. Returns -1, or the index of the first
     pose that is not finite (its rows and those after it are left unwritten).
     """
-    noisy = noise.shape[0] > 0
-    n_bins = directions.shape[0] // pool
     for r in range(poses.shape[0]):
-        ox, oy, yaw = poses[r, 0], poses[r, 1], poses[r, 2]
-        if not (math.isfinite(ox) and math.isfinite(oy) and math.isfinite(yaw)):
+        if not _scan_pose(
+            r, poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y
+        ):
             return r
-        c, s = math.cos(yaw), math.sin(yaw)
-        for b in range(n_bins):
-            min_x = max_range
-            min_y = max_range
-            for j in range(b * pool, (b + 1) * pool):
-                dx = c * directions[j, 0] - s * directions[j, 1]
-                dy = s * directions[j, 0] + c * directions[j, 1]
-                hx, hy = _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries)
-                min_x = min(min_x, hx)
-                min_y = min(min_y, hy)
-            if noisy and min_x < max_range:
-                min_x = min(max(min_x + noise_std * noise[r, b], 0.0), max_range)
-            out_x[r, b] = min_x
-            out_y[r, b] = min_y
+    return -1
+
+
+@njit(cache=True, parallel=True)
+def cast_scan_parallel(
+    poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y
+):
+    """:func:`cast_scan` with the poses spread over numba's threads (for batches of many robots); returns
+    -1, or the index of a pose that is not finite (the other rows are written)."""
+    ok = np.empty(poses.shape[0], dtype=np.bool_)
+    for r in prange(poses.shape[0]):
+        ok[r] = _scan_pose(
+            r, poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y
+        )
+    for r in range(poses.shape[0]):
+        if not ok[r]:
+            return r
     return -1

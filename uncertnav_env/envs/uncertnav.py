@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from uncertnav_env.envs.tasks import Curriculum, FreeSpace
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.physics import Collision, Physics, RobotConfig
 from uncertnav_env.render import Renderer, Window
@@ -142,6 +143,12 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         uncertainty: Literal["laplace", "gaussian", "mc_dropout"] | None = None,
         collision: Literal["terminate", "continue"] = "terminate",
         action: Literal["normalized", "velocity"] = "normalized",
+        task: Literal["goals", "random"] = "goals",
+        goal_distance: tuple[float, float] = (1.0, 5.0),
+        curriculum: bool = False,
+        observation: Literal["metres", "unit"] = "metres",
+        reward: Literal["dense", "sparse"] = "dense",
+        max_goal_distance: float | None = None,
         goal_tolerance: float = 0.3,
         dt: float = 0.1,
         progress_weight: float = 1.0,
@@ -156,26 +163,24 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             raise TypeError(f"UncertNavEnv: lidar must be a LidarConfig or None, got {lidar!r}")
         if not isinstance(self.robot_config, RobotConfig):
             raise TypeError(f"UncertNavEnv: robot must be a RobotConfig or None, got {robot!r}")
-        if uncertainty is not None and uncertainty not in UNCERTAINTY_MODELS:
-            raise ValueError(
-                f"UncertNavEnv: uncertainty must be None or one of {', '.join(UNCERTAINTY_MODELS)}, "
-                f"got {uncertainty!r}"
-            )
-        if collision not in ("terminate", "continue"):
-            raise ValueError(f"UncertNavEnv: collision must be 'terminate' or 'continue', got {collision!r}")
-        if action not in ("normalized", "velocity"):
-            raise ValueError(f"UncertNavEnv: action must be 'normalized' or 'velocity', got {action!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"UncertNavEnv: render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
-            )
+        _choice("uncertainty", uncertainty, (None, *UNCERTAINTY_MODELS))
+        _choice("collision", collision, ("terminate", "continue"))
+        _choice("action", action, ("normalized", "velocity"))
+        _choice("task", task, ("goals", "random"))
+        _choice("observation", observation, ("metres", "unit"))
+        _choice("reward", reward, ("dense", "sparse"))
+        _choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        if not isinstance(curriculum, bool):
+            raise ValueError(f"UncertNavEnv: curriculum must be True or False, got {curriculum!r}")
         self.goal_tolerance = _weight("goal_tolerance", goal_tolerance)
         self.progress_weight = _weight("progress_weight", progress_weight)
         self.success_reward = _weight("success_reward", success_reward)
         self.collision_penalty = _weight("collision_penalty", collision_penalty)
         self.time_penalty = _weight("time_penalty", time_penalty)
+        self.goal_distance_range = _distance_band(goal_distance)
         self.dt = float(dt)
         self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
+        self.task, self.observation_mode, self.reward_mode = task, observation, reward
         self.render_mode = render_mode
         self.procedural = isinstance(world, str) and world == PROCEDURAL
         if self.procedural:
@@ -188,32 +193,36 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self.world = world if isinstance(world, World) else load_world(world)
             x0, y0, x1, y1 = self.world.bounds
             extent = math.hypot(x1 - x0, y1 - y0)
-        self.max_goal_distance = float(math.ceil(extent))
-        """Upper bound [m] of the observed goal distance (the floor's diagonal; farther reads as this)."""
+        if max_goal_distance is None:
+            max_goal_distance = math.ceil(extent)
+        self.max_goal_distance = _weight("max_goal_distance", max_goal_distance)
+        """Upper bound [m] of the observed goal distance (default: the floor's diagonal; farther reads as this)."""
+        if self.max_goal_distance <= 0:
+            raise ValueError(f"UncertNavEnv: max_goal_distance must be > 0 [m], got {max_goal_distance!r}")
+        self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
         self._build(self.world)
 
         cfg, rob = self.lidar_config, self.robot_config
         n, r = cfg.n_beams, np.float32(cfg.max_range)
         self._estimator = None
+        if uncertainty is not None:
+            from uncertnav_env.models import weights_path
+
+            weights_path(uncertainty)  # fail now on missing weights; load on first use (fork safety)
+        unit = observation == "unit"
+        self._range_scale = np.float32(1.0 / cfg.max_range) if unit else np.float32(1.0)
+        self._goal_scale = (
+            np.array([1.0 / self.max_goal_distance, 1.0 / math.pi], np.float32) if unit else np.ones(2, np.float32)
+        )
+        top = np.float32(1.0) if unit else r
+        goal_box = np.array([self.max_goal_distance, math.pi], np.float32) * self._goal_scale
         obs_spaces = {
-            "laser": spaces.Box(0.0, r, (n,), np.float32),
-            "goal": spaces.Box(
-                np.array([0.0, -math.pi], np.float32),
-                np.array([self.max_goal_distance, math.pi], np.float32),
-                dtype=np.float32,
-            ),
+            "laser": spaces.Box(0.0, top, (n,), np.float32),
+            "goal": spaces.Box(np.array([0.0, -goal_box[1]], np.float32), goal_box, dtype=np.float32),
         }
         if uncertainty is not None:
-            from uncertnav_env.models import load_estimator
-
-            self._estimator = load_estimator(uncertainty)
-            if self._estimator.n_beams != n or not math.isclose(self._estimator.max_range, cfg.max_range):
-                raise ValueError(
-                    f"UncertNavEnv: the {uncertainty!r} estimator takes {self._estimator.n_beams} beams of "
-                    f"max range {self._estimator.max_range} m, the lidar gives {n} beams of {cfg.max_range} m"
-                )
-            obs_spaces["hallucinated"] = spaces.Box(0.0, r, (n,), np.float32)
-            obs_spaces["uncertainty"] = spaces.Box(0.0, r, (n,), np.float32)
+            obs_spaces["hallucinated"] = spaces.Box(0.0, top, (n,), np.float32)
+            obs_spaces["uncertainty"] = spaces.Box(0.0, top, (n,), np.float32)
         self.observation_space = spaces.Dict(obs_spaces)
         self._speed = np.array([rob.max_linear_speed, rob.max_angular_speed])
         bound = np.ones(2, np.float32) if action == "normalized" else self._speed.astype(np.float32)
@@ -223,6 +232,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._action_limits = (tuple(box.low.tolist()), tuple(box.high.tolist()), scale)
         self._goal = np.zeros(2)
         self._goal_distance = 0.0
+        self._success = False
+        self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
         self._last: dict[str, np.ndarray] = {}
         self._window: Window | None = None
 
@@ -231,19 +242,74 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.world = world
         self.physics = Physics(world, self.robot_config, self.dt)
         self.lidar = Lidar(world, self.lidar_config, self.robot_config.height)
+        self._free_space: FreeSpace | None = None
         self._renderer: Renderer | None = None
 
+    @property
+    def estimator(self):
+        """The distance/uncertainty estimator of ``uncertainty`` (None without), loaded on first use in the
+        process that steps the env (fork safety: a parent that only builds the env never starts torch's thread
+        pool) and limited to one torch thread per call."""
+        if self._estimator is None and self.uncertainty is not None:
+            from uncertnav_env.models import load_estimator
+
+            est = load_estimator(self.uncertainty, threads=1)
+            cfg = self.lidar_config
+            if est.n_beams != cfg.n_beams or not math.isclose(est.max_range, cfg.max_range):
+                raise ValueError(
+                    f"UncertNavEnv: the {self.uncertainty!r} estimator takes {est.n_beams} beams of "
+                    f"max range {est.max_range} m, the lidar gives {cfg.n_beams} beams of {cfg.max_range} m"
+                )
+            self._estimator = est
+        return self._estimator
+
+    @property
+    def free_space(self) -> FreeSpace:
+        """The reachable free space of the current world (built on first use; random tasks draw from it)."""
+        if self._free_space is None:
+            rob = self.robot_config
+            self._free_space = FreeSpace(self.world, rob.radius, rob.height)
+        return self._free_space
+
     # -----------------------------------------------------------------------------------------------------
+    # The public API composes three phases, so that the native vector env (:mod:`.vector`) can run the
+    # middle one (lidar and networks) once for all its robots: begin (reset or advance the physics and the
+    # reward), sense (scan, channels), observe (observation and info).
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.begin_reset(seed=seed, options=options)
+        obs, info = self.observe(*self.sense())
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        self.begin_step(action)
+        obs, info = self.observe(*self.sense())
+        reward, terminated, _, _ = self._step_result
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, False, info
+
+    def begin_reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
+        """Everything :meth:`reset` does before the scan: seed, world, start, goal, physics."""
         super().reset(seed=seed)
         options = {} if options is None else options
+        if not isinstance(options, dict):
+            raise ValueError(f"reset: options must be a dict, got {type(options).__name__}")
         unknown = set(options) - _OPTION_KEYS
         if unknown:
             raise ValueError(f"reset: unknown option(s) {sorted(unknown)} (allowed: start, goal)")
+        if self.curriculum is not None and self._step_result is not None:
+            self.curriculum.record(self._success)
         if self.procedural:
             self._build(self._generate(self.np_random))
-        start = options.get("start", self.world.start)
+        if "start" in options:
+            start = options["start"]
+        elif self.task == "random":
+            start = self.free_space.sample_start(self.np_random)
+        else:
+            start = self.world.start
         start = np.asarray(start, dtype=np.float64)
         if start.shape != (3,) or not np.all(np.isfinite(start)):
             raise ValueError(
@@ -256,12 +322,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.physics.reset(start)
         pose = self.physics.pose
         self._goal_distance = math.hypot(self._goal[0] - pose[0], self._goal[1] - pose[1])
-        obs, info = self._observe(pose, None)
-        if self.render_mode == "human":
-            self.render()
-        return obs, info
+        self._success = False
+        self._step_result = None
 
     def _choose_goal(self, goal: Any, start: np.ndarray) -> np.ndarray:
+        if goal is None and self.task == "random":
+            lo, hi = self.curriculum.band() if self.curriculum else self.goal_distance_range
+            return self.free_space.sample_goal(self.np_random, start[:2], lo, hi)
         if goal is None:
             points = self.world.goal_points
             far = np.flatnonzero(np.hypot(*(points - start[:2]).T) > self.goal_tolerance)
@@ -289,16 +356,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             )
         return xy
 
-    def step(self, action):
-        if type(action) is np.ndarray and action.shape == (2,):
-            v, w = action.tolist()
-        else:
-            a = np.asarray(action, dtype=np.float64)
-            if a.shape != (2,):
-                raise ValueError(f"step: expected an action of shape (2,) (v, w), got shape {a.shape}")
-            v, w = a.tolist()
-        if not (math.isfinite(v) and math.isfinite(w)):
-            raise ValueError(f"step: action must be finite, got {[v, w]}")
+    def begin_step(self, action) -> None:
+        """Everything :meth:`step` does before the scan: the action, the physics, the reward."""
+        v, w = _action_pair(action)
         (v_lo, w_lo), (v_hi, w_hi), (v_scale, w_scale) = self._action_limits
         v = min(max(v, v_lo), v_hi) * v_scale
         w = min(max(w, w_lo), w_hi) * w_scale
@@ -306,35 +366,44 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         pose = self.physics.pose
         gx, gy = self._goal
         distance = math.hypot(gx - pose[0], gy - pose[1])
-        reward = self.progress_weight * (self._goal_distance - distance) - self.time_penalty
+        progress = self._goal_distance - distance
         self._goal_distance = distance
-        success = distance <= self.goal_tolerance
-        if success:
-            reward += self.success_reward
-        if collision is not None:
-            reward -= self.collision_penalty
-        terminated = success or (collision is not None and self.collision_mode == "terminate")
-        obs, info = self._observe(pose, collision)
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, False, info
+        self._success = distance <= self.goal_tolerance
+        terms = {
+            "progress": self.progress_weight * progress if self.reward_mode == "dense" else 0.0,
+            "time": -self.time_penalty,
+            "success": self.success_reward if self._success else 0.0,
+            "collision": -self.collision_penalty if collision is not None else 0.0,
+        }
+        reward = terms["progress"] + terms["time"] + terms["success"] + terms["collision"]
+        terminated = self._success or (collision is not None and self.collision_mode == "terminate")
+        self._step_result = (reward, terminated, collision, terms)
 
-    def _observe(self, pose: np.ndarray, collision: Collision | None) -> tuple[dict, dict]:
-        x, y = self.lidar.scan(pose, self.np_random)
+    def sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """The scan at the current pose: ``(x, y, y_hat, u_hat)`` float32 (N,) [m] (channels None without
+        ``uncertainty``); lidar noise and MC Dropout masks come from ``np_random``."""
+        x, y = self.lidar.scan(self.physics.pose, self.np_random)
+        est = self.estimator
+        if est is None:
+            return x, y, None, None
+        y_hat, u_hat = est.predict(x, self.np_random if est.stochastic else None)
+        return x, y, y_hat, u_hat
+
+    def observe(self, x, y, y_hat, u_hat) -> tuple[dict, dict]:
+        """Observation and info from the scan of :meth:`sense` (rows of a batch for the vector env)."""
+        pose = self.physics.pose
         gx, gy = self._goal
         bearing = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
         bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
-        obs = {
-            "laser": x,
-            "goal": np.array((min(self._goal_distance, self.max_goal_distance), bearing), dtype=np.float32),
-        }
-        if self._estimator is not None:
-            rng = self.np_random if self._estimator.stochastic else None
-            y_hat, u_hat = self._estimator.predict(x, rng)
-            obs["hallucinated"] = np.clip(y_hat, 0.0, self.lidar_config.max_range, out=y_hat)
-            obs["uncertainty"] = np.clip(u_hat, 0.0, self.lidar_config.max_range, out=u_hat)
+        goal = np.array((min(self._goal_distance, self.max_goal_distance), bearing), dtype=np.float32)
+        obs = self.scale_observation(
+            {"laser": x, "goal": goal}
+            if y_hat is None
+            else {"laser": x, "goal": goal, "hallucinated": y_hat, "uncertainty": u_hat}
+        )
         self._last = obs
-        self._last_pose, self._last_y = pose, y
+        self._last_pose, self._last_y, self._last_scan = pose, y, (x, y, y_hat, u_hat)
+        _, _, collision, terms = self._step_result or (0.0, False, None, _NO_TERMS)
         hit = collision is not None
         info = {
             "true_distance": y,
@@ -342,13 +411,27 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "goal_xy": self._goal.copy(),
             "goal_distance": self._goal_distance,
             "collision": hit,
-            "collision_material": collision.material if hit else None,
-            "collision_part": collision.part if hit else None,
-            "collision_obstacle": collision.obstacle if hit else None,
+            "collision_material": collision.material if hit else "",
+            "collision_part": collision.part if hit else "",
+            "collision_obstacle": collision.obstacle if hit else -1,
             "cost": 1.0 if hit else 0.0,
-            "is_success": self._goal_distance <= self.goal_tolerance,
+            "is_success": self._success,
+            "reward_terms": dict(terms),
         }
         return obs, info
+
+    def scale_observation(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Clip the channels to [0, max_range] and apply ``observation`` scaling (in place; any batch shape)."""
+        r = self.lidar_config.max_range
+        for key in ("hallucinated", "uncertainty"):
+            if key in obs:
+                np.clip(obs[key], 0.0, r, out=obs[key])
+        if self.observation_mode == "unit":  # new arrays: the scan in metres stays for rendering
+            for key in ("laser", "hallucinated", "uncertainty"):
+                if key in obs:
+                    obs[key] = obs[key] * self._range_scale
+            obs["goal"] = obs["goal"] * self._goal_scale
+        return obs
 
     # -----------------------------------------------------------------------------------------------------
 
@@ -369,15 +452,15 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         robot ``paths`` (a sequence of ``(K, 2)`` world points [m]) drawn under it."""
         if self._renderer is None:
             self._renderer = Renderer(self.world, self.robot_config.radius)
-        last = self._last
+        x, y, y_hat, u_hat = self._last_scan if self._last else (None, None, None, None)
         return self._renderer.frame(
-            self._last_pose if last else self.physics.pose,
+            self._last_pose if self._last else self.physics.pose,
             self._goal,
             self.lidar.beam_angles,
-            last.get("laser"),
-            self._last_y if last else None,
-            last.get("hallucinated"),
-            last.get("uncertainty"),
+            x,
+            y,
+            y_hat,
+            u_hat,
             self.goal_tolerance,
             paths,
             self.lidar_config.max_range,
@@ -392,3 +475,43 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         state = self.__dict__.copy()
         state["_window"] = None  # a window belongs to one process
         return state
+
+
+_NO_TERMS = {"progress": 0.0, "time": 0.0, "success": 0.0, "collision": 0.0}
+"""``info["reward_terms"]`` after a reset."""
+
+
+def _choice(name: str, value: Any, allowed: tuple) -> None:
+    if value not in allowed or isinstance(value, bool):
+        shown = ", ".join(repr(a) for a in allowed)
+        raise ValueError(f"UncertNavEnv: {name} must be one of {shown}, got {value!r}")
+
+
+def _distance_band(value: Any) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"UncertNavEnv: goal_distance must be (min [m], max [m]), got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+        raise ValueError(f"UncertNavEnv: goal_distance must satisfy 0 <= min <= max [m], got {value!r}")
+    return lo, hi
+
+
+def _action_pair(action: Any) -> tuple[float, float]:
+    """``action`` as two finite floats (v, w); ``ValueError`` for any other shape, type or value."""
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+        v, w = action.tolist()
+    else:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"step: expected an action of shape (2,) (v, w) of numbers, got {type(action).__name__} "
+                f"{action!r:.80}"
+            ) from None
+        if a.shape != (2,):
+            raise ValueError(f"step: expected an action of shape (2,) (v, w), got shape {a.shape}")
+        v, w = a.tolist()
+    if not (math.isfinite(v) and math.isfinite(w)):
+        raise ValueError(f"step: action must be finite, got {[v, w]}")
+    return v, w

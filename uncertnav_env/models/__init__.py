@@ -21,6 +21,7 @@ from uncertnav_env.models.estimators import (
     WeightsFileError,
     load_estimator,
     load_estimator_file,
+    weights_path,
 )
 from uncertnav_env.models.networks import HallucinationNet, UncertaintyNet, inference_network
 
@@ -41,4 +42,5 @@ __all__ = [
     "load_estimator",
     "load_estimator_file",
     "register_distribution",
+    "weights_path",
 ]

@@ -284,16 +284,25 @@ def load_estimator_file(path: os.PathLike[str] | str, threads: int | None = 1) -
         raise WeightsFileError(path, str(exc)) from exc
 
 
+def weights_path(name: str, weights_dir: os.PathLike[str] | str | None = None) -> Path:
+    """The weights file of estimator ``name`` in ``weights_dir`` (default: the shipped weights), checked to
+    exist (:class:`WeightsFileError` otherwise) but not read."""
+    if name not in ESTIMATOR_NAMES:
+        raise ValueError(f"unknown estimator {name!r} (known: {', '.join(ESTIMATOR_NAMES)})")
+    path = Path(weights_dir or WEIGHTS_DIR) / f"{name}.pt"
+    if not path.is_file():
+        raise WeightsFileError(path, "weights file not found")
+    return path
+
+
 def load_estimator(
     name: str, weights_dir: os.PathLike[str] | str | None = None, threads: int | None = 1
 ) -> Estimator:
     """Load the estimator ``name`` (one of :data:`ESTIMATOR_NAMES`) from ``weights_dir/<name>.pt``
     (default: the weights shipped with the package)."""
-    if name not in ESTIMATOR_NAMES:
-        raise ValueError(f"unknown estimator {name!r} (known: {', '.join(ESTIMATOR_NAMES)})")
-    est = load_estimator_file(Path(weights_dir or WEIGHTS_DIR) / f"{name}.pt", threads)
+    path = weights_path(name, weights_dir)
+    with torch_threads(threads):  # building (BatchNorm folding) runs torch ops too
+        est = load_estimator_file(path, threads)
     if est.name != name:
-        raise WeightsFileError(
-            Path(weights_dir or WEIGHTS_DIR) / f"{name}.pt", f"holds estimator {est.name!r}, not {name!r}"
-        )
+        raise WeightsFileError(path, f"holds estimator {est.name!r}, not {name!r}")
     return est

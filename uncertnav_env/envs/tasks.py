@@ -1,0 +1,96 @@
+"""Random navigation tasks: start poses and goals drawn over the reachable free space of a world, and a
+curriculum on the start-goal distance.
+
+Free space is rasterised at :data:`SAMPLE_RESOLUTION` from every solid the robot can hit (glass and table tops
+included: :func:`~uncertnav_env.mapping.ground_truth.rasterize_solids`), kept where the clearance is at least
+the robot radius plus :data:`CLEARANCE_MARGIN`, and restricted to the connected part that holds the world's
+start, so every sampled start can reach every sampled goal.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from scipy import ndimage
+
+from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.mapping.ground_truth import rasterize_solids
+from uncertnav_env.world import World
+
+SAMPLE_RESOLUTION = 0.1
+"""Cell size [m] of the free-space raster the tasks are drawn from."""
+CLEARANCE_MARGIN = 0.1
+"""Extra clearance [m] beyond the robot radius around sampled starts and goals."""
+
+
+class FreeSpace:
+    """The reachable free cells of ``world`` for a disc of ``robot_radius`` [m] and ``robot_height`` [m]."""
+
+    def __init__(self, world: World, robot_radius: float, robot_height: float):
+        grid = GridSpec.around(world.bounds, SAMPLE_RESOLUTION, margin=0.0)
+        blocked = rasterize_solids(world.collidable_solids(robot_height), grid)
+        clearance = ndimage.distance_transform_edt(~blocked) * SAMPLE_RESOLUTION
+        free = clearance >= robot_radius + CLEARANCE_MARGIN
+        labels, _ = ndimage.label(free)
+        rc = grid.world_to_cell(np.asarray(world.start[:2]))
+        inside = grid.contains(rc) and free[rc[0], rc[1]]
+        if inside:
+            keep = labels == labels[rc[0], rc[1]]
+        else:  # the start itself is tight: the largest free component
+            sizes = np.bincount(labels.ravel())
+            sizes[0] = 0
+            keep = labels == int(np.argmax(sizes))
+        cells = np.argwhere(keep)
+        if len(cells) == 0:
+            raise ValueError(f"world {world.name!r}: no free space for a robot of radius {robot_radius} m")
+        self.points = grid.cell_center(cells)
+        """Centres ``(M, 2)`` [m] of the reachable free cells."""
+        self.resolution = SAMPLE_RESOLUTION
+
+    def sample_start(self, rng: np.random.Generator) -> np.ndarray:
+        """A pose ``(x [m], y [m], yaw [rad])``: a free cell (jittered within it) and a uniform heading."""
+        xy = self.points[rng.integers(len(self.points))] + rng.uniform(-0.5, 0.5, 2) * self.resolution * 0.5
+        return np.array([xy[0], xy[1], rng.uniform(-math.pi, math.pi)])
+
+    def sample_goal(self, rng: np.random.Generator, start_xy: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        """A free cell centre ``(2,)`` [m] at straight-line distance in ``[lo, hi]`` [m] of ``start_xy``; the
+        nearest-to-range cell when none lies in the band (tiny rooms)."""
+        d = np.hypot(*(self.points - start_xy).T)
+        band = np.flatnonzero((d >= lo) & (d <= hi))
+        if band.size == 0:
+            band = np.array([int(np.argmin(np.maximum(lo - d, d - hi)))])
+        return self.points[band[rng.integers(band.size)]].copy()
+
+
+class Curriculum:
+    """Grows the maximum start-goal distance with success (a simple success-gated curriculum).
+
+    The band starts at ``[lo, lo + initial]`` [m]; after every ``window`` finished episodes whose success rate
+    is at least ``threshold`` the upper end grows by ``increment`` [m], up to ``hi``."""
+
+    def __init__(
+        self,
+        lo: float,
+        hi: float,
+        initial: float = 1.0,
+        increment: float = 0.5,
+        window: int = 20,
+        threshold: float = 0.7,
+    ):
+        self.lo, self.hi = lo, hi
+        self.upper = min(hi, lo + initial)
+        self.increment, self.threshold = increment, threshold
+        self._results: deque[bool] = deque(maxlen=window)
+
+    def band(self) -> tuple[float, float]:
+        """The current ``(lo, upper)`` distance band [m]."""
+        return self.lo, self.upper
+
+    def record(self, success: bool) -> None:
+        """Count one finished episode; widen the band when the window is full and good enough."""
+        self._results.append(bool(success))
+        if len(self._results) == self._results.maxlen and np.mean(self._results) >= self.threshold:
+            self.upper = min(self.hi, self.upper + self.increment)
+            self._results.clear()
