@@ -6,6 +6,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -37,6 +39,89 @@ def test_trip_sequence_needs_two_goals():
         ex.trip_sequence(1, 10, np.random.default_rng(0))
 
 
+# Reference outputs of glibc 2.36 rand(), recorded with this C program (``./rand SEED N``):
+#     #include <stdio.h>
+#     #include <stdlib.h>
+#     int main(int c, char **v) { srand(strtoul(v[1], 0, 10)); for (int i = 0; i < atoi(v[2]); i++)
+#                                 printf("%d\n", rand()); }
+GLIBC_RAND = {
+    1: [1804289383, 846930886, 1681692777, 1714636915, 1957747793],
+    42: [71876166, 708592740, 1483128881],
+    2**31 + 5: [902410239, 292943431, 1491539546],
+    2**32 - 1: [254925627, 1205188300, 366127624],
+}
+GLIBC_C_SOURCE = r"""
+#include <gnu/libc-version.h>
+#include <stdio.h>
+#include <stdlib.h>
+int main(int argc, char **argv) {
+    unsigned seed = strtoul(argv[1], 0, 10);
+    int n = atoi(argv[2]), goals = atoi(argv[3]), current = 0;
+    srand(seed);
+    for (int i = 0; i < n; i++) printf("%d\n", rand());
+    srand(seed);  /* the authors' randomPointSeq: from goal 0, never the current goal */
+    printf("%d\n", current);
+    for (int i = 0; i < n; i++) {
+        int p = rand() % (goals - 1);
+        if (p >= current) p++;
+        printf("%d\n", current = p);
+    }
+    return gnu_get_libc_version() == 0;
+}
+"""
+
+
+def test_glibc_rand_matches_recorded_glibc_output():
+    for seed, expected in GLIBC_RAND.items():
+        rand = ex.GlibcRand(seed)
+        assert [rand() for _ in expected] == expected
+    zero, one = ex.GlibcRand(0), ex.GlibcRand(1)  # glibc seeds 1 for srand(0)
+    assert [zero() for _ in range(50)] == [one() for _ in range(50)]
+
+
+@pytest.fixture(scope="module")
+def glibc_program(tmp_path_factory):
+    """The C program above, compiled against this machine's glibc (skips where there is no gcc or glibc)."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("no gcc to compile the glibc reference program")
+    folder = tmp_path_factory.mktemp("glibc")
+    (folder / "rand.c").write_text(GLIBC_C_SOURCE)
+    built = subprocess.run(
+        [gcc, "-o", str(folder / "rand"), str(folder / "rand.c")], capture_output=True, timeout=60
+    )
+    if built.returncode != 0:
+        pytest.skip(f"cannot build the glibc reference program (not glibc?): {built.stderr.decode()[:200]}")
+    return folder / "rand"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 12345, 2**31 - 1, 2**31, 2**32 - 1])
+def test_glibc_rand_and_paper_sequence_match_compiled_glibc(glibc_program, seed):
+    n, goals = 2000, 15
+    out = subprocess.run([str(glibc_program), str(seed), str(n), str(goals)], capture_output=True, text=True,
+                         timeout=60, check=True).stdout.split()  # fmt: skip
+    values = [int(v) for v in out]
+    rand = ex.GlibcRand(seed)
+    assert [rand() for _ in range(n)] == values[:n]
+    np.testing.assert_array_equal(ex.paper_trip_sequence(goals, n, seed), values[n:])
+
+
+@given(st.integers(2, 20), st.integers(1, 300), st.integers(0, 2**32 - 1))
+def test_paper_sequence_starts_at_goal_0_and_never_repeats_a_goal(n_goals, trips, seed):
+    seq = ex.paper_trip_sequence(n_goals, trips, seed)
+    assert seq.shape == (trips + 1,) and seq[0] == 0
+    assert np.all((seq >= 0) & (seq < n_goals)) and np.all(seq[1:] != seq[:-1])
+
+
+def test_paper_sequence_known_start_and_config_choice():
+    # srand(0) == srand(1): rand() % 14 = 1, 4, 9, 5, 1 -> goals 0, 2, 5, 10, 5, 1 (+1 where p >= current)
+    np.testing.assert_array_equal(ex.paper_trip_sequence(15, 5, 0), [0, 2, 5, 10, 5, 1])
+    with pytest.raises(ValueError, match="trip_order"):
+        ex.BenchmarkConfig(trip_order="random")
+    with pytest.raises(ValueError, match="at least 2 goals"):
+        ex.paper_trip_sequence(1, 3)
+
+
 def test_wilson_interval_known_values():
     lo, hi = ex.wilson_interval(0, 400)
     assert lo == 0.0 and hi == pytest.approx(0.00952, abs=1e-4)
@@ -60,7 +145,9 @@ def test_path_hits_and_densify_catch_a_thin_band():
 @pytest.fixture(scope="module")
 def teaching_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    code = benchmark_main(["--world", "teaching_room", "--trips", "12", "--out", str(out)])
+    code = benchmark_main(
+        ["--world", "teaching_room", "--trips", "12", "--trip-order", "paper", "--out", str(out)]
+    )
     assert code == 0
     return out
 
@@ -69,7 +156,8 @@ def test_benchmark_end_to_end_table_matches_csv_and_json(teaching_run, capsys):
     rows = json.loads((teaching_run / "results.json").read_text())["rows"]
     with open(teaching_run / "results.csv") as fh:
         csv_rows = list(csv.DictReader(fh))
-    table = (teaching_run / "table.md").read_text().strip().splitlines()[2:]
+    lines = (teaching_run / "table.md").read_text().splitlines()
+    table = [line for line in lines if line.startswith("| ")][1:]  # rows below the header
     assert [r["key"] for r in rows] == [m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS]
     assert len(csv_rows) == len(rows) == len(table)
     for r, c, line in zip(rows, csv_rows, table, strict=True):
@@ -93,7 +181,16 @@ def test_oracle_map_avoids_every_invisible_obstacle(teaching_run):
 def test_external_mode_on_written_maps_reproduces_the_paper_metric(teaching_run, tmp_path):
     maps = teaching_run / "maps"
     args = ["--slam-map", str(maps / "slam.yaml"), "--ground-truth", str(maps / "ground_truth.yaml")]
-    args += ["--goals", str(maps / "goals.yaml"), "--trips", "12", "--out", str(tmp_path)]
+    args += [
+        "--goals",
+        str(maps / "goals.yaml"),
+        "--trips",
+        "12",
+        "--trip-order",
+        "paper",
+        "--out",
+        str(tmp_path),
+    ]
     for key in ("laplace", "oracle"):
         args += ["--uncertainty-map", f"{key}={maps / (key + '.yaml')}"]
     assert benchmark_main(args) == 0
@@ -156,4 +253,6 @@ def test_config_rejects_methods_without_the_slam_map_or_with_duplicate_keys():
         ex.BenchmarkConfig(methods=ex.PAPER_METHODS[1:])
     with pytest.raises(ValueError, match="unique keys"):
         ex.BenchmarkConfig(methods=ex.PAPER_METHODS + ex.PAPER_METHODS[-1:])
-    assert [m.key for m in ex.BenchmarkConfig().methods] == [m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS]
+    assert [m.key for m in ex.BenchmarkConfig().methods] == [
+        m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS
+    ]

@@ -30,6 +30,12 @@ def _benchmark_parser() -> argparse.ArgumentParser:
                    help="std of pose noise on the mapping poses [m] [rad] (default: known poses)")  # fmt: skip
     p.add_argument("--tour-speed", type=float, default=0.4, help="mapping-run speed [m/s] (default 0.4)")
     p.add_argument("--scan-period", type=float, default=0.1, help="mapping-run scan period [s] (default 0.1)")
+    p.add_argument("--trip-order", choices=["uniform", "paper"], default="uniform",
+                   help="goal sequence: uniform (default) or paper (the authors' glibc srand(seed) sequence)")  # fmt: skip
+    p.add_argument("--allow-unreachable", action="store_true",
+                   help="exclude goals the robot cannot reach (with a warning) instead of failing")  # fmt: skip
+    p.add_argument("--allow-no-plan", action="store_true",
+                   help="exit 0 even when more than 5%% of the trips on a map have no plan (default: exit 3)")  # fmt: skip
     p.add_argument(
         "--weights", type=Path, help="folder of retrained weights files (default: the shipped ones)"
     )
@@ -61,7 +67,13 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             if not sep or not name or not path:
                 _benchmark_parser().error(f"--uncertainty-map expects NAME=YAML, got {item!r}")
             maps[name] = Path(path)
-        config = collision.BenchmarkConfig(trips=args.trips, seeds=tuple(args.seeds), drive=False)
+        config = collision.BenchmarkConfig(
+            trips=args.trips,
+            seeds=tuple(args.seeds),
+            drive=False,
+            trip_order=args.trip_order,
+            allow_unreachable=args.allow_unreachable,
+        )
         rows, paths = collision.run_external_benchmark(
             config, args.slam_map, maps, args.ground_truth, args.goals, args.out
         )
@@ -79,6 +91,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             tour_speed=args.tour_speed,
             scan_period=args.scan_period,
             weights_dir=None if args.weights is None else str(args.weights),
+            trip_order=args.trip_order,
+            allow_unreachable=args.allow_unreachable,
         )
         rows, paths = collision.run_benchmark(config, args.out)
     table = collision.format_table(rows)
@@ -88,6 +102,12 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     if args.update_readme:
         update_readme(args.update_readme, table, paths)
         print(f"   readme: {args.update_readme} (results block rewritten)")
+    for line in collision.no_plan_warnings(rows):
+        print(f"uncertnav-benchmark: warning: {line}", file=sys.stderr)
+    if collision.too_many_without_plan(rows, config) and not args.allow_no_plan:
+        print(f"uncertnav-benchmark: more than {config.max_no_plan_pct:g}% of the trips on a map have no plan "
+              "(exit 3; --allow-no-plan accepts it)", file=sys.stderr)  # fmt: skip
+        return 3
     return 0
 
 

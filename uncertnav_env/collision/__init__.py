@@ -11,7 +11,8 @@ Pipeline (SPEC.md section 5):
    Uncertainty maps pass through the ROS map_server image encoding (scale mode, occupied 0.75, free 0.02).
 3. **Planning**: costmap = SLAM static layer + uncertainty layer (non-trinary, by maximum) + inflation; navfn-like
    planner; 400 goal-to-goal trips among the world's goals (seeded; never the same goal twice in a row; each trip
-   starts at the previous goal).
+   starts at the previous goal; a uniform order by default, or the authors' glibc ``rand()`` order with
+   ``trip_order="paper"``).
 4. **Scoring**, three ways: (a) the paper's metric: a planned waypoint (a point, no radius) inside a cell of an
    obstacle the lidar cannot see; (b) the robot's disc swept along the plan touching any obstacle; (c) the trip
    driven in Pymunk colliding. Also success, SPL-style path efficiency against the shortest safe path, and
@@ -28,13 +29,24 @@ from uncertnav_env.collision.config import (
     BenchmarkConfig,
     MapMethod,
 )
-from uncertnav_env.collision.report import format_table
+from uncertnav_env.collision.report import format_table, no_plan_warnings, too_many_without_plan
 from uncertnav_env.collision.run import run_benchmark, run_external_benchmark
 from uncertnav_env.collision.scenario import Scenario, external_scenario
-from uncertnav_env.collision.trips import densify, path_hits, path_length, trip_sequence, wilson_interval
+from uncertnav_env.collision.trips import (
+    TRIP_ORDERS,
+    GlibcRand,
+    densify,
+    paper_trip_sequence,
+    path_hits,
+    path_length,
+    trip_sequence,
+    wilson_interval,
+)
 
 __all__ = [
     "EXTRA_METHODS",
+    "TRIP_ORDERS",
+    "GlibcRand",
     "PAPER_METHODS",
     "PAPER_TABLE_II",
     "BenchmarkConfig",
@@ -43,10 +55,13 @@ __all__ = [
     "densify",
     "external_scenario",
     "format_table",
+    "no_plan_warnings",
+    "paper_trip_sequence",
     "path_hits",
     "path_length",
     "run_benchmark",
     "run_external_benchmark",
+    "too_many_without_plan",
     "trip_sequence",
     "wilson_interval",
 ]

@@ -64,6 +64,12 @@ class BenchmarkConfig:
         drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
         methods: the maps to compare (default: the paper's four and the two beyond it, hallucinated-only and
             oracle).
+        trip_order: ``"uniform"`` (default: start and every next goal uniform, numpy-seeded) or ``"paper"``
+            (the authors' sequence: glibc ``srand(seed)``, from goal 0, ``rand() % (n - 1)`` skipping the
+            current goal), see :func:`uncertnav_env.collision.trips.paper_trip_sequence`.
+        allow_unreachable: exclude goals the robot cannot reach (with a warning) instead of failing.
+        max_no_plan_pct: share of trips without a plan [%] on any map above which the run counts as failed
+            (the CLI exits 3 unless ``--allow-no-plan``).
     """
 
     world: str = "university_floor"
@@ -82,8 +88,19 @@ class BenchmarkConfig:
     drive: bool = True
     drive_speed: float = 1.0
     methods: tuple[MapMethod, ...] = PAPER_METHODS + EXTRA_METHODS
+    trip_order: str = "uniform"
+    allow_unreachable: bool = False
+    max_no_plan_pct: float = 5.0
 
     def __post_init__(self) -> None:
+        if self.trip_order not in ("uniform", "paper"):
+            raise ValueError(
+                f"BenchmarkConfig.trip_order must be 'uniform' or 'paper', got {self.trip_order!r}"
+            )
+        if not 0.0 <= self.max_no_plan_pct <= 100.0:
+            raise ValueError(
+                f"BenchmarkConfig.max_no_plan_pct must be in [0, 100], got {self.max_no_plan_pct!r}"
+            )
         if self.trips < 1:
             raise ValueError(f"BenchmarkConfig.trips must be >= 1, got {self.trips}")
         if not self.seeds:

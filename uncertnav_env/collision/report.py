@@ -11,16 +11,41 @@ from pathlib import Path
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
-from uncertnav_env.collision.config import MapMethod
+from uncertnav_env.collision.config import BenchmarkConfig, MapMethod
 from uncertnav_env.collision.scenario import Scenario, write_scenario_maps
 from uncertnav_env.collision.trips import TripResult
 
 
+def _row_label(r: dict) -> str:
+    seed = ""
+    if r.get("n_seeds", 1) > 1:
+        seed = " (all seeds)" if r["seed"] == "all" else f" (seed {r['seed']})"
+    return f"{r['map']} ({r['model']}){seed}"
+
+
+def no_plan_warnings(rows: Sequence[dict]) -> list[str]:
+    """One line per table row with trips that got no plan: they count as neither a collision nor a success,
+    so a map that plans nothing would otherwise show 0 collisions."""
+    return [
+        f"{r['no_plan']} of {r['trips']} trips ({r['no_plan_pct']:.1f}%) on {_row_label(r)} have no plan; "
+        "they count as neither collision nor success"
+        for r in rows
+        if r["no_plan"] > 0
+    ]
+
+
+def too_many_without_plan(rows: Sequence[dict], config: BenchmarkConfig) -> bool:
+    """Whether any row has more than ``config.max_no_plan_pct`` [%] of its trips without a plan."""
+    return any(r["no_plan_pct"] > config.max_no_plan_pct for r in rows)
+
+
 def format_table(rows: Sequence[dict]) -> str:
-    """Markdown table in the paper's layout (Map, Model, n. of collision, Percentage) plus the extra columns."""
+    """Markdown table in the paper's layout (Map, Model, n. of collision, Percentage) plus the extra columns,
+    then a warning line per row with trips that got no plan (:func:`no_plan_warnings`)."""
     head = (
         "| Map | Model | n. of collision | Percentage | 95% CI | disc collisions | driven collisions "
-        "| success | SPL | plan ms/trip | paper |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        "| no plan | success | SPL | plan ms/trip | paper |\n"
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
     )
     lines = []
     for r in rows:
@@ -37,9 +62,10 @@ def format_table(rows: Sequence[dict]) -> str:
         lines.append(
             f"| {r['map']}{seed} | {r['model']} | {r['collisions']} | {r['collisions_pct']:.2f}% | "
             f"{ci[0]:.1f}-{ci[1]:.1f}% | {r['disc_collisions']} ({r['disc_collisions_pct']:.2f}%) | {driven} | "
-            f"{r['success_pct']:.1f}% | {r['spl']:.3f} | {r['plan_ms_per_trip']:.2f} | {paper} |"
+            f"{r['no_plan']} | {r['success_pct']:.1f}% | {r['spl']:.3f} | {r['plan_ms_per_trip']:.2f} | {paper} |"
         )
-    return head + "\n".join(lines) + "\n"
+    warnings = "".join(f"\n**Warning:** {line}.\n" for line in no_plan_warnings(rows))
+    return head + "\n".join(lines) + "\n" + warnings
 
 
 def rows_to_csv(rows: Sequence[dict]) -> str:

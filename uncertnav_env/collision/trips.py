@@ -19,17 +19,97 @@ from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 from uncertnav_env.planning.navfn import NavfnPlanner
 from uncertnav_env.stats import wilson_interval  # re-exported: it lives in uncertnav_env.stats
 
+TRIP_ORDERS = ("uniform", "paper")
+"""Goal sequences of the benchmark: ``uniform`` (:func:`trip_sequence`, the default) and ``paper``
+(:func:`paper_trip_sequence`, the authors' sequence)."""
+
 
 def trip_sequence(n_goals: int, trips: int, rng: np.random.Generator) -> np.ndarray:
-    """Goal indices ``(trips + 1,)``: trip i goes from ``seq[i]`` to ``seq[i + 1]``; no goal twice in a row."""
-    if n_goals < 2:
-        raise ValueError(f"the benchmark needs at least 2 goals, the world has {n_goals}")
+    """Goal indices ``(trips + 1,)``: trip i goes from ``seq[i]`` to ``seq[i + 1]``; no goal twice in a row.
+
+    The start goal and every next goal are uniform (numpy ``rng``): the default trip order."""
+    _check_goals(n_goals)
     seq = np.empty(trips + 1, dtype=np.int64)
     seq[0] = rng.integers(n_goals)
     for i in range(1, trips + 1):
         step = rng.integers(1, n_goals)  # uniform over the other goals
         seq[i] = (seq[i - 1] + step) % n_goals
     return seq
+
+
+def _check_goals(n_goals: int) -> None:
+    if n_goals < 2:
+        raise ValueError(f"the benchmark needs at least 2 goals, the world has {n_goals}")
+
+
+_GLIBC_DEGREE, _GLIBC_SEPARATION, _GLIBC_DISCARDED = 31, 3, 310
+"""glibc's TYPE_3 state: 31 words, feedback taps 3 apart, 10 * 31 outputs discarded after seeding."""
+
+
+class GlibcRand:
+    """glibc's ``rand()`` after ``srand(seed)``, bit for bit: the TYPE_3 additive feedback generator that backs
+    ``rand()`` in its default 128-byte state (glibc ``stdlib/random_r.c``).
+
+    Seeding: ``r[0] = seed`` (``srand(0)`` seeds 1, as glibc does), ``r[i] = 16807 r[i-1] mod (2^31 - 1)`` for
+    ``i < 31`` in Schrage's signed form (``hi = r / 127773``, ``lo = r % 127773`` truncated towards zero,
+    ``16807 lo - 2836 hi``, plus ``2^31 - 1`` when negative), ``r[i] = r[i-31]`` for ``i = 31..33``; then
+    ``r[i] = (r[i-3] + r[i-31]) mod 2^32``, and the k-th output is ``r[k + 344] >> 1`` (the first 310 are
+    discarded). Outputs lie in ``[0, RAND_MAX]``, ``RAND_MAX = 2^31 - 1``.
+    """
+
+    RAND_MAX = 2**31 - 1
+
+    def __init__(self, seed: int = 1):
+        seed = int(seed) & 0xFFFFFFFF  # srand takes an unsigned int
+        word = seed or 1
+        word = word - 2**32 if word >= 2**31 else word  # stored as int32_t
+        state = [word]
+        for _ in range(1, _GLIBC_DEGREE):
+            hi, lo = _c_divmod(word, 127773)
+            word = 16807 * lo - 2836 * hi
+            if word < 0:
+                word += 2147483647
+            state.append(word)
+        self._r = [v & 0xFFFFFFFF for v in state + state[:_GLIBC_SEPARATION]]
+        for _ in range(_GLIBC_DISCARDED):
+            self()
+
+    def __call__(self) -> int:
+        """The next ``rand()`` value."""
+        r = self._r
+        value = (r[-_GLIBC_SEPARATION] + r[-_GLIBC_DEGREE]) & 0xFFFFFFFF
+        r.append(value)
+        del r[0]
+        return value >> 1
+
+
+def _c_divmod(a: int, b: int) -> tuple[int, int]:
+    """C's integer ``a / b`` and ``a % b`` (truncated towards zero) for ``b > 0``."""
+    q = abs(a) // b * (1 if a >= 0 else -1)
+    return q, a - q * b
+
+
+def paper_trip_sequence(n_goals: int, trips: int, seed: int = 0) -> np.ndarray:
+    """The authors' goal sequence (their ROS node's ``randomPointSeq``), goal indices ``(trips + 1,)``.
+
+    ``srand(seed)`` with glibc's ``rand()`` (:class:`GlibcRand`); the sequence starts at goal 0, and each next
+    goal is ``p = rand() % (n_goals - 1)``, plus one when ``p >= `` the current goal, so no goal repeats twice
+    in a row. glibc seeds 1 for seed 0, so seeds 0 and 1 give the same sequence."""
+    _check_goals(n_goals)
+    rand = GlibcRand(seed)
+    seq = np.empty(trips + 1, dtype=np.int64)
+    seq[0] = 0
+    for i in range(1, trips + 1):
+        p = rand() % (n_goals - 1)
+        seq[i] = p + 1 if p >= seq[i - 1] else p
+    return seq
+
+
+def goal_sequence(n_goals: int, config: BenchmarkConfig, seed: int) -> np.ndarray:
+    """The trip sequence of ``seed`` in ``config.trip_order``."""
+    if config.trip_order == "paper":
+        return paper_trip_sequence(n_goals, config.trips, seed)
+    return trip_sequence(n_goals, config.trips, np.random.default_rng([seed, 400]))
 
 
 @dataclass
@@ -215,7 +295,7 @@ def evaluate(
     physics: Physics | None,
 ) -> tuple[list[dict], dict[str, dict[tuple[int, int], np.ndarray]], dict[str, list[TripResult]]]:
     """Run the trips of ``seed`` on every method; returns table rows, plans and per-trip results per method."""
-    sequence = trip_sequence(len(scenario.goals), config.trips, np.random.default_rng([seed, 400]))
+    sequence = goal_sequence(len(scenario.goals), config, seed)
     rows, plans, trips = [], {}, {}
     referee = Referee(scenario, config, physics)
     with tqdm(
