@@ -357,9 +357,11 @@ def test_planner_returns_none_for_blocked_outside_or_unreachable_endpoints():
     costs = _rooms(grid)
     planner = NavfnPlanner(costs, grid)
     free = np.array([0.5, 0.5])
-    assert planner.plan(np.array([2.0, 1.0]), free) is None  # start on the lethal middle wall
+    # start on the one-cell middle wall: its cell is cleared, but every neighbour is inscribed
+    assert planner.plan(np.array([2.0, 1.0]), free) is None
     assert planner.plan(free, np.array([2.0, 0.07])) is None  # goal inside the inscribed radius of a wall
     assert planner.plan(free, np.array([9.0, 1.0])) is None  # outside the grid
+    assert planner.plan(np.array([9.0, 1.0]), free) is None
     sealed = costs.copy()
     sealed[:, 36:45] = LETHAL_OBSTACLE  # close the door: the other room is unreachable
     assert NavfnPlanner(sealed, grid).plan(free, np.array([3.5, 2.5])) is None
@@ -367,6 +369,56 @@ def test_planner_returns_none_for_blocked_outside_or_unreachable_endpoints():
     unknown[:, 30:50] = NO_INFORMATION
     assert NavfnPlanner(unknown, grid).plan(free, np.array([3.5, 2.5])) is None
     assert NavfnPlanner(unknown, grid, allow_unknown=True).plan(free, np.array([3.5, 2.5])) is not None
+
+
+def _block(kind):
+    """A free 20 x 20 grid of 1 m cells with a 5 x 5 block (rows and columns 8..12) of cost ``kind``."""
+    costs = np.zeros((20, 20), np.uint8)
+    costs[8:13, 8:13] = kind
+    return costs, GridSpec((0.0, 0.0), 1.0, (20, 20))
+
+
+@pytest.mark.parametrize("kind", [INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE])
+def test_start_cell_is_cleared_like_nav2(kind):
+    # nav2's clearRobotCell: a robot standing in a blocked cell plans out through a passable neighbour
+    costs, grid = _block(kind)
+    planner = NavfnPlanner(costs, grid)
+    edge, goal = np.array([8.5, 10.5]), np.array([2.5, 2.5])  # edge cell (row 10, col 8) of the block
+    path = planner.plan(edge, goal)
+    assert path is not None
+    np.testing.assert_array_equal(path[0], edge)
+    np.testing.assert_array_equal(path[-1], goal)
+    cells = grid.world_to_cell(path)
+    outside = cells[(cells != [10, 8]).any(axis=1)]
+    assert (
+        len(outside) > 5 and (costs[outside[:, 0], outside[:, 1]] == 0).all()
+    )  # it leaves the block at once
+    assert planner.plan(np.array([10.5, 10.5]), goal) is None  # centre: every neighbour blocked too
+    # clearing is per plan: the cached field of the goal is untouched, and the block stays blocked
+    assert np.isinf(planner.potential_to((2, 2))[8:13, 8:13]).all()
+    assert planner.plan(goal, edge) is None
+
+
+def test_only_a_lethal_goal_is_refused_an_inscribed_one_is_unreachable():
+    costs, grid = _block(INSCRIBED_INFLATED_OBSTACLE)
+    costs[10, 10] = LETHAL_OBSTACLE
+    planner = NavfnPlanner(costs, grid)
+    start = np.array([2.5, 2.5])
+    assert planner.goal_refused(np.array([10.5, 10.5]))  # lethal: refused outright (nav2 GoalOccupied)
+    assert not planner.goal_refused(np.array([8.5, 10.5]))  # inscribed: not refused ...
+    assert planner.plan(start, np.array([8.5, 10.5])) is None  # ... but the wavefront never enters it
+    assert planner.goal_refused(np.array([25.0, 2.0]))  # outside the grid
+    assert planner.plan(start, np.array([7.5, 10.5])) is not None  # next to the block: free
+
+
+def test_start_equal_to_goal_gives_the_one_point_path():
+    costs, grid = _block(INSCRIBED_INFLATED_OBSTACLE)
+    planner = NavfnPlanner(costs, grid)
+    p = np.array([3.25, 4.75])
+    np.testing.assert_array_equal(planner.plan(p, p), [p])
+    assert planner.plan(np.array([10.5, 10.5]), np.array([10.5, 10.5])) is not None  # inscribed, not lethal
+    costs[10, 10] = LETHAL_OBSTACLE
+    assert NavfnPlanner(costs, grid).plan(np.array([10.5, 10.5]), np.array([10.5, 10.5])) is None
 
 
 # ---------------------------------------------------------------------------------------------------------

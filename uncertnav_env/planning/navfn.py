@@ -19,8 +19,15 @@ Differences from navfn: the wavefront runs in exact Dijkstra order (navfn's thre
 a little); the gradient is a central difference (one-sided next to blocked cells) interpolated in the cell
 square around the current point; navfn's 7-cell obstacle border is not added (outside the grid is blocked);
 the field is propagated from the goal (navfn propagates from the start and reverses the path), so one field
-serves every trip to a goal. As in the paper's setup (``default_tolerance: 0``), a start or goal in a
-blocked cell gives no plan.
+serves every trip to a goal.
+
+Start and goal, as nav2's navfn planner does it (``nav2_navfn_planner``, ``tolerance: 0``, the paper's
+``default_tolerance: 0``): a start or goal outside the grid gives no plan; a goal in a LETHAL cell is refused
+(nav2's ``GoalOccupied``); a start equal to the goal gives the one-point path; otherwise the robot's own start
+cell is cleared to FREE_SPACE for the plan (nav2's ``clearRobotCell``: the robot stands there, so it cannot be an
+obstacle), so a robot standing in an inscribed or even lethal cell plans out through any passable neighbour. A
+goal in an inscribed or unknown cell is not refused, but, as in navfn, the wavefront never enters a cell of cost
+>= 253, so such a goal is unreachable and gives no plan (nav2's ``NoValidPathCouldBeFound``).
 """
 
 from __future__ import annotations
@@ -31,7 +38,12 @@ import numpy as np
 from numba import njit
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.planning.costmap import INSCRIBED_INFLATED_OBSTACLE, NO_INFORMATION
+from uncertnav_env.planning.costmap import (
+    FREE_SPACE,
+    INSCRIBED_INFLATED_OBSTACLE,
+    LETHAL_OBSTACLE,
+    NO_INFORMATION,
+)
 
 COST_NEUTRAL = 50
 """navfn's traversal cost of a free cell."""
@@ -47,6 +59,8 @@ BUCKET_WIDTH = 0.2
 """Potential range of one wavefront bucket: at most 0.0046 * COST_NEUTRAL, so buckets keep Dijkstra order."""
 _STALL_STEPS = 4
 """Gradient steps without reaching a lower-potential cell before a grid step is forced."""
+_CLEARED_FIELDS = 16
+"""Fields kept per planner for (goal, start) pairs whose blocked start cell was cleared."""
 
 
 def traversal_costs(costs: np.ndarray, allow_unknown: bool = False) -> np.ndarray:
@@ -368,9 +382,12 @@ class NavfnPlanner:
             raise ValueError(f"NavfnPlanner: costs have shape {costs.shape}, the grid {grid.shape}")
         self.grid = grid
         self.allow_unknown = allow_unknown
+        self._lethal = costs == LETHAL_OBSTACLE
         self._h = traversal_costs(costs, allow_unknown)
         self._hp = _padded(self._h)
         self._fields: dict[tuple[int, int], np.ndarray] = {}
+        self._cleared: dict[tuple[tuple[int, int], tuple[int, int]], np.ndarray] = {}
+        self._free_h = traversal_costs(np.array([[FREE_SPACE]], np.uint8))[0, 0]
 
     def potential_to(self, goal_cell: tuple[int, int]) -> np.ndarray:
         """The (cached) :func:`potential` field of ``goal_cell``."""
@@ -379,20 +396,47 @@ class NavfnPlanner:
             self._fields[key] = _field(self._hp, key)
         return self._fields[key]
 
+    def _field_from(self, goal: tuple[int, int], start: tuple[int, int]) -> np.ndarray:
+        """The potential of ``goal`` with the robot's ``start`` cell cleared to FREE_SPACE (nav2's
+        ``clearRobotCell``); the cached field when the start cell is passable anyway."""
+        if self._h[start] < COST_OBS:
+            return self.potential_to(goal)
+        key = (goal, start)
+        if key not in self._cleared:
+            if len(self._cleared) >= _CLEARED_FIELDS:
+                del self._cleared[next(iter(self._cleared))]
+            hp = self._hp.copy()
+            hp[start[0] + 1, start[1] + 1] = self._free_h
+            self._cleared[key] = _field(hp, goal)
+        return self._cleared[key]
+
     def blocked(self, xy: np.ndarray) -> bool:
         """Whether world point ``xy`` [m] lies outside the grid or in a blocked cell."""
         rc = self.grid.world_to_cell(np.asarray(xy, dtype=np.float64))
         return not bool(self.grid.contains(rc)) or self._h[rc[0], rc[1]] >= COST_OBS
 
+    def goal_refused(self, xy: np.ndarray) -> bool:
+        """Whether a goal at world point ``xy`` [m] is refused outright: outside the grid or in a LETHAL cell
+        (nav2's ``GoalOutsideMapBounds`` and ``GoalOccupied``)."""
+        rc = self.grid.world_to_cell(np.asarray(xy, dtype=np.float64))
+        return not bool(self.grid.contains(rc)) or bool(self._lethal[rc[0], rc[1]])
+
     def plan(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
-        """World path ``(K, 2)`` [m] from ``start_xy`` to ``goal_xy`` (both included), or None when either
-        lies outside the grid or in a blocked cell, or the goal is unreachable."""
+        """World path ``(K, 2)`` [m] from ``start_xy`` to ``goal_xy`` (both included), with nav2's start and goal
+        semantics (module docstring): None when either lies outside the grid, the goal cell is LETHAL, or the
+        goal cannot be reached from the start cell, which is cleared for the plan."""
         start = np.asarray(start_xy, dtype=np.float64).reshape(2)
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
-        if self.blocked(start) or self.blocked(goal):
+        s = self.grid.world_to_cell(start)
+        if not self.grid.contains(s) or self.goal_refused(goal):
             return None
-        s, g = self.grid.world_to_cell(start), self.grid.world_to_cell(goal)
-        cells = extract_path(self.potential_to((g[0], g[1])), (s[0], s[1]), (g[0], g[1]))
+        if np.array_equal(start, goal):
+            return start[None, :].copy()
+        g = self.grid.world_to_cell(goal)
+        s, g = (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
+        if self._h[g] >= COST_OBS and g != s:
+            return None  # inscribed or unknown: the wavefront never enters the goal cell
+        cells = extract_path(self._field_from(g, s), s, g)
         if cells is None:
             return None
         # The exact start and goal lie in the first and last cells, so joining them keeps every segment safe.
