@@ -59,7 +59,7 @@ _MAKE_KWARGS = frozenset({"max_episode_steps", "disable_env_checker"})
 # Environments
 
 
-def _registered_id(env_id: str) -> str:
+def registered_id(env_id: str) -> str:
     """``env_id`` without its ``"module:"`` prefix (the module imported), or ValueError naming ``env_id``."""
     if not isinstance(env_id, str):
         raise ValueError(f"env_id: expected a registered environment id (str), got {env_id!r}")
@@ -80,7 +80,7 @@ def _registered_id(env_id: str) -> str:
 def check_env_options(env_id: str, env_kwargs: dict[str, Any]) -> None:
     """ValueError naming the option when ``env_kwargs`` has a key that the env of ``env_id`` does not take, or
     when ``env_id`` is not registered."""
-    spec = gym.spec(_registered_id(env_id))
+    spec = gym.spec(registered_id(env_id))
     entry = spec.entry_point
     creator = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
     params = inspect.signature(creator).parameters
@@ -279,10 +279,12 @@ class Evaluation:
             "csv": stem.with_name(stem.name + ".csv"),
             "episodes_csv": stem.with_name(stem.name + "_episodes.csv"),
         }
-        atomic_write_text(out["json"], json.dumps(_jsonable(self.to_dict()), indent=1) + "\n")
-        atomic_write_text(out["csv"], _csv(self.summary_rows(), ["metric", "value", "ci95_low", "ci95_high"]))
+        atomic_write_text(out["json"], json.dumps(to_jsonable(self.to_dict()), indent=1) + "\n")
+        atomic_write_text(
+            out["csv"], csv_text(self.summary_rows(), ["metric", "value", "ci95_low", "ci95_high"])
+        )
         names = [f.name for f in fields(EpisodeRecord)]
-        atomic_write_text(out["episodes_csv"], _csv([_flat(asdict(e)) for e in self.episodes], names))
+        atomic_write_text(out["episodes_csv"], csv_text([_flat(asdict(e)) for e in self.episodes], names))
         return out
 
     def format(self) -> str:
@@ -314,7 +316,7 @@ def _flat(record: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _csv(rows: list[dict[str, Any]], columns: list[str]) -> str:
+def csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
@@ -322,12 +324,12 @@ def _csv(rows: list[dict[str, Any]], columns: list[str]) -> str:
     return buf.getvalue()
 
 
-def _jsonable(value: Any) -> Any:
+def to_jsonable(value: Any) -> Any:
     """JSON-ready copy: numpy scalars and arrays to Python, tuples to lists, NaN to None, other objects to repr."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple | np.ndarray):
-        return [_jsonable(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+        return [to_jsonable(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -464,18 +466,18 @@ def evaluate(
 # Command line
 
 
-def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
+def parse_env_kwargs(items: Sequence[str], option: str = "--env-kwarg") -> dict[str, Any]:
     """``["key=value", ...]`` -> dict, values read as YAML (``uncertainty=laplace``, ``goal_distance=[1, 4]``,
-    ``curriculum=true``); ValueError naming ``--env-kwarg`` otherwise."""
+    ``curriculum=true``); ValueError naming ``option`` otherwise."""
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"--env-kwarg: expected KEY=VALUE, got {item!r}")
+            raise ValueError(f"{option}: expected KEY=VALUE, got {item!r}")
         try:
             out[key.strip()] = yaml.safe_load(text)
         except yaml.YAMLError as exc:
-            raise ValueError(f"--env-kwarg: cannot read the value of {key!r}: {exc}") from exc
+            raise ValueError(f"{option}: cannot read the value of {key!r}: {exc}") from exc
     return out
 
 

@@ -1,0 +1,721 @@
+"""Reinforcement-learning baselines: Stable-Baselines3 PPO and SAC on the UncertNav ids, with periodic seeded
+evaluation (:mod:`uncertnav_env.evaluation`), atomic checkpoints, CSV and TensorBoard logs and resumable runs.
+The command ``uncertnav-rl train|eval`` (``--help``) is a thin parser over :func:`train` and :func:`evaluate_run`.
+
+A run folder holds::
+
+    config.json                   the TrainConfig (resume reads it)
+    checkpoints/latest.json       points to the newest complete checkpoint (written last)
+    checkpoints/step_NNNNNNNNN/   model.zip (SB3), vecnormalize.pkl (with normalisation), state.json
+    logs/part_K/                  SB3 logger: progress.csv, TensorBoard events (K = 0, then one per resume)
+    eval/step_NNNNNNNNN.json      each periodic evaluation (+ .csv, _episodes.csv); eval/final.json at the end
+    evaluations.json, .csv        the learning curve: one summary per evaluation
+    train.json                    steps, wall time, env-steps/s, final evaluation summary
+
+Every file is written atomically (:mod:`uncertnav_env.atomic`), and a checkpoint's files before the
+``latest.json`` that names it, so an interrupted run resumes from its last complete checkpoint. ``--resume``
+continues a run to the same ``total_steps``; it is seeded (``seed + steps done``) but does not replay the
+uninterrupted run bit for bit (the rollout in progress and the random-generator states are not saved). SAC's
+replay buffer is not checkpointed (it is large): a resumed SAC run refills it.
+
+Requires stable-baselines3 (``pip install -e ".[rl]"``; TensorBoard logs need the ``tensorboard`` package of
+that extra, and are skipped with a warning without it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import io
+import json
+import math
+import os
+import pickle
+import shutil
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
+from uncertnav_env.evaluation import (
+    DEFAULT_ENV_ID,
+    Evaluation,
+    add_env_arguments,
+    add_evaluation_arguments,
+    check_env_options,
+    csv_text,
+    evaluate,
+    evaluate_env,
+    make_env,
+    parse_env_kwargs,
+    to_jsonable,
+)
+
+# ---------------------------------------------------------------------------------------------------------
+# Hyper-parameters
+
+
+@dataclass(frozen=True)
+class PPOParams:
+    """PPO hyper-parameters (Stable-Baselines3 names; defaults chosen for 8 parallel envs on a laptop CPU).
+
+    One update collects ``n_steps * n_envs`` env steps (2,048 with 8 envs), then ``n_epochs`` passes of
+    minibatches of ``batch_size``."""
+
+    learning_rate: float = 3e-4
+    n_steps: int = 256
+    """Env steps per env per rollout."""
+    batch_size: int = 512
+    n_epochs: int = 10
+    gamma: float = 0.99
+    """Discount per step (0.1 s): a horizon of about 10 s."""
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layers of the policy and value MLPs (separate networks)."""
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        kwargs = asdict(self)
+        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
+        return kwargs
+
+
+@dataclass(frozen=True)
+class SACParams:
+    """SAC hyper-parameters (Stable-Baselines3 names). With ``n_envs`` envs each ``train_freq`` step collects
+    ``n_envs`` transitions, so ``gradient_steps`` = -1 (one per transition) keeps the update ratio of one env."""
+
+    learning_rate: float = 3e-4
+    buffer_size: int = 100_000
+    """Transitions kept (about 100 MB for laser-only observations)."""
+    learning_starts: int = 5_000
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    train_freq: int = 1
+    gradient_steps: int = -1
+    ent_coef: str | float = "auto"
+    net_arch: tuple[int, ...] = (256, 256)
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        kwargs = asdict(self)
+        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
+        return kwargs
+
+
+ALGORITHMS: dict[str, type] = {"ppo": PPOParams, "sac": SACParams}
+"""Algorithm name -> its hyper-parameter dataclass."""
+
+
+def _sb3_class(algo: str):
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. Unknown keys (:meth:`from_dict`) and unknown hyper-parameters are errors."""
+
+    algo: str = "ppo"
+    """``"ppo"`` or ``"sac"``."""
+    env_id: str = DEFAULT_ENV_ID
+    world: str | None = None
+    """World name or file (None: the id's world)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Env options, e.g. ``{"uncertainty": "laplace"}``."""
+    total_steps: int = 200_000
+    """Env steps of the whole run (all envs together), resumes included."""
+    n_envs: int = 8
+    seed: int = 0
+    """Seeds the networks, the algorithm and the training envs (env i: seed + i)."""
+    normalize: bool = True
+    """VecNormalize: running observation normalisation (and reward normalisation for PPO)."""
+    eval_every: int = 50_000
+    """Env steps between evaluations (0: only the final one)."""
+    eval_episodes: int = 20
+    eval_seed: int = 10_000
+    """Evaluation episode i resets with eval_seed + i: the same tasks at every evaluation."""
+    checkpoint_every: int = 50_000
+    """Env steps between checkpoints (0: only the final one)."""
+    keep_checkpoints: int = 2
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    """Overrides of :class:`PPOParams` / :class:`SACParams` fields."""
+    tensorboard: bool = True
+    torch_threads: int = 1
+    """torch threads (small MLPs run fastest on one; the env is the bottleneck)."""
+
+    def __post_init__(self):
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo: expected one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
+        for name in ("total_steps", "n_envs", "eval_episodes", "keep_checkpoints", "torch_threads"):
+            _int(name, getattr(self, name), 1)
+        for name in ("eval_every", "checkpoint_every"):
+            _int(name, getattr(self, name), 0)
+        _int("seed", self.seed, 0)
+        _int("eval_seed", self.eval_seed, 0)
+        self.params()  # unknown or ill-typed hyper-parameters fail here
+
+    def params(self) -> PPOParams | SACParams:
+        """The algorithm's hyper-parameters with :attr:`hyperparameters` applied."""
+        cls = ALGORITHMS[self.algo]
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(self.hyperparameters) - names)
+        if unknown:
+            raise ValueError(
+                f"hyperparameters: unknown {self.algo} hyper-parameter(s) {', '.join(map(repr, unknown))} "
+                f"(known: {', '.join(sorted(names))})"
+            )
+        hp = dict(self.hyperparameters)
+        if "net_arch" in hp:
+            hp["net_arch"] = tuple(hp["net_arch"])
+        return cls(**hp)
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_jsonable(asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> TrainConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"{source}: unknown field(s) {', '.join(map(repr, unknown))}")
+        return cls(**data)
+
+
+def _int(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name}: expected an int >= {low}, got {value!r}")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Environments
+
+
+def make_training_env(env_id: str, n_envs: int, seed: int, **env_kwargs):
+    """SB3 ``VecEnv`` of ``n_envs`` monitored copies of ``gym.make(env_id, **env_kwargs)``; env i is seeded with
+    ``seed + i`` at its first reset. ValueError naming the option for an unknown id or env option."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    check_env_options(env_id, env_kwargs)
+    return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, vec_env_cls=DummyVecEnv)
+
+
+def _env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    kwargs = dict(config.env_kwargs)
+    if config.world is not None:
+        kwargs["world"] = config.world
+    return kwargs
+
+
+def evaluation_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The training env options for evaluation: without a curriculum (the full goal-distance band)."""
+    import gymnasium as gym
+
+    from uncertnav_env.evaluation import registered_id
+
+    kwargs = dict(env_kwargs)
+    spec_kwargs = gym.spec(registered_id(env_id)).kwargs
+    if kwargs.get("curriculum", spec_kwargs.get("curriculum", False)):
+        kwargs["curriculum"] = False
+    return kwargs
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Checkpoints
+
+
+class CheckpointError(ValueError):
+    """A missing, incomplete or corrupt checkpoint (the message names the file)."""
+
+
+class TrainedPolicy:
+    """A trained SB3 model with its observation normalisation: ``predict(obs)`` as SB3, ``policy(obs)`` an action."""
+
+    def __init__(self, model, vec_normalize=None, name: str = "model"):
+        self.model, self.vec_normalize, self.name = model, vec_normalize, name
+        self.observation_space, self.action_space = model.observation_space, model.action_space
+
+    def predict(self, obs, deterministic: bool = True):
+        if self.vec_normalize is not None:
+            obs = self.vec_normalize.normalize_obs(obs)
+        return self.model.predict(obs, deterministic=deterministic)
+
+    def __call__(self, obs) -> np.ndarray:
+        return self.predict(obs)[0]
+
+
+def _read_json(path: Path, what: str) -> dict[str, Any]:
+    if not path.is_file():
+        raise CheckpointError(f"{what}: {path} does not exist")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{what}: {path} is not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{what}: {path} is not a JSON object")
+    return data
+
+
+def checkpoint_dir(path: str | os.PathLike[str]) -> Path:
+    """The checkpoint folder of ``path``: a run folder (its ``checkpoints/latest.json``) or a checkpoint folder."""
+    path = Path(path)
+    if (path / "state.json").is_file():
+        return path
+    if not path.exists():
+        raise CheckpointError(f"checkpoint: {path} does not exist")
+    latest = path / "checkpoints" / "latest.json"
+    name = _read_json(latest, "checkpoint").get("checkpoint")
+    if not isinstance(name, str):
+        raise CheckpointError(f"checkpoint: {latest} has no 'checkpoint' entry")
+    return latest.parent / name
+
+
+def load_checkpoint(path: str | os.PathLike[str], venv=None, device: str = "cpu"):
+    """``(model, vec_normalize or None, state)`` of the checkpoint at ``path`` (run or checkpoint folder);
+    with ``venv`` the model and the normalisation are attached to it (to continue training).
+
+    Raises :class:`CheckpointError` naming the file when a file is missing or corrupt."""
+    folder = checkpoint_dir(path)
+    state = _read_json(folder / "state.json", "checkpoint")
+    try:
+        config = TrainConfig.from_dict(state["config"], f"{folder / 'state.json'}: config")
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint: {folder / 'state.json'} has no valid config ({exc})") from exc
+    model_path = folder / "model.zip"
+    if not model_path.is_file():
+        raise CheckpointError(f"checkpoint: {model_path} does not exist")
+    vec_normalize = None
+    if config.normalize:
+        stats = folder / "vecnormalize.pkl"
+        if not stats.is_file():
+            raise CheckpointError(f"checkpoint: {stats} does not exist")
+        try:
+            vec_normalize = pickle.loads(stats.read_bytes())
+        except Exception as exc:  # a truncated or foreign pickle raises many kinds of error
+            raise CheckpointError(f"checkpoint: {stats} is corrupt ({type(exc).__name__}: {exc})") from exc
+        if venv is not None:
+            vec_normalize.set_venv(venv)
+            venv = vec_normalize
+        else:
+            vec_normalize.training = False
+    try:
+        model = _sb3_class(config.algo).load(model_path, env=venv, device=device)
+    except Exception as exc:  # SB3 raises zipfile, pickle, torch and key errors on a damaged file
+        raise CheckpointError(
+            f"checkpoint: {model_path} is not a readable SB3 {config.algo} model ({type(exc).__name__}: {exc})"
+        ) from exc
+    return model, vec_normalize, state
+
+
+def load_policy(path: str | os.PathLike[str]) -> TrainedPolicy:
+    """The trained policy of a run or checkpoint folder, ready for :func:`uncertnav_env.evaluation.evaluate`."""
+    model, vec_normalize, state = load_checkpoint(path)
+    return TrainedPolicy(model, vec_normalize, f"{state['config']['algo']}@{state['step']}")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Training
+
+
+class _Run:
+    """The files of one run folder and the periodic work (evaluation, checkpoints) of a training."""
+
+    def __init__(self, out: Path, config: TrainConfig, evaluations: list[dict[str, Any]]):
+        self.out, self.config, self.evaluations = out, config, evaluations
+        self.overhead_s = 0.0
+        """Wall time [s] spent in evaluations and checkpoints."""
+        kwargs = evaluation_env_kwargs(config.env_id, _env_kwargs(config))
+        self.eval_env = make_env(config.env_id, **kwargs)
+        self.eval_setup = {"env_id": config.env_id, "env_kwargs": to_jsonable(kwargs)}
+
+    def evaluate(self, model, vec_normalize, step: int, final: bool = False) -> Evaluation:
+        t0 = time.perf_counter()
+        policy = TrainedPolicy(model, vec_normalize, f"{self.config.algo}@{step}")
+        if vec_normalize is not None:
+            vec_normalize = _frozen_copy(vec_normalize)
+            policy.vec_normalize = vec_normalize
+        result = evaluate_env(
+            policy,
+            self.eval_env,
+            episodes=self.config.eval_episodes,
+            seed=self.config.eval_seed,
+            setup={**self.eval_setup, "step": step},
+        )
+        result.write(self.out / "eval" / ("final" if final else f"step_{step:09d}"))
+        summary = result.summary()
+        self.evaluations = [e for e in self.evaluations if e["step"] != step] + [{"step": step, **summary}]
+        atomic_write_text(
+            self.out / "evaluations.json", json.dumps(to_jsonable(self.evaluations), indent=1) + "\n"
+        )
+        atomic_write_text(self.out / "evaluations.csv", _curve_csv(self.evaluations))
+        self.overhead_s += time.perf_counter() - t0
+        return result
+
+    def checkpoint(self, model, vec_normalize, step: int) -> Path:
+        t0 = time.perf_counter()
+        folder = self.out / "checkpoints" / f"step_{step:09d}"
+        buf = io.BytesIO()
+        model.save(buf)
+        atomic_write_bytes(folder / "model.zip", buf.getvalue())
+        if vec_normalize is not None:
+            atomic_write_bytes(folder / "vecnormalize.pkl", pickle.dumps(vec_normalize))
+        state = {"step": step, "config": self.config.to_dict(), "evaluations": self.evaluations}
+        atomic_write_text(folder / "state.json", json.dumps(to_jsonable(state), indent=1) + "\n")
+        latest = self.out / "checkpoints" / "latest.json"
+        atomic_write_text(latest, json.dumps({"checkpoint": folder.name, "step": step}) + "\n")
+        old = sorted(p for p in latest.parent.glob("step_*") if p.is_dir() and p != folder)
+        for stale in old[: max(0, len(old) - (self.config.keep_checkpoints - 1))]:
+            shutil.rmtree(stale, ignore_errors=True)
+        self.overhead_s += time.perf_counter() - t0
+        return folder
+
+    def close(self) -> None:
+        self.eval_env.close()
+
+
+def _frozen_copy(vec_normalize):
+    """A copy of the normalisation statistics that does not update (for evaluation)."""
+    copy = pickle.loads(pickle.dumps(vec_normalize))
+    copy.training = False
+    return copy
+
+
+def _curve_csv(evaluations: list[dict[str, Any]]) -> str:
+    rows = []
+    for e in evaluations:
+        row = {"step": e["step"]}
+        for key in ("success", "collision", "timeout"):
+            row[f"{key}_rate"] = e[key]["rate"]
+            row[f"{key}_ci95_low"], row[f"{key}_ci95_high"] = e[key]["ci95"]
+        for key in ("spl", "cost", "length", "return"):
+            row[f"{key}_mean"] = e[key]["mean"]
+        for name, r in e["collision_by_obstacle"].items():
+            row[f"collision_rate/{name}"] = r["rate"]
+        rows.append(row)
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    return csv_text(
+        [{k: row.get(k, 0.0 if k.startswith("collision_rate/") else "") for k in columns} for row in rows],
+        columns,
+    )
+
+
+def _tensorboard_available() -> bool:
+    return importlib.util.find_spec("tensorboard") is not None
+
+
+def _callback(run: _Run, progress: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    config = run.config
+
+    class RunCallback(BaseCallback):
+        """Progress bar, periodic evaluation and checkpoints at multiples of their intervals."""
+
+        def _on_training_start(self) -> None:
+            from tqdm import tqdm
+
+            done = self.model.num_timesteps
+            self.pbar = tqdm(total=config.total_steps, initial=done, unit="step", disable=not progress)
+            self.next_eval = _next_multiple(done, config.eval_every)
+            self.next_checkpoint = _next_multiple(done, config.checkpoint_every)
+
+        def _on_step(self) -> bool:
+            n = self.num_timesteps
+            self.pbar.update(n - self.pbar.n)
+            vec_normalize = self.model.get_vec_normalize_env()
+            if n >= self.next_eval and n < config.total_steps:
+                s = run.evaluate(self.model, vec_normalize, n).summary()
+                self.logger.record("eval/success_rate", s["success"]["rate"])
+                self.logger.record("eval/collision_rate", s["collision"]["rate"])
+                self.logger.record("eval/spl", s["spl"]["mean"])
+                self.logger.record("eval/mean_length", s["length"]["mean"])
+                for name, r in s["collision_by_material"].items():
+                    self.logger.record(f"eval/collision_rate_{name}", r["rate"])
+                self.logger.dump(n)
+                self.pbar.set_postfix(
+                    success=f"{s['success']['rate']:.2f}", collision=f"{s['collision']['rate']:.2f}"
+                )
+                self.next_eval = _next_multiple(n, config.eval_every)
+            if n >= self.next_checkpoint and n < config.total_steps:
+                run.checkpoint(self.model, vec_normalize, n)
+                self.next_checkpoint = _next_multiple(n, config.checkpoint_every)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.pbar.close()
+
+    return RunCallback()
+
+
+def _next_multiple(done: int, every: int) -> int | float:
+    return math.inf if every == 0 else (done // every + 1) * every
+
+
+def train(
+    config: TrainConfig | None,
+    out_dir: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train ``config.algo`` on ``config.env_id`` into the run folder ``out_dir`` (layout: module docstring);
+    returns the content of ``train.json``.
+
+    With ``resume`` the run continues from its last checkpoint with the run's own ``config.json`` (``config``
+    may be None, else must equal it) to the same ``total_steps``. Without it, ``out_dir`` must not hold a run
+    already. Raises :class:`CheckpointError` naming the file for a missing or corrupt checkpoint and ValueError
+    naming the option for unknown env options or hyper-parameters."""
+    import torch
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    out = Path(out_dir)
+    config_path = out / "config.json"
+    if resume:
+        saved = TrainConfig.from_dict(_read_json(config_path, "--resume"), str(config_path))
+        if config is not None and config != saved:
+            diff = [f.name for f in fields(TrainConfig) if getattr(config, f.name) != getattr(saved, f.name)]
+            raise ValueError(
+                f"--resume: {', '.join(diff)} differ(s) from the run's {config_path} (a resume continues the same "
+                "run; start a new one in another folder)"
+            )
+        config = saved
+        folder = checkpoint_dir(out)
+    else:
+        if config is None:
+            raise ValueError("config: a new run needs a TrainConfig")
+        if (out / "checkpoints" / "latest.json").exists():
+            raise ValueError(
+                f"out: {out} already holds a run (resume it with --resume, or choose another folder)"
+            )
+        folder = None
+    torch.set_num_threads(config.torch_threads)
+    env_kwargs = _env_kwargs(config)
+    venv = make_training_env(config.env_id, config.n_envs, config.seed, **env_kwargs)
+    if folder is not None:
+        model, vec_normalize, state = load_checkpoint(folder, venv)
+        evaluations = [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
+        set_random_seed(config.seed + model.num_timesteps)
+        model.get_env().seed(config.seed + model.num_timesteps)
+    else:
+        atomic_write_text(config_path, json.dumps(config.to_dict(), indent=1) + "\n")
+        if config.normalize:
+            venv = VecNormalize(
+                venv, norm_obs=True, norm_reward=config.algo == "ppo", gamma=config.params().gamma
+            )
+        model = _sb3_class(config.algo)(
+            "MultiInputPolicy",
+            venv,
+            seed=config.seed,
+            device="cpu",
+            verbose=0,
+            **config.params().sb3_kwargs(),
+        )
+        evaluations = []
+    formats = ["csv"]
+    if config.tensorboard:
+        if _tensorboard_available():
+            formats.append("tensorboard")
+        else:
+            warnings.warn(
+                "uncertnav-rl: tensorboard is not installed (pip install -e '.[rl]'): CSV logs only",
+                stacklevel=2,
+            )
+    parts = sorted((out / "logs").glob("part_*")) if (out / "logs").is_dir() else []
+    model.set_logger(configure(str(out / "logs" / f"part_{len(parts)}"), formats))
+    run = _Run(out, config, evaluations)
+    start_step, t0 = model.num_timesteps, time.perf_counter()
+    try:
+        remaining = config.total_steps - model.num_timesteps
+        if remaining > 0:
+            model.learn(
+                remaining,
+                callback=_callback(run, progress),
+                reset_num_timesteps=folder is None,
+                log_interval=1,
+            )
+        wall, learn_s = time.perf_counter() - t0, time.perf_counter() - t0 - run.overhead_s
+        vec_normalize = model.get_vec_normalize_env()
+        step = model.num_timesteps
+        final = run.evaluate(model, vec_normalize, step, final=True)
+        run.checkpoint(model, vec_normalize, step)
+    finally:
+        run.close()
+        model.get_env().close()
+    result = {
+        "config": config.to_dict(),
+        "steps": step,
+        "steps_this_session": step - start_step,
+        "wall_s_this_session": wall,
+        "training_s_this_session": learn_s,
+        "env_steps_per_s": (step - start_step) / learn_s if learn_s > 0 else None,
+        "final_evaluation": final.summary(),
+    }
+    atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
+    return result
+
+
+def evaluate_run(
+    path: str | os.PathLike[str],
+    *,
+    env_id: str | None = None,
+    world: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    episodes: int = 50,
+    seed: int | None = None,
+    deterministic: bool = True,
+    progress: bool = False,
+) -> Evaluation:
+    """Evaluate the trained policy of a run or checkpoint folder; the env id, world and env options default to
+    the run's (without curriculum), ``seed`` to its ``eval_seed``."""
+    policy = load_policy(path)
+    state = _read_json(checkpoint_dir(path) / "state.json", "checkpoint")
+    config = TrainConfig.from_dict(state["config"])
+    env_id = env_id or config.env_id
+    kwargs = dict(config.env_kwargs) if env_kwargs is None else dict(env_kwargs)
+    kwargs = evaluation_env_kwargs(env_id, kwargs)
+    return evaluate(
+        policy,
+        env_id,
+        world=world if world is not None else config.world,
+        env_kwargs=kwargs,
+        episodes=episodes,
+        seed=config.eval_seed if seed is None else seed,
+        deterministic=deterministic,
+        progress=progress,
+    )
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Command line
+
+_TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
+    "--algo": ("algo", str, "ppo or sac (default ppo)"),
+    "--steps": ("total_steps", int, "env steps of the run, all envs together (default 200000)"),
+    "--n-envs": ("n_envs", int, "parallel envs (default 8)"),
+    "--seed": ("seed", int, "training seed (default 0)"),
+    "--eval-every": ("eval_every", int, "env steps between evaluations, 0: final only (default 50000)"),
+    "--eval-episodes": ("eval_episodes", int, "episodes per evaluation (default 20)"),
+    "--eval-seed": ("eval_seed", int, "evaluation episode i resets with EVAL_SEED + i (default 10000)"),
+    "--checkpoint-every": (
+        "checkpoint_every",
+        int,
+        "env steps between checkpoints, 0: final only (default 50000)",
+    ),
+    "--keep-checkpoints": ("keep_checkpoints", int, "checkpoints kept (default 2)"),
+    "--torch-threads": ("torch_threads", int, "torch threads (default 1)"),
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="uncertnav-rl",
+        description="Stable-Baselines3 PPO/SAC on the UncertNav ids: train (periodic evaluation, checkpoints, "
+        "CSV/TensorBoard logs, --resume) and eval (a run, a checkpoint or a baseline).",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train", help="train (or --resume) a run into --out")
+    t.add_argument("--out", type=Path, required=True, help="run folder")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    add_env_arguments(t, env_default=None)
+    for option, (_, kind, text) in _TRAIN_OPTIONS.items():
+        t.add_argument(option, type=kind, help=text)
+    t.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
+                   help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128)")  # fmt: skip
+    t.add_argument("--no-normalize", action="store_true", help="no VecNormalize")
+    t.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e = sub.add_parser("eval", help="evaluate a run, a checkpoint, or a baseline policy")
+    src = e.add_mutually_exclusive_group(required=True)
+    src.add_argument("run", nargs="?", type=Path, help="run or checkpoint folder")
+    src.add_argument("--policy", help="a baseline instead of a trained model (go_to_goal, random)")
+    add_env_arguments(e, env_default=None)
+    add_evaluation_arguments(e, seed_default=None)
+    return p
+
+
+def _train_config(args: argparse.Namespace) -> dict[str, Any]:
+    """The TrainConfig fields given on the command line."""
+    given = {
+        fld: getattr(args, option[2:].replace("-", "_")) for option, (fld, _, _) in _TRAIN_OPTIONS.items()
+    }
+    given = {k: v for k, v in given.items() if v is not None}
+    if args.env is not None:
+        given["env_id"] = args.env
+    if args.world is not None:
+        given["world"] = args.world
+    if args.env_kwarg:
+        given["env_kwargs"] = parse_env_kwargs(args.env_kwarg)
+    if args.hp:
+        given["hyperparameters"] = parse_env_kwargs(args.hp, option="--hp")
+    if args.no_normalize:
+        given["normalize"] = False
+    if args.no_tensorboard:
+        given["tensorboard"] = False
+    return given
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _parser()
+    args = p.parse_args(argv)
+    try:
+        if args.command == "train":
+            given = _train_config(args)
+            if args.resume:
+                saved = TrainConfig.from_dict(_read_json(args.out / "config.json", "--resume"))
+                config = replace(saved, **given)
+            else:
+                config = TrainConfig(**given)
+            result = train(config, args.out, resume=args.resume, progress=not args.no_progress)
+            s = result["final_evaluation"]
+            print(
+                f"{result['steps']} steps ({result['env_steps_per_s'] or 0:.0f} env-steps/s of training this session); final "
+                f"evaluation: success {s['success']['rate']:.1%}, collision {s['collision']['rate']:.1%}; "
+                f"run folder {args.out}"
+            )
+            return 0
+        kwargs = parse_env_kwargs(args.env_kwarg) if args.env_kwarg else None
+        if args.policy is not None:
+            result = evaluate(
+                args.policy,
+                args.env or DEFAULT_ENV_ID,
+                world=args.world,
+                env_kwargs=kwargs,
+                episodes=args.episodes,
+                seed=0 if args.seed is None else args.seed,
+                deterministic=not args.stochastic,
+                progress=sys.stderr.isatty(),
+            )
+        else:
+            result = evaluate_run(
+                args.run,
+                env_id=args.env,
+                world=args.world,
+                env_kwargs=kwargs,
+                episodes=args.episodes,
+                seed=args.seed,
+                deterministic=not args.stochastic,
+                progress=sys.stderr.isatty(),
+            )
+    except (ValueError, TypeError) as exc:
+        p.error(str(exc))
+    print(result.format())
+    if args.out is not None:
+        for path in result.write(args.out).values():
+            print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
