@@ -9,10 +9,12 @@ import pytest
 import shapely
 import yaml
 
+import uncertnav_env.world as world_module
 from uncertnav_env.world import (
     WORLDS_DIR,
     WorldFileError,
     available_worlds,
+    load_goals,
     load_world,
     save_world,
     world_from_dict,
@@ -300,3 +302,128 @@ def test_solids_of_different_vertex_counts_load():
     data["goals"] = [{"name": "a", "xy": [1.2, 1.8]}]  # inside the L's upright bar
     with pytest.raises(WorldFileError, match=r"goals\[0\]\.xy.*inside obstacles\[0\]"):
         world_from_dict(data)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Limits: inputs that would hang the loader or exhaust memory fail fast, naming the file and the field
+
+
+def _bomb(levels: int = 9, width: int = 10) -> str:
+    """A flow-style YAML list whose aliases expand to ``width ** levels`` scalars (a "billion laughs")."""
+    parts = ["&a0 [" + ", ".join(["lol"] * width) + "]"]
+    parts += [f"&a{k} [" + ", ".join([f"*a{k - 1}"] * width) + "]" for k in range(1, levels)]
+    return "[" + ", ".join(parts) + "]"
+
+
+def room_yaml(description: str = "''", points: str = "[[0, 0], [10, 0], [10, 8], [0, 8], [0, 0]]") -> str:
+    """The YAML text of a walled room with its ``description`` and wall ``points`` given as raw YAML."""
+    return (
+        "format: uncertnav-world\nversion: 1\nname: bomb\n"
+        f"description: {description}\n"
+        "start: {xy: [1, 1]}\ngoals: [{name: g, xy: [9, 7]}]\n"
+        f"obstacles:\n- kind: wall\n  points: {points}\n"
+    )
+
+
+@pytest.mark.timeout(10)
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        (room_yaml(description=_bomb()), "description"),
+        (room_yaml(points=_bomb()), "obstacles[0].points"),
+        (room_yaml(description="&loop [*loop]"), "<yaml>"),
+    ],
+)
+def test_yaml_alias_bombs_fail_fast(tmp_path, text, field):
+    error = write_and_load(tmp_path, text)
+    assert error.field_path.startswith(field), error
+    assert "alias" in str(error)
+
+
+@pytest.mark.timeout(10)
+@pytest.mark.parametrize(
+    ("obstacle", "field", "words"),
+    [
+        ({"kind": "shelf", "center": [5, 4], "size": [1, 0.4], "boards": 100_000_000}, "boards", "limit"),
+        ({"kind": "glass", "points": [[2, 2], [8, 2]], "mullion_spacing": 1e-6}, "mullion_spacing", "limit"),
+        (
+            {"kind": "glass", "points": [[2, 2], [8, 2]], "mullion_spacing": 1e-300},
+            "mullion_spacing",
+            "limit",
+        ),
+        ({"kind": "block", "polygon": [[2, 2], [1e12, 2], [2, 3]]}, "polygon", "beyond"),
+        ({"kind": "table", "center": [5, -1e12], "size": [1, 1]}, "center", "beyond"),
+        ({"kind": "wall", "points": [[x, 2] for x in range(0, 10_003)]}, "points", "limit"),
+    ],
+)
+def test_obstacle_limits_name_the_field(tmp_path, obstacle, field, words):
+    error = write_and_load(tmp_path, room([obstacle]))
+    assert error.field_path == f"obstacles[1].{field}"
+    assert words in str(error)
+
+
+def test_a_size_that_pushes_a_solid_out_of_range_is_an_error(tmp_path):
+    error = write_and_load(tmp_path, room([{"kind": "wall", "points": [[2, 2], [3, 2]], "thickness": 1e12}]))
+    assert error.field_path == "obstacles[1]" and "beyond" in str(error)
+
+
+def test_world_and_file_size_limits(tmp_path, monkeypatch):
+    monkeypatch.setattr(world_module, "MAX_SOLIDS", 10)
+    error = write_and_load(tmp_path, room([{"kind": "table", "center": [5, 4], "size": [1, 1]}] * 2))
+    assert error.field_path == "obstacles[2]" and "10 solids" in str(error)
+    monkeypatch.setattr(world_module, "MAX_FILE_BYTES", 100)
+    error = write_and_load(tmp_path, base())
+    assert error.field_path == "<file>" and "limit of 100 bytes" in str(error)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Files and values that are no world file
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [
+        (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe", "not UTF-8"),
+        ("format: uncertnav-world\ndescription: caf\xe9\n".encode("latin-1"), "not UTF-8"),
+        (b"\x00\x00\x00\x00", "not valid YAML"),
+    ],
+)
+@pytest.mark.parametrize("loader", [load_world, load_goals])
+def test_binary_and_latin1_files_name_the_file(tmp_path, content, words, loader):
+    path = tmp_path / "bad.yaml"
+    path.write_bytes(content)
+    with pytest.raises(WorldFileError, match=words) as info:
+        loader(path)
+    assert str(path) in str(info.value)
+
+
+def test_a_directory_is_not_a_world_file(tmp_path):
+    with pytest.raises(WorldFileError, match="is a directory") as info:
+        load_world(tmp_path)
+    assert str(tmp_path) in str(info.value)
+
+
+@pytest.mark.parametrize("world", [123, 1.5, None, ["university_floor"]])
+def test_a_world_of_the_wrong_type_is_a_type_error(world):
+    with pytest.raises(TypeError, match="world: expected a built-in world name"):
+        load_world(world)
+
+
+def test_gym_make_reports_a_directory_and_a_number_as_world(tmp_path):
+    import gymnasium as gym
+
+    import uncertnav_env  # noqa: F401  (registers the ids)
+
+    with pytest.raises(WorldFileError, match="is a directory"):
+        gym.make("UncertNav-v0", world=str(tmp_path))
+    with pytest.raises(TypeError, match="world: expected"):
+        gym.make("UncertNav-v0", world=123)
+
+
+def test_builtin_worlds_are_read_through_importlib_resources():
+    """The built-in worlds are the data package uncertnav_env.worlds (the top-level worlds/ folder)."""
+    import importlib.resources
+
+    names = {p.name for p in importlib.resources.files("uncertnav_env.worlds").iterdir()}
+    assert {f"{n}.yaml" for n in available_worlds()} <= names
+    assert load_world("teaching_room").name == "teaching_room"

@@ -15,8 +15,11 @@ Every error names the file, the field and the value (:class:`WorldFileError`).
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import os
+import reprlib
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,9 +33,24 @@ from uncertnav_env.atomic import atomic_write_text
 
 WORLD_FORMAT = "uncertnav-world"
 WORLD_FORMAT_VERSION = 1
-WORLDS_DIR = Path(__file__).resolve().parent.parent / "worlds"
+WORLDS_DIR = importlib.resources.files("uncertnav_env.worlds")
+"""The built-in world files: the top-level ``worlds/`` folder, installed as the data package
+``uncertnav_env.worlds`` (a wheel carries it; an editable install maps it to the source folder)."""
 GOAL_CLEARANCE = 0.2
 """Minimum distance [m] from a goal or the start to any solid (a robot of radius 0.18 m must fit there)."""
+
+# Limits that keep a hostile or mistaken file from hanging the loader or exhausting memory; each one raises a
+# WorldFileError that names the file and the field.
+MAX_FILE_BYTES = 16 * 2**20
+"""Largest world or goals file read [bytes] (16 MiB; a 50,000-block world file is about 5 MiB)."""
+MAX_YAML_NODES = 2_000_000
+"""Most YAML nodes a file may hold once its aliases are expanded (stops "billion laughs" alias bombs)."""
+MAX_SOLIDS = 500_000
+"""Most solids in one world."""
+MAX_PIECES = 10_000
+"""Most solids one obstacle may build (wall segments, glass panes and mullions, shelf boards)."""
+MAX_COORDINATE = 1_000.0
+"""Largest coordinate magnitude [m] of any point or built solid (an indoor floor fits in +-1 km)."""
 
 
 @dataclass(frozen=True)
@@ -198,6 +216,12 @@ def _count(f: _Fields, key: str, v: Any) -> int:
     return v
 
 
+def _description(f: _Fields, key: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise f.error(key, f"expected a string, got {type(v).__name__}")
+    return v
+
+
 def _text(f: _Fields, key: str, v: Any) -> str:
     if not isinstance(v, str) or not v.strip():
         raise f.error(key, f"expected a non-empty string, got {v!r}")
@@ -211,12 +235,25 @@ def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) 
         or any(isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c) for c in p)
         for p in v
     ):
-        raise f.error(key, f"expected a list of [x, y] number pairs, got {v!r}")
+        raise f.error(key, f"expected a list of [x, y] number pairs, got {_short(v)}")
+    if len(v) > MAX_PIECES + 1:
+        raise f.error(key, f"{len(v)} points, more than the limit of {MAX_PIECES + 1}")
+    far = next((c for p in v for c in p if abs(c) > MAX_COORDINATE), None)
+    if far is not None:
+        raise f.error(key, f"coordinate {far!r} is beyond +-{MAX_COORDINATE:g} m")
     if n is not None and len(v) != n:
         raise f.error(key, f"expected {n} point(s), got {len(v)}")
     if len(v) < min_n:
         raise f.error(key, f"expected at least {min_n} points, got {len(v)}")
     return np.asarray(v, dtype=np.float64).reshape(-1, 2)
+
+
+def _short(v: Any, limit: int = 200) -> str:
+    """``repr(v)`` cut to ``limit`` characters (an error message must not print a whole list)."""
+    shortener = reprlib.Repr()
+    shortener.maxlevel, shortener.maxlist, shortener.maxstring = 3, 8, limit
+    text = shortener.repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _point(f: _Fields, key: str, v: Any) -> np.ndarray:
@@ -294,13 +331,19 @@ def _build_glass(f: _Fields, idx: int) -> list[Solid]:
     msize = f.get("mullion_size", 0.06, _positive)
     if spacing < 0:
         raise f.error("mullion_spacing", f"expected >= 0 (0 = mullions only at vertices), got {spacing}")
+    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    with np.errstate(over="ignore", divide="ignore"):
+        counts = np.maximum(1, np.round(lengths / spacing)) if spacing > 0 else np.ones(len(lengths))
+    if (pieces := float(counts.sum()) + 1 + len(lengths)) > MAX_PIECES:
+        raise f.error(
+            "mullion_spacing",
+            f"{spacing!r} m gives {pieces:.3g} panes and mullions, more than the limit of {MAX_PIECES}",
+        )
     solids = []
     for a, b in zip(pts[:-1], pts[1:], strict=True):
         solids.append(Solid(_thick_segment(a, b, thickness), "glass", 0.0, height, idx, "pane"))
     mullions = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
-        length = float(np.hypot(*(b - a)))
-        n = max(1, round(length / spacing)) if spacing > 0 else 1
+    for a, b, n in zip(pts[:-1], pts[1:], counts.astype(int).tolist(), strict=True):
         mullions += [a + (b - a) * k / n for k in range(1, n + 1)]
     for m in mullions:
         solids.append(Solid(rectangle(m, (msize, msize)), "metal", 0.0, height, idx, "mullion"))
@@ -349,6 +392,8 @@ def _build_shelf(f: _Fields, idx: int) -> list[Solid]:
     height = f.get("height", 1.8, _positive)
     lowest = f.get("lowest_board", 0.4, _positive)
     boards = f.get("boards", 4, _count)
+    if boards > MAX_PIECES:
+        raise f.error("boards", f"{boards} boards, more than the limit of {MAX_PIECES}")
     post = f.get("post_size", 0.04, _positive)
     if lowest >= height:
         raise f.error("lowest_board", f"must be below height {height}, got {lowest}")
@@ -417,13 +462,7 @@ def load_goals(path: str | os.PathLike[str]) -> tuple[Goal, ...]:
     """Read a goals file: YAML ``{format: uncertnav-goals, version: 1, goals: [{name, xy: [x, y]}, ...]}``
     (positions in the map frame [m]); for benchmarks on external maps."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise WorldFileError(str(path), "<file>", f"cannot read: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise WorldFileError(str(path), "<yaml>", f"not valid YAML: {exc}") from exc
-    top = _Fields(data, str(path), "")
+    top = _Fields(read_yaml_file(path), str(path), "")
     if (fmt := top.get("format")) != "uncertnav-goals":
         raise top.error("format", f"expected 'uncertnav-goals', got {fmt!r}")
     if (version := top.get("version")) != 1:
@@ -445,7 +484,7 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
             "version", f"unsupported version {version!r} (this package reads {WORLD_FORMAT_VERSION})"
         )
     name = top.get("name", kind=_text)
-    description = top.get("description", "")
+    description = top.get("description", "", _description)
     raw_obstacles = top.get("obstacles")
     if not isinstance(raw_obstacles, list) or not raw_obstacles:
         raise top.error("obstacles", f"expected a non-empty list, got {raw_obstacles!r}")
@@ -455,8 +494,14 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
         kind = f.get("kind")
         if kind not in OBSTACLE_KINDS:
             raise f.error("kind", f"unknown kind {kind!r} (known: {', '.join(OBSTACLE_KINDS)})")
-        solids += OBSTACLE_KINDS[kind](f, i)
+        built = OBSTACLE_KINDS[kind](f, i)
         f.finish()
+        _check_extent(built, source, f"obstacles[{i}]")
+        solids += built
+        if len(solids) > MAX_SOLIDS:
+            raise WorldFileError(
+                source, f"obstacles[{i}]", f"the world exceeds the limit of {MAX_SOLIDS} solids here"
+            )
     start_f = _Fields(top.get("start"), source, "start")
     start_xy = start_f.get("xy", kind=_point)
     start_yaw = math.radians(start_f.get("yaw_deg", 0.0, _number))
@@ -489,27 +534,145 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
     )
 
 
+def _check_extent(solids: list[Solid], source: str, where: str) -> None:
+    """Every built solid lies within :data:`MAX_COORDINATE` (sizes and thicknesses can push it out)."""
+    for s in solids:
+        if (far := float(np.abs(s.polygon).max())) > MAX_COORDINATE:
+            raise WorldFileError(
+                source, where, f"its {s.part} reaches coordinate {far:.6g}, beyond +-{MAX_COORDINATE:g} m"
+            )
+
+
 def available_worlds() -> list[str]:
-    """Names of the built-in worlds in ``worlds/``."""
-    return sorted(p.stem for p in WORLDS_DIR.glob("*.yaml"))
+    """Names of the built-in worlds (``worlds/*.yaml``)."""
+    return sorted(p.name.removesuffix(".yaml") for p in WORLDS_DIR.iterdir() if p.name.endswith(".yaml"))
 
 
 def load_world(name_or_path: str | os.PathLike[str]) -> World:
-    """Load a built-in world by name (``"university_floor"``) or a world file by path."""
+    """Load a built-in world by name (``"university_floor"``) or a world file by path.
+
+    Raises :class:`TypeError` for a value that is neither, :class:`FileNotFoundError` for a name that is
+    neither a file nor a built-in world, and :class:`WorldFileError` for a file that cannot be read or is
+    malformed (the limits :data:`MAX_FILE_BYTES` ... :data:`MAX_COORDINATE` included)."""
+    if not isinstance(name_or_path, str | os.PathLike):
+        raise TypeError(
+            f"world: expected a built-in world name, a world-file path or a World, got "
+            f"{type(name_or_path).__name__} {_short(name_or_path)}"
+        )
     path = Path(name_or_path)
-    if not path.exists():
-        builtin = WORLDS_DIR / f"{name_or_path}.yaml"
-        if not builtin.exists():
-            raise FileNotFoundError(
-                f"no world file {str(name_or_path)!r} and no built-in world of that name "
-                f"(built-in: {', '.join(available_worlds())})"
-            )
-        path = builtin
+    if path.exists():
+        return world_from_dict(read_yaml_file(path), source=str(path))
+    builtin = WORLDS_DIR / f"{path}.yaml"
+    if not builtin.is_file():
+        raise FileNotFoundError(
+            f"no world file {str(name_or_path)!r} and no built-in world of that name "
+            f"(built-in: {', '.join(available_worlds())})"
+        )
+    return world_from_dict(read_yaml_file(builtin), source=str(builtin))
+
+
+def read_yaml_file(path: Any) -> Any:
+    """Parse a YAML file (a path or an :mod:`importlib.resources` file) within the loader's limits.
+
+    Errors are :class:`WorldFileError` naming the file: not a readable file, larger than
+    :data:`MAX_FILE_BYTES`, not UTF-8 text, not valid YAML, or aliases that expand to more than
+    :data:`MAX_YAML_NODES` nodes."""
+    source = str(path)
+    if isinstance(path, Path) and path.is_dir():
+        raise WorldFileError(source, "<file>", "is a directory, not a YAML file")
     try:
-        data = yaml.safe_load(path.read_text())
+        size = path.stat().st_size if isinstance(path, Path) else None
+        if size is not None and size > MAX_FILE_BYTES:
+            raise WorldFileError(
+                source, "<file>", f"{size} bytes, larger than the limit of {MAX_FILE_BYTES} bytes"
+            )
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise WorldFileError(source, "<file>", f"cannot read: {exc.strerror or exc}") from exc
+    if len(raw) > MAX_FILE_BYTES:
+        raise WorldFileError(source, "<file>", f"larger than the limit of {MAX_FILE_BYTES} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise WorldFileError(
+            source,
+            "<file>",
+            f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); YAML files must be UTF-8",
+        ) from exc
+    loader = _YamlLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if "*" in text:  # an alias needs a "*": files without one cannot expand
+            _check_expansion(node, source)
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
-        raise WorldFileError(str(path), "<yaml>", f"not valid YAML: {exc}") from exc
-    return world_from_dict(data, source=str(path))
+        raise WorldFileError(source, "<yaml>", f"not valid YAML: {exc}") from exc
+    except RecursionError as exc:
+        raise WorldFileError(source, "<yaml>", "nested too deeply") from exc
+    finally:
+        loader.dispose()
+
+
+_YamlLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _check_expansion(root: yaml.Node, source: str) -> None:
+    """Raise a :class:`WorldFileError` when the YAML node graph rooted at ``root`` expands (aliases copied out)
+    to more than :data:`MAX_YAML_NODES` nodes, or refers to itself; runs in time linear in the distinct nodes."""
+
+    def labelled(node: yaml.Node) -> list[tuple[str, yaml.Node]]:
+        if isinstance(node, yaml.MappingNode):
+            return [
+                (str(k.value) if isinstance(k, yaml.ScalarNode) else "<key>", c)
+                for k, v in node.value
+                for c in (k, v)
+            ]
+        return (
+            [(f"[{i}]", v) for i, v in enumerate(node.value)] if isinstance(node, yaml.SequenceNode) else []
+        )
+
+    def children(node: yaml.Node) -> list[yaml.Node]:
+        if isinstance(node, yaml.MappingNode):
+            return [c for kv in node.value for c in kv]
+        return node.value if isinstance(node, yaml.SequenceNode) else []
+
+    sizes: dict[int, int] = {}
+    refs: Counter[int] = Counter()
+    open_nodes: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, finished = stack.pop()
+        if finished:
+            open_nodes.discard(id(node))
+            sizes[id(node)] = 1 + sum(sizes[id(c)] for c in children(node))
+            continue
+        if id(node) in sizes:
+            continue
+        if id(node) in open_nodes:
+            line = node.start_mark.line + 1 if node.start_mark else "?"
+            raise WorldFileError(source, "<yaml>", f"an alias refers to the node containing it (line {line})")
+        open_nodes.add(id(node))
+        stack.append((node, True))
+        for child in children(node):
+            refs[id(child)] += 1
+            stack.append((child, False))
+    if sizes[id(root)] <= MAX_YAML_NODES:
+        return
+    path, node = "", root
+    while True:
+        label, child = max(labelled(node), key=lambda lc: sizes[id(lc[1])])
+        path += label if label.startswith("[") or not path else f".{label}"
+        if refs[id(child)] > 1 or sizes[id(child)] <= MAX_YAML_NODES:
+            break
+        node = child
+    raise WorldFileError(
+        source,
+        path or "<yaml>",
+        f"YAML aliases expand to {sizes[id(root)]:.3g} nodes, more than the limit of {MAX_YAML_NODES}",
+    )
 
 
 def save_world(world: World, path: str | os.PathLike[str]) -> None:

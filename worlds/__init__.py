@@ -1,0 +1,1 @@
+"""The built-in world files, installed as the data package ``uncertnav_env.worlds`` (see pyproject.toml)."""
