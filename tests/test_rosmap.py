@@ -93,8 +93,30 @@ def test_thresholds_negate_and_modes(tmp_path):
     s = scale.ros_values()[0]
     mid = np.trunc(1 + 98 * (occ - 0.1) / 0.8).astype(np.int8)
     np.testing.assert_array_equal(s, np.where(occ > 0.9, 100, np.where(occ < 0.1, 0, mid)))
-    raw = read_ros_map(_yaml(tmp_path / "d.yaml", mode="raw")).ros_values()[0]
-    np.testing.assert_array_equal(raw, pixels[0].view(np.int8))  # 255 -> -1, as ROS stores it
+    raw_pixels = np.array([[0, 50, 89, 90, 100, 255]], np.uint8)
+    _pgm(tmp_path / "raw.pgm", raw_pixels)
+    raw = read_ros_map(_yaml(tmp_path / "d.yaml", mode="raw", image="raw.pgm")).ros_values()[0]
+    np.testing.assert_array_equal(raw, raw_pixels[0].view(np.int8))  # 255 -> -1, as ROS stores it
+
+
+def test_a_raw_map_outside_ros_values_names_the_file_and_pixel(tmp_path):
+    """A map_saver image (205 = unknown grey) read in raw mode holds no ROS values; the error says where."""
+    pixels = np.zeros((3, 4), np.uint8)  # raw 0 = free
+    pixels[1, 2] = 205  # row 1 from the top
+    _pgm(tmp_path / "m.pgm", pixels)
+    path = _yaml(tmp_path / "raw.yaml", mode="raw")
+    with pytest.raises(RosMapError, match=r"row 1, column 2 .* ROS value -51") as info:
+        read_ros_map(path)
+    assert str(path) in str(info.value) and "m.pgm" in str(info.value)
+
+
+@pytest.mark.parametrize("content", [b"\x89PNG\r\n\x1a\n\x00\xff", "image: caf\xe9.pgm\n".encode("latin-1")])
+def test_a_binary_or_latin1_map_yaml_names_the_file(tmp_path, content):
+    path = tmp_path / "map.yaml"
+    path.write_bytes(content)
+    with pytest.raises(RosMapError, match="not UTF-8") as info:
+        read_ros_map(path)
+    assert str(path) in str(info.value)
 
 
 def test_alpha_channel_semantics(tmp_path):

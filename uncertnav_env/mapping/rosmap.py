@@ -15,7 +15,8 @@ value ``v`` is the average of its colour channels (in trinary mode an alpha chan
 does); ``v -> 255 - v`` when ``negate``; ``occ = (255 - v) / 255``. Then ``occ > occupied_thresh -> 100``,
 ``occ < free_thresh -> 0``, otherwise ``-1`` in trinary mode or for a fully transparent pixel (alpha 0) and
 ``trunc(1 + 98 (occ - free) / (occupied - free))`` in scale mode. Raw mode gives ``trunc(v)`` reinterpreted as
-int8 (so 255 is -1). ROS 1 also treats the blue channel of an RGB image without alpha as alpha; we do not.
+int8 (so 255 is -1); :func:`read_ros_map` accepts a raw map only when every value is -1 or 0..100 (pixels 0..100
+or 255), the values a costmap reads, and names the file and the first other pixel. ROS 1 also treats the blue channel of an RGB image without alpha as alpha; we do not.
 
 Image row 0 is the *top* (highest ``y``); :class:`RosMap` holds its image flipped to the
 :class:`~uncertnav_env.mapping.grid.GridSpec` convention (row 0 = lowest ``y``): the only place that flips.
@@ -176,9 +177,13 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     """Read a map_server YAML file and its image. Raises :class:`RosMapError` naming the file and field."""
     path = Path(yaml_path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as e:
         raise RosMapError(path, "file", f"cannot read the map YAML ({e.strerror or e})") from None
+    except UnicodeDecodeError as e:
+        raise RosMapError(
+            path, "file", f"not UTF-8 text (byte at offset {e.start}); is it the image?"
+        ) from None
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as e:
@@ -227,7 +232,20 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     image_path = path.parent / image_name
     pixels = _read_image(image_path, path)
     grid = GridSpec((ox, oy), resolution, pixels.shape[:2])
-    return RosMap(pixels, grid, mode, bool(negate), occupied, free)
+    ros_map = RosMap(pixels, grid, mode, bool(negate), occupied, free)
+    if mode == "raw":
+        values = ros_map.ros_values()
+        bad = (values < -1) | (values > 100)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise RosMapError(
+                path,
+                f"image ({image_path})",
+                f"mode raw: the pixel at row {pixels.shape[0] - 1 - r}, column {c} (row 0 = top) is ROS value "
+                f"{int(values[r, c])}; a raw map holds -1 (pixel 255) or 0..100 only "
+                f"({int(bad.sum())} pixels are outside; use mode trinary or scale for a map_saver image)",
+            )
+    return ros_map
 
 
 def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:

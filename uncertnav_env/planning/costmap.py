@@ -73,6 +73,9 @@ class CostmapParams:
             )
 
 
+_DEFAULT_PARAMS = CostmapParams()
+
+
 def _check_layer(values: np.ndarray, grid: GridSpec, name: str) -> np.ndarray:
     a = np.asarray(values)
     if a.shape != grid.shape:
@@ -83,7 +86,8 @@ def _check_layer(values: np.ndarray, grid: GridSpec, name: str) -> np.ndarray:
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise ValueError(
-            f"build_costmap: {name} holds {int(a[r, c])} at cell ({r}, {c}); ROS map values are -1 or 0..100"
+            f"build_costmap: {name} holds {int(a[r, c])} at cell ({r}, {c}) (row, col; row 0 = lowest y); "
+            "ROS map values are -1 or 0..100"
         )
     return a.astype(np.int16)
 
@@ -126,7 +130,7 @@ def build_costmap(
     static_layer: np.ndarray,
     extra_layers: Sequence[np.ndarray],
     grid: GridSpec,
-    params: CostmapParams = CostmapParams(),
+    params: CostmapParams = _DEFAULT_PARAMS,
 ) -> np.ndarray:
     """The paper's global costmap: trinary static layer, non-trinary extra layers by maximum, inflation.
 
