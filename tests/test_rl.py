@@ -1,0 +1,154 @@
+"""uncertnav-rl with tiny budgets: the pipeline runs, is seeded, evaluates, writes its files, resumes, and bad
+input gives errors naming the argument or file. Learning itself is shown by the benchmark, not here."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from uncertnav_env.evaluation import evaluate  # noqa: E402
+from uncertnav_env.rl import (  # noqa: E402
+    CheckpointError,
+    TrainConfig,
+    evaluate_run,
+    load_policy,
+    main,
+    make_training_env,
+    train,
+)
+
+TINY_PPO = {"n_steps": 32, "batch_size": 32, "n_epochs": 1, "net_arch": [16]}
+
+
+def tiny(**overrides) -> TrainConfig:
+    base = dict(
+        env_kwargs={"max_episode_steps": 20},
+        total_steps=128,
+        n_envs=2,
+        eval_every=64,
+        checkpoint_every=64,
+        eval_episodes=2,
+        hyperparameters=TINY_PPO,
+    )
+    return TrainConfig(**{**base, **overrides})
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rl") / "run"
+    train(tiny(), out, progress=False)
+    return out
+
+
+def test_run_writes_its_files(run):
+    assert json.loads((run / "config.json").read_text())["algo"] == "ppo"
+    latest = json.loads((run / "checkpoints" / "latest.json").read_text())
+    assert latest["step"] == 128
+    ckpt = run / "checkpoints" / latest["checkpoint"]
+    assert {p.name for p in ckpt.iterdir()} == {"model.zip", "vecnormalize.pkl", "state.json"}
+    assert "time/total_timesteps" in (run / "logs" / "part_0" / "progress.csv").read_text().splitlines()[0]
+    curve = (run / "evaluations.csv").read_text().splitlines()
+    assert curve[0].startswith("step,success_rate") and [r.split(",")[0] for r in curve[1:]] == ["64", "128"]
+    for name in ("step_000000064", "final"):
+        assert json.loads((run / "eval" / f"{name}.json").read_text())["summary"]["episodes"] == 2
+    result = json.loads((run / "train.json").read_text())
+    assert result["steps"] == 128 and result["env_steps_per_s"] > 0
+
+
+def test_same_seed_same_evaluation(run, tmp_path):
+    train(tiny(), tmp_path / "again", progress=False)
+    assert (tmp_path / "again" / "eval" / "final.json").read_bytes() == (
+        run / "eval" / "final.json"
+    ).read_bytes()
+
+
+def test_resume_continues_to_the_same_budget(run, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(run, out)
+    shutil.rmtree(out / "checkpoints" / "step_000000128")  # as if interrupted after the first checkpoint
+    (out / "checkpoints" / "latest.json").write_text('{"checkpoint": "step_000000064", "step": 64}')
+    result = train(None, out, resume=True, progress=False)
+    assert result["steps"] == 128 and result["steps_this_session"] == 64
+    assert (out / "logs" / "part_1" / "progress.csv").is_file()
+    assert [e["step"] for e in json.loads((out / "evaluations.json").read_text())] == [64, 128]
+    with pytest.raises(ValueError, match="--resume: total_steps differ"):
+        train(tiny(total_steps=256), out, resume=True)
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(tiny(), out)
+
+
+def test_trained_policy_evaluates(run, tmp_path, capsys):
+    policy = load_policy(run)
+    result = evaluate(policy, "UncertNavTeaching-v0", episodes=2, env_kwargs={"max_episode_steps": 20})
+    assert result.summary()["episodes"] == 2
+    assert evaluate_run(run, episodes=2).to_dict()["setup"]["seed"] == TrainConfig().eval_seed
+    obs, _ = make_training_env("UncertNavTeaching-v0", 1, 0).reset(), None
+    assert policy.predict({k: v[0] for k, v in obs.items()})[0].shape == (2,)
+    assert main(["eval", str(run), "--episodes", "2", "--out", str(tmp_path / "ev")]) == 0
+    assert "success" in capsys.readouterr().out and (tmp_path / "ev.json").is_file()
+    with pytest.raises(ValueError, match="policy: the model's observation_space"):
+        evaluate(policy, "UncertNavTeaching-v0", episodes=1, env_kwargs={"uncertainty": "laplace"})
+
+
+def test_missing_or_corrupt_checkpoint_names_the_file(run, tmp_path):
+    with pytest.raises(CheckpointError, match="nowhere does not exist"):
+        load_policy(tmp_path / "nowhere")
+    out = tmp_path / "run"
+    shutil.copytree(run, out)
+    ckpt = out / "checkpoints" / "step_000000128"
+    (ckpt / "model.zip").write_bytes(b"not a zip")
+    with pytest.raises(CheckpointError, match="step_000000128/model.zip is not a readable SB3 ppo model"):
+        load_policy(out)
+    (ckpt / "vecnormalize.pkl").write_bytes(b"\x80\x04junk")
+    with pytest.raises(CheckpointError, match="vecnormalize.pkl is corrupt"):
+        train(None, out, resume=True, progress=False)
+    (out / "checkpoints" / "latest.json").write_text("{")
+    with pytest.raises(CheckpointError, match="latest.json is not valid JSON"):
+        load_policy(out)
+    with pytest.raises(CheckpointError, match="config.json does not exist"):
+        train(None, tmp_path / "empty", resume=True)
+
+
+def test_bad_options_name_the_argument(tmp_path):
+    with pytest.raises(ValueError, match="hyperparameters: unknown ppo hyper-parameter.*'n_step'"):
+        tiny(hyperparameters={"n_step": 8})
+    with pytest.raises(ValueError, match="algo"):
+        tiny(algo="dqn")
+    with pytest.raises(ValueError, match="n_envs"):
+        tiny(n_envs=0)
+    with pytest.raises(ValueError, match="env_kwargs: unknown option.*'curiculum'"):
+        train(tiny(env_kwargs={"curiculum": True}), tmp_path / "a", progress=False)
+    with pytest.raises(ValueError, match="env_id: unknown environment id"):
+        train(tiny(env_id="UncertNavRoom-v9"), tmp_path / "b", progress=False)
+    with pytest.raises(ValueError, match="config: unknown field"):
+        TrainConfig.from_dict({"algo": "ppo", "steps": 5})
+    with pytest.raises(SystemExit):
+        main(["train", "--out", str(tmp_path / "c"), "--hp", "gama=0.9"])
+
+
+def test_sac_runs(tmp_path):
+    sac = {"buffer_size": 500, "learning_starts": 32, "batch_size": 16, "net_arch": [16]}
+    result = train(
+        tiny(algo="sac", total_steps=64, n_envs=1, eval_every=0, checkpoint_every=0, hyperparameters=sac),
+        tmp_path / "sac",
+        progress=False,
+    )
+    assert result["steps"] == 64
+    assert np.isfinite(result["final_evaluation"]["return"]["mean"])
+
+
+def test_command_line_help():
+    out = subprocess.run(
+        [sys.executable, "-m", "uncertnav_env.rl", "train", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0 and "--resume" in out.stdout
