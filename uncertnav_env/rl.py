@@ -413,7 +413,7 @@ def _tensorboard_available() -> bool:
     return importlib.util.find_spec("tensorboard") is not None
 
 
-def _callback(run: _Run, progress: bool):
+def _callback(run: _Run, progress: bool, deadline: float):
     from stable_baselines3.common.callbacks import BaseCallback
 
     config = run.config
@@ -449,7 +449,7 @@ def _callback(run: _Run, progress: bool):
             if n >= self.next_checkpoint and n < config.total_steps:
                 run.checkpoint(self.model, vec_normalize, n)
                 self.next_checkpoint = _next_multiple(n, config.checkpoint_every)
-            return True
+            return time.perf_counter() < deadline  # False stops the training (time limit)
 
         def _on_training_end(self) -> None:
             self.pbar.close()
@@ -467,6 +467,7 @@ def train(
     *,
     resume: bool = False,
     progress: bool = True,
+    time_limit_s: float | None = None,
 ) -> dict[str, Any]:
     """Train ``config.algo`` on ``config.env_id`` into the run folder ``out_dir`` (layout: module docstring);
     returns the content of ``train.json``.
@@ -474,7 +475,10 @@ def train(
     With ``resume`` the run continues from its last checkpoint with the run's own ``config.json`` (``config``
     may be None, else must equal it) to the same ``total_steps``. Without it, ``out_dir`` must not hold a run
     already. Raises :class:`CheckpointError` naming the file for a missing or corrupt checkpoint and ValueError
-    naming the option for unknown env options or hyper-parameters."""
+    naming the option for unknown env options or hyper-parameters.
+
+    ``time_limit_s`` [s] stops the training early (then final evaluation and checkpoint as usual; ``train.json``
+    says ``"stopped": "time_limit"``, and ``--resume`` continues to ``total_steps``)."""
     import torch
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import set_random_seed
@@ -541,7 +545,7 @@ def train(
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=_callback(run, progress),
+                callback=_callback(run, progress, t0 + (math.inf if time_limit_s is None else time_limit_s)),
                 reset_num_timesteps=folder is None,
                 log_interval=1,
             )
@@ -556,6 +560,7 @@ def train(
     result = {
         "config": config.to_dict(),
         "steps": step,
+        "stopped": "total_steps" if step >= config.total_steps else "time_limit",
         "steps_this_session": step - start_step,
         "wall_s_this_session": wall,
         "training_s_this_session": learn_s,
@@ -636,6 +641,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--no-normalize", action="store_true", help="no VecNormalize")
     t.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--time-limit", type=float, metavar="MINUTES",
+                   help="stop this session after MINUTES of training (final evaluation and checkpoint as usual)")  # fmt: skip
     e = sub.add_parser("eval", help="evaluate a run, a checkpoint, or a baseline policy")
     src = e.add_mutually_exclusive_group(required=True)
     src.add_argument("run", nargs="?", type=Path, help="run or checkpoint folder")
@@ -677,7 +684,10 @@ def main(argv: list[str] | None = None) -> int:
                 config = replace(saved, **given)
             else:
                 config = TrainConfig(**given)
-            result = train(config, args.out, resume=args.resume, progress=not args.no_progress)
+            limit = None if args.time_limit is None else 60.0 * args.time_limit
+            result = train(
+                config, args.out, resume=args.resume, progress=not args.no_progress, time_limit_s=limit
+            )
             s = result["final_evaluation"]
             print(
                 f"{result['steps']} steps ({result['env_steps_per_s'] or 0:.0f} env-steps/s of training this session); final "
