@@ -152,3 +152,10 @@ def test_command_line_help():
         timeout=60,
     )
     assert out.returncode == 0 and "--resume" in out.stdout
+
+
+def test_time_limit_stops_early_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    first = train(tiny(eval_every=0, checkpoint_every=0), out, progress=False, time_limit_s=0.0)
+    assert first["stopped"] == "time_limit" and first["steps"] < 128
+    assert train(None, out, resume=True, progress=False)["stopped"] == "total_steps"
