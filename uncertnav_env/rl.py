@@ -340,10 +340,7 @@ class _Run:
 
     def evaluate(self, model, vec_normalize, step: int, final: bool = False) -> Evaluation:
         t0 = time.perf_counter()
-        policy = TrainedPolicy(model, vec_normalize, f"{self.config.algo}@{step}")
-        if vec_normalize is not None:
-            vec_normalize = _frozen_copy(vec_normalize)
-            policy.vec_normalize = vec_normalize
+        policy = TrainedPolicy(model, vec_normalize, f"{self.config.algo}@{step}")  # normalize_obs: no update
         result = evaluate_env(
             policy,
             self.eval_env,
@@ -381,13 +378,6 @@ class _Run:
 
     def close(self) -> None:
         self.eval_env.close()
-
-
-def _frozen_copy(vec_normalize):
-    """A copy of the normalisation statistics that does not update (for evaluation)."""
-    copy = pickle.loads(pickle.dumps(vec_normalize))
-    copy.training = False
-    return copy
 
 
 def _curve_csv(evaluations: list[dict[str, Any]]) -> str:
