@@ -1,15 +1,72 @@
 """Command-line entry points: ``uncertnav-benchmark`` (the main job), ``uncertnav-demo``, ``uncertnav-collect``,
-``uncertnav-train``. Each is a thin argument parser over the library; ``--help`` lists the options."""
+``uncertnav-train``. Each is a thin argument parser over the library; ``--help`` lists the options.
+
+Bad input (:data:`USER_ERRORS`: the library's errors name the file, the field and the value) prints
+``PROG: error: MESSAGE`` and exits 2, like a bad option; ``--debug`` shows the traceback instead."""
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import sys
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 README_START, README_END = "<!-- results:start -->", "<!-- results:end -->"
+DEFAULT_BENCHMARK_OUT = Path("benchmarks/results/collision")
+USER_ERRORS = (ValueError, OSError)
+"""Exceptions a command reports in one line with exit status 2: malformed or missing files (WorldFileError,
+RosMapError, DatasetError, WeightsFileError are ValueErrors), bad values, unreadable or unwritable paths."""
+
+
+def _reports_user_errors(prog: str) -> Callable[[Callable[[list[str] | None], int]], Callable[..., int]]:
+    """Wrap an entry point so that :data:`USER_ERRORS` print ``PROG: error: MESSAGE`` and return 2 (unless
+    ``--debug`` is among the arguments: then the exception propagates with its traceback)."""
+
+    def wrap(main: Callable[[list[str] | None], int]) -> Callable[..., int]:
+        @functools.wraps(main)
+        def run(argv: list[str] | None = None) -> int:
+            args = sys.argv[1:] if argv is None else list(argv)
+            try:
+                return main(args)
+            except USER_ERRORS as exc:
+                if "--debug" in args:
+                    raise
+                print(f"{prog}: error: {exc}", file=sys.stderr)
+                return 2
+
+        return run
+
+    return wrap
+
+
+def _add_debug(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
+
+
+def _check_out_folder(out: Path, default: bool) -> None:
+    """``--out`` must be a folder (or not exist yet) that can be written; unless it is the default, its parent
+    must exist. Checked before the mapping run, so a bad path fails in a second, not after a minute."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder")
+    if not out.exists() and not out.parent.exists() and not default:
+        raise ValueError(f"--out {out}: its parent folder {out.parent} does not exist")
+    existing = next(p for p in (out, *out.parents) if p.exists())
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--out {out}: cannot write in {existing} ({exc.strerror or exc})") from None
+
+
+def _check_goal_count(n_goals: int, where: str) -> None:
+    if n_goals < 2:
+        raise ValueError(
+            f"{where} has {n_goals} goal; trips run goal to goal, so the benchmark needs at least 2"
+        )
 
 
 def _benchmark_parser() -> argparse.ArgumentParser:
@@ -23,7 +80,12 @@ def _benchmark_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--trips", type=int, default=400, help="trips per map (default 400)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="one full run per seed (default 0)")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results/collision"), help="output folder")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_BENCHMARK_OUT,
+        help=f"output folder (default {DEFAULT_BENCHMARK_OUT})",
+    )
     p.add_argument("--no-drive", action="store_true", help="skip driving the plans in Pymunk (score c)")
     p.add_argument("--paper-only", action="store_true", help="only the paper's four maps")
     p.add_argument("--pose-noise", type=float, nargs=2, metavar=("XY_M", "YAW_RAD"), default=(0.0, 0.0),
@@ -50,17 +112,24 @@ def _benchmark_parser() -> argparse.ArgumentParser:
         "--ground-truth", type=Path, help="ROS map YAML whose occupied cells are the invisible obstacles"
     )
     ext.add_argument("--goals", type=Path, help="goals file (YAML: format uncertnav-goals)")
+    _add_debug(p)
     return p
 
 
+@_reports_user_errors("uncertnav-benchmark")
 def benchmark_main(argv: list[str] | None = None) -> int:
     from uncertnav_env import collision
+    from uncertnav_env.world import load_goals, load_world
 
     args = _benchmark_parser().parse_args(argv)
+    if args.trips < 1:
+        _benchmark_parser().error(f"--trips must be at least 1, got {args.trips}")
+    _check_out_folder(args.out, default=args.out == DEFAULT_BENCHMARK_OUT)
     external = [args.slam_map, args.ground_truth, args.goals]
     if any(v is not None for v in external) or args.uncertainty_map:
         if any(v is None for v in external):
             _benchmark_parser().error("external maps need --slam-map, --ground-truth and --goals")
+        _check_goal_count(len(load_goals(args.goals)), f"--goals {args.goals}")
         maps = {}
         for item in args.uncertainty_map:
             name, sep, path = item.partition("=")
@@ -78,6 +147,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             config, args.slam_map, maps, args.ground_truth, args.goals, args.out
         )
     else:
+        world = load_world(args.world)
+        _check_goal_count(len(world.goals), f"--world {args.world} ({world.source})")
         config = collision.BenchmarkConfig(
             world=args.world,
             trips=args.trips,
@@ -132,6 +203,7 @@ def update_readme(readme: Path, table: str, paths: dict[str, Path]) -> None:
     atomic_write_text(readme, pattern.sub(lambda _: block, text))
 
 
+@_reports_user_errors("uncertnav-demo")
 def demo_main(argv: list[str] | None = None) -> int:
     from uncertnav_env.envs.rollout import demo
 
@@ -144,6 +216,7 @@ def demo_main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/demo.png"))
     p.add_argument("--controller", choices=["expert", "reactive"], default="expert",
                    help="expert: plans on the true map; reactive: steers by the lidar alone")  # fmt: skip
+    _add_debug(p)
     args = p.parse_args(argv)
     demo(
         world=args.world, episodes=args.episodes, seed=args.seed, out_png=args.out, controller=args.controller
@@ -151,6 +224,7 @@ def demo_main(argv: list[str] | None = None) -> int:
     return 0
 
 
+@_reports_user_errors("uncertnav-collect")
 def collect_main(argv: list[str] | None = None) -> int:
     from uncertnav_env import data
 
@@ -159,11 +233,13 @@ def collect_main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--out", type=Path, default=Path("data"))
     p.add_argument("--seed", type=int, default=0)
+    _add_debug(p)
     args = p.parse_args(argv)
     data.collect_datasets(args.out, seed=args.seed)
     return 0
 
 
+@_reports_user_errors("uncertnav-train")
 def train_main(argv: list[str] | None = None) -> int:
     from uncertnav_env import training
 
@@ -173,6 +249,7 @@ def train_main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="weights file (default: weights/MODEL.pt)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int)
+    _add_debug(p)
     args = p.parse_args(argv)
     kwargs = {"epochs": args.epochs} if args.epochs else {}
     out = args.out or Path("weights") / f"{args.model}.pt"
