@@ -201,13 +201,18 @@ def _int(name: str, value: Any, low: int) -> None:
 
 
 def make_training_env(env_id: str, n_envs: int, seed: int, **env_kwargs):
-    """SB3 ``VecEnv`` of ``n_envs`` monitored copies of ``gym.make(env_id, **env_kwargs)``; env i is seeded with
-    ``seed + i`` at its first reset. ValueError naming the option for an unknown id or env option."""
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    """SB3 ``VecEnv`` of ``n_envs`` robots of ``env_id`` with ``env_kwargs``: the native batched vector env
+    (:mod:`uncertnav_env.envs.sb3`, one lidar call and one network forward for all robots) under SB3's
+    ``VecMonitor``; robot i is seeded with ``seed + i`` at the first reset. ValueError naming the option for an
+    unknown id or env option."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from uncertnav_env.envs.sb3 import sb3_vec_env
 
     check_env_options(env_id, env_kwargs)
-    return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, vec_env_cls=DummyVecEnv)
+    venv = VecMonitor(sb3_vec_env(env_id, n_envs, **env_kwargs))
+    venv.seed(seed)
+    return venv
 
 
 def _env_kwargs(config: TrainConfig) -> dict[str, Any]:
