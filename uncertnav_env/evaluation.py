@@ -12,7 +12,8 @@ Metrics (over the K episodes):
 * **collision**: the episode had a contact; ``by_material`` / ``by_part`` / ``by_obstacle`` attribute each such
   episode to the material, part and material + part (``"glass pane"``, ``"wood top"``, ``"concrete wall"``) of
   its first contact (``info["collision_material"]``, ``info["collision_part"]``).
-* **timeout**: neither (the time limit truncated it).
+* **timeout**: neither (the time limit truncated it). With ``collision="terminate"`` (the default) the three
+  add up to K; with ``"continue"`` an episode can collide and still succeed.
 * **SPL** (success weighted by path length, Anderson et al. 2018): ``S * l / max(p, l)`` per episode, with
   ``p`` the length the robot drove and ``l`` the shortest path from the start to the goal on the ground truth:
   the path of :func:`uncertnav_env.planning.expert.ground_truth_planner` (navfn on every solid, lethal at the
