@@ -309,7 +309,9 @@ def test_demo_expert_reaches_its_goals_and_the_reactive_controller_is_selectable
     expert = demo("teaching_room", episodes=3, seed=0, out_png=None, max_steps=300)
     assert all(s["success"] and s["collision_steps"] == 0 for s in expert)
     # the lidar-only controller drives into the glass it cannot see and stays there until the time limit
-    (reactive,) = demo("teaching_room", episodes=1, seed=0, out_png=None, max_steps=100, controller="reactive")
+    (reactive,) = demo(
+        "teaching_room", episodes=1, seed=0, out_png=None, max_steps=100, controller="reactive"
+    )
     assert not reactive["success"] and reactive["steps"] == 100
     assert reactive["hit"] == ["glass pane"] and reactive["collision_steps"] >= 20
     with pytest.raises(ValueError, match="controller"):
