@@ -548,8 +548,12 @@ def available_worlds() -> list[str]:
     return sorted(p.name.removesuffix(".yaml") for p in WORLDS_DIR.iterdir() if p.name.endswith(".yaml"))
 
 
-def load_world(name_or_path: str | os.PathLike[str]) -> World:
+def load_world(name_or_path: str | os.PathLike[str], *, check_reachable: bool = True) -> World:
     """Load a built-in world by name (``"university_floor"``) or a world file by path.
+
+    With ``check_reachable`` (the default), a robot of the default size (:class:`~uncertnav_env.physics.
+    RobotConfig`) must reach the start's free space and every goal, else
+    :class:`~uncertnav_env.reachability.UnreachableError` (a :class:`WorldFileError`) lists the places.
 
     Raises :class:`TypeError` for a value that is neither, :class:`FileNotFoundError` for a name that is
     neither a file nor a built-in world, and :class:`WorldFileError` for a file that cannot be read or is
@@ -561,14 +565,22 @@ def load_world(name_or_path: str | os.PathLike[str]) -> World:
         )
     path = Path(name_or_path)
     if path.exists():
-        return world_from_dict(read_yaml_file(path), source=str(path))
+        return _reachable(world_from_dict(read_yaml_file(path), source=str(path)), check_reachable)
     builtin = WORLDS_DIR / f"{path}.yaml"
     if not builtin.is_file():
         raise FileNotFoundError(
             f"no world file {str(name_or_path)!r} and no built-in world of that name "
             f"(built-in: {', '.join(available_worlds())})"
         )
-    return world_from_dict(read_yaml_file(builtin), source=str(builtin))
+    return _reachable(world_from_dict(read_yaml_file(builtin), source=str(builtin)), check_reachable)
+
+
+def _reachable(world: World, check: bool) -> World:
+    if check:
+        from uncertnav_env.reachability import check_reachable  # imports physics: only when checking
+
+        check_reachable(world)
+    return world
 
 
 def read_yaml_file(path: Any) -> Any:

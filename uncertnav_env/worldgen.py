@@ -2,8 +2,8 @@
 
 :func:`generate_office` builds a world-file mapping (the same format as ``worlds/*.yaml``) and passes it
 through :func:`~uncertnav_env.world.world_from_dict`, so generated worlds are validated like files and can be
-saved with :func:`~uncertnav_env.world.save_world`. :func:`reachability` answers which goals a disc robot can
-reach from the start on a raster of the collidable solids.
+saved with :func:`~uncertnav_env.world.save_world`. :func:`~uncertnav_env.reachability.reachability` (re-exported
+here) answers which goals a disc robot can reach from the start on a raster of the collidable solids.
 """
 
 from __future__ import annotations
@@ -15,74 +15,8 @@ import numpy as np
 import scipy.ndimage
 import shapely
 
+from uncertnav_env.reachability import Reachability, reachability  # noqa: F401 (re-exported)
 from uncertnav_env.world import WORLD_FORMAT, WORLD_FORMAT_VERSION, World, world_from_dict
-
-
-@dataclass(frozen=True, eq=False)
-class Reachability:
-    """Raster reachability of a world for a disc robot; cell ``(row, col)`` has centre
-    ``origin + (col + 0.5, row + 0.5) * resolution`` (row grows with y, col with x)."""
-
-    origin: tuple[float, float]
-    """World ``(x, y)`` [m] of the lower-left corner of cell (0, 0)."""
-    resolution: float
-    """Cell size [m]."""
-    free: np.ndarray
-    """``(rows, cols)`` bool: a robot centred on the cell centre touches no collidable solid."""
-    reached: np.ndarray
-    """``(rows, cols)`` bool: free cells 4-connected to the start cell."""
-    goals: np.ndarray
-    """``(G,)`` bool: whether each goal's cell is reached."""
-    enclosed: bool
-    """Whether the reached region stays off the raster border (the walls enclose the start)."""
-
-    def cell(self, xy: np.ndarray) -> np.ndarray:
-        """``(..., 2)`` points [m] -> ``(..., 2)`` int ``(row, col)``."""
-        rc = np.floor((np.asarray(xy, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
-        return rc[..., ::-1]
-
-
-def reachability(
-    world: World, robot_radius: float = 0.18, resolution: float = 0.05, robot_height: float = 1.2
-) -> Reachability:
-    """Which goals a disc robot of ``robot_radius`` [m] and ``robot_height`` [m] can reach from the start.
-
-    Every collidable solid is grown by the robot radius (its exact Minkowski sum with the disc) and rasterised
-    at ``resolution`` [m]: a cell is blocked when its centre lies in a grown solid, so even a 2 cm glass pane
-    blocks a band of cells. The reached region is the 4-connected component of the start cell (between two
-    adjacent free centres the robot deviates from free space by at most ``resolution**2 / (8 robot_radius)``).
-    A margin of cells around the world lets an unenclosed world leak to the raster border.
-    """
-    x0, y0, x1, y1 = world.bounds
-    margin = robot_radius + 2 * resolution
-    origin = (x0 - margin, y0 - margin)
-    cols = int(np.ceil((x1 - x0 + 2 * margin) / resolution))
-    rows = int(np.ceil((y1 - y0 + 2 * margin) / resolution))
-    blocked = np.zeros((rows, cols), dtype=bool)
-    grown = shapely.buffer(
-        shapely.polygons([s.polygon for s in world.collidable_solids(robot_height)]),
-        robot_radius,
-        quad_segs=4,
-    )
-    for geom in grown:
-        gx0, gy0, gx1, gy1 = geom.bounds
-        c0 = max(0, int(np.floor((gx0 - origin[0]) / resolution - 0.5)))
-        c1 = min(cols, int(np.ceil((gx1 - origin[0]) / resolution + 0.5)))
-        r0 = max(0, int(np.floor((gy0 - origin[1]) / resolution - 0.5)))
-        r1 = min(rows, int(np.ceil((gy1 - origin[1]) / resolution + 0.5)))
-        cx = origin[0] + (np.arange(c0, c1) + 0.5) * resolution
-        cy = origin[1] + (np.arange(r0, r1) + 0.5) * resolution
-        inside = shapely.contains_xy(geom, cx[None, :], cy[:, None])
-        blocked[r0:r1, c0:c1] |= inside
-    free = ~blocked
-    labels, _ = scipy.ndimage.label(free)
-    grid = Reachability(origin, resolution, free, free, np.zeros(0, dtype=bool), False)
-    sr, sc = grid.cell(np.asarray(world.start[:2]))
-    start_label = labels[sr, sc] if free[sr, sc] else -1
-    reached = labels == start_label
-    gr, gc = grid.cell(world.goal_points).T
-    border = np.concatenate([reached[0], reached[-1], reached[:, 0], reached[:, -1]])
-    return Reachability(origin, resolution, free, reached, reached[gr, gc], not bool(border.any()))
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from uncertnav_env.collision.config import (
     BenchmarkConfig,
     MapMethod,
 )
+from uncertnav_env.collision.outdir import ResultFolder, ResultFolderError, ResultFolderLocked
 from uncertnav_env.collision.report import format_table, no_plan_warnings, too_many_without_plan
 from uncertnav_env.collision.run import run_benchmark, run_external_benchmark
 from uncertnav_env.collision.scenario import Scenario, external_scenario
@@ -51,6 +52,9 @@ __all__ = [
     "PAPER_TABLE_II",
     "BenchmarkConfig",
     "MapMethod",
+    "ResultFolder",
+    "ResultFolderError",
+    "ResultFolderLocked",
     "Scenario",
     "densify",
     "external_scenario",

@@ -10,11 +10,18 @@ from tqdm import tqdm
 
 from uncertnav_env.collision.config import BenchmarkConfig
 from uncertnav_env.collision.mapping_run import simulator_scenario
+from uncertnav_env.collision.outdir import ResultFolder
 from uncertnav_env.collision.report import write_outputs
 from uncertnav_env.collision.scenario import external_scenario
 from uncertnav_env.collision.trips import evaluate, pool_seeds
 from uncertnav_env.physics import Physics, RobotConfig
-from uncertnav_env.world import load_world
+from uncertnav_env.reachability import (
+    check_reachable,
+    reachability,
+    unreachable_places,
+    without_unreachable_goals,
+)
+from uncertnav_env.world import World, load_world
 
 
 class StageTimer:
@@ -34,13 +41,21 @@ class StageTimer:
 
 
 def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], dict[str, Path]]:
-    """The whole simulator-mode benchmark; returns the table rows and the written files."""
+    """The whole simulator-mode benchmark; returns the table rows and the written files.
+
+    ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`)."""
+    with ResultFolder(out_dir) as folder:
+        rows, staged = _simulator_run(config, folder.staging)
+        return rows, folder.publish(staged)
+
+
+def _simulator_run(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], dict[str, Path]]:
     t_start = time.perf_counter()
     rows: list[dict] = []
     stage_bar = tqdm(total=len(config.seeds), desc="seeds", unit="seed", leave=False)
     timer = StageTimer(stage_bar)
     per_seed = []
-    world = load_world(config.world)
+    world, excluded = _reachable_world(config)
     physics = (
         Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
     )
@@ -65,12 +80,26 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
             "shape": scenario.grid.shape,
         },
         "goals": dict(zip(scenario.goal_names, scenario.goals.tolist(), strict=True)),
+        "excluded_goals": excluded,
         "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
         "stage_seconds": timer.seconds,
         "wall_time_s": time.perf_counter() - t_start,
     }
     paths = write_outputs(out_dir, rows, meta, scenario, config.methods, plans, trips)
     return rows, paths
+
+
+def _reachable_world(config: BenchmarkConfig) -> tuple[World, list[str]]:
+    """The benchmark's world, with every goal reachable by the robot's disc: unreachable goals are an error
+    (:class:`~uncertnav_env.reachability.UnreachableError`), or with ``config.allow_unreachable`` excluded with
+    a warning; returns the world and the excluded places."""
+    world = load_world(config.world, check_reachable=False)
+    robot = RobotConfig(radius=config.costmap.robot_radius)
+    if not config.allow_unreachable:
+        check_reachable(world, robot.radius, robot.height)
+        return world, []
+    excluded = unreachable_places(world, reachability(world, robot.radius, robot_height=robot.height))
+    return without_unreachable_goals(world, robot.radius, robot.height), excluded
 
 
 def _jsonable(obj):
@@ -89,7 +118,23 @@ def run_external_benchmark(
     goals_file: Path,
     out_dir: Path,
 ) -> tuple[list[dict], dict[str, Path]]:
-    """The benchmark on externally supplied maps; scores (a), (b), success and SPL (no driving)."""
+    """The benchmark on externally supplied maps; scores (a), (b), success and SPL (no driving). ``out_dir`` is
+    locked and replaced at once, as in :func:`run_benchmark`."""
+    with ResultFolder(out_dir) as folder:
+        rows, staged = _external_run(
+            config, slam_map, uncertainty_maps, ground_truth, goals_file, folder.staging
+        )
+        return rows, folder.publish(staged)
+
+
+def _external_run(
+    config: BenchmarkConfig,
+    slam_map: Path,
+    uncertainty_maps: dict[str, Path],
+    ground_truth: Path,
+    goals_file: Path,
+    out_dir: Path,
+) -> tuple[list[dict], dict[str, Path]]:
     t_start = time.perf_counter()
     scenario, methods = external_scenario(slam_map, uncertainty_maps, ground_truth, goals_file, config)
     rows: list[dict] = []
