@@ -232,3 +232,32 @@ def test_multi_process_vectorisers_with_one_robot_colliding():
     assert len(lines) == len(scenarios)
     fork_start = float(lines[0][3])
     assert fork_start < 30.0  # starts at all under fork with channels; the <= 10 s target is benchmarked
+
+
+def test_sb3_adapter_trains_ppo_with_the_map_wrapper():
+    from stable_baselines3 import PPO
+
+    from uncertnav_env.envs.sb3 import SB3VecEnv, sb3_vec_env
+    from uncertnav_env.wrappers import UncertaintyMapVectorWrapper
+
+    base = gym.make_vec("UncertNavRoomTask-v0", 4, vectorization_mode="vector_entry_point", autoreset_mode="SameStep")
+    venv = SB3VecEnv(UncertaintyMapVectorWrapper(base, source="oracle", crop_size=36))
+    assert venv.observation_space["map"].shape == (1, 36, 36)
+    venv.seed(5)
+    first = venv.reset()
+    venv.seed(5)
+    np.testing.assert_array_equal(venv.reset()["laser"], first["laser"])  # seeds apply at the next reset
+    model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    forward = np.tile([[1.0, 0.0]], (4, 1)).astype(np.float32)
+    for _ in range(200):
+        obs, rewards, dones, infos = venv.step(forward)
+        if dones.any():
+            break
+    i = int(np.flatnonzero(dones)[0])
+    assert "terminal_observation" in infos[i] and infos[i]["terminal_observation"]["map"].shape == (1, 36, 36)
+    assert isinstance(infos[i]["collision_material"], str) and "TimeLimit.truncated" in infos[i]
+    venv.close()
+    with pytest.raises(ValueError, match="SameStep"):
+        SB3VecEnv(gym.make_vec("UncertNavTeaching-v0", 2, vectorization_mode="vector_entry_point"))
+    assert sb3_vec_env("UncertNavTeaching-v0", 2).num_envs == 2

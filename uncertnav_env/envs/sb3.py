@@ -45,7 +45,7 @@ class SB3VecEnv(VecEnv):
             )
         self.venv = venv
         self.render_mode = base.render_mode
-        super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
+        super().__init__(base.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
 
     def reset(self):

@@ -396,6 +396,10 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         bearing = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
         bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
         goal = np.array((min(self._goal_distance, self.max_goal_distance), bearing), dtype=np.float32)
+        if y_hat is not None:  # a scale beyond the range says nothing more
+            r = self.lidar_config.max_range
+            np.clip(y_hat, 0.0, r, out=y_hat)
+            np.clip(u_hat, 0.0, r, out=u_hat)
         obs = self.scale_observation(
             {"laser": x, "goal": goal}
             if y_hat is None
@@ -420,12 +424,16 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         }
         return obs, info
 
+    @property
+    def last_scan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``(x, y, y_hat, u_hat)`` float32 (N,) [m] of the last observation, whatever ``observation``
+        scaling (channels None without ``uncertainty``; clipped to [0, max_range])."""
+        if not self._last:
+            raise RuntimeError("UncertNavEnv: call reset() first")
+        return self._last_scan
+
     def scale_observation(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Clip the channels to [0, max_range] and apply ``observation`` scaling (in place; any batch shape)."""
-        r = self.lidar_config.max_range
-        for key in ("hallucinated", "uncertainty"):
-            if key in obs:
-                np.clip(obs[key], 0.0, r, out=obs[key])
+        """Apply the ``observation`` scaling to an observation in metres (any batch shape)."""
         if self.observation_mode == "unit":  # new arrays: the scan in metres stays for rendering
             for key in ("laser", "hallucinated", "uncertainty"):
                 if key in obs:
@@ -452,19 +460,22 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         robot ``paths`` (a sequence of ``(K, 2)`` world points [m]) drawn under it."""
         if self._renderer is None:
             self._renderer = Renderer(self.world, self.robot_config.radius)
+        from uncertnav_env.render import FrameState
+
         x, y, y_hat, u_hat = self._last_scan if self._last else (None, None, None, None)
-        return self._renderer.frame(
-            self._last_pose if self._last else self.physics.pose,
-            self._goal,
-            self.lidar.beam_angles,
-            x,
-            y,
-            y_hat,
-            u_hat,
-            self.goal_tolerance,
-            paths,
-            self.lidar_config.max_range,
+        state = FrameState(
+            pose=self._last_pose if self._last else self.physics.pose,
+            beam_angles=self.lidar.beam_angles,
+            goal_xy=self._goal,
+            laser=x,
+            true_distance=y,
+            hallucinated=y_hat,
+            uncertainty=u_hat,
+            goal_tolerance=self.goal_tolerance,
+            max_range=self.lidar_config.max_range,
+            paths=paths,
         )
+        return self._renderer.frame(state)
 
     def close(self):
         if self._window is not None:

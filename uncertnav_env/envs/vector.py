@@ -101,6 +101,8 @@ class UncertNavVectorEnv(VectorEnv):
         """The per-robot info dicts of the last reset or step (what :func:`batch_infos` batched)."""
         self.final_infos: dict[int, dict[str, Any]] = {}
         """``SameStep`` mode: robot index -> the info its episode ended with in the last step."""
+        self.final_scans: dict[int, tuple] = {}
+        """``SameStep`` mode: robot index -> ``(pose, (x, y, y_hat, u_hat))`` its episode ended with."""
 
     @property
     def estimator(self):
@@ -141,6 +143,7 @@ class UncertNavVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.size:
             final_obs = [{k: v[i].copy() for k, v in obs.items()} for i in done]
             final_rows = [rows[i] for i in done]
+            self.final_scans = {int(i): (self.envs[i].physics.pose, self.envs[i].last_scan) for i in done}
             for i in done:
                 self.envs[i].begin_reset()
                 self._elapsed[i] = 0
