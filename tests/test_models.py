@@ -285,22 +285,57 @@ def test_mc_dropout_stochastic_and_seeded():
     assert not np.array_equal(a[0], c[0])
 
 
-def test_mc_dropout_matches_unbatched_reference():
-    """The batched 50 x B forward equals 50 separate stochastic passes with the same masks' statistics:
-    its mean converges to the passes' mean, and the std to theirs, per scan of a batch."""
+@pytest.fixture
+def one_torch_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_mc_dropout_matches_unbatched_reference(monkeypatch, one_torch_thread):
+    """The batched ``passes x B`` forward (BN folded, one mask draw per layer) gives, per scan, exactly the
+    mean and std of ``passes`` separate single-scan passes of the plain eval-mode H_D with the same masks;
+    and each scan of a batch gets masks of its own (two copies of one scan get different estimates)."""
+    from uncertnav_env.models import networks
+
     est = _estimators()["mc_dropout"]
-    x = np.random.default_rng(3).uniform(0.5, MAX_RANGE, (2, 128))
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.5, MAX_RANGE, (3, 128))
+    x[1] = x[0]  # the same scan twice: equal results would mean shared masks
+    masks: list[torch.Tensor] = []
+    original = networks._dropout
+
+    def recording(h, p, generator):
+        mask = original(torch.ones_like(h), p, generator)  # the same draw, as keep * 1 / (1 - p)
+        masks.append(mask)
+        return h * mask
+
+    monkeypatch.setattr(networks, "_dropout", recording)
     y_hat, u_hat = est.predict(x, rng=np.random.default_rng(0))
+    passes, batch = est.passes, len(x)
+    assert all(m.shape[0] == passes * batch for m in masks)
+
     net = est.networks["h"].eval()
-    xs = torch.from_numpy((x / MAX_RANGE).astype(np.float32)).unsqueeze(1)
-    g = torch.Generator().manual_seed(0)
+    layers = [*net.encoder, *net.decoder]
+    ref = np.empty((passes, batch, 128))
     with torch.no_grad():
-        samples = torch.stack([net(xs, stochastic=True, generator=g) for _ in range(400)])[:, :, 0]
-    ref_mean = samples.mean(0).numpy() * MAX_RANGE
-    ref_std = samples.std(0).numpy() * MAX_RANGE
-    # 50 passes vs 400: agreement within sampling error on average over beams.
-    assert np.mean(np.abs(y_hat - ref_mean)) < 0.35 * np.mean(ref_std)
-    assert abs(np.mean(u_hat) / np.mean(ref_std) - 1.0) < 0.1
+        for p in range(passes):
+            for b in range(batch):
+                h = torch.from_numpy((x[b] / MAX_RANGE).astype(np.float32)).reshape(1, 1, 128)
+                for i, layer in enumerate(layers):
+                    h = torch.relu(layer(h))
+                    if i < len(layers) - 1:
+                        h = h * masks[i][p * batch + b]  # pass-major: chunk.repeat(passes, 1, 1)
+                ref[p, b] = h.clamp(max=1.0).numpy().ravel() * MAX_RANGE
+    np.testing.assert_allclose(y_hat, ref.mean(axis=0), atol=1e-4)
+    np.testing.assert_allclose(u_hat, np.maximum(ref.std(axis=0, ddof=1), 1e-4 * MAX_RANGE), atol=1e-4)
+
+    assert not np.allclose(y_hat[0], y_hat[1]) and not np.allclose(u_hat[0], u_hat[1])
+    first = masks[0].reshape(passes, batch, -1) > 0
+    same_pass_other_scan = (first[:, 0] == first[:, 1]).float().mean().item()
+    same_scan_other_pass = (first[0, 0] == first[1, 0]).float().mean().item()
+    assert 0.45 < same_pass_other_scan < 0.55 and 0.4 < same_scan_other_pass < 0.6  # independent, p = 0.5
 
 
 @pytest.mark.parametrize("name", ["hallucination", "gaussian", "laplace", "mc_dropout"])
