@@ -161,11 +161,10 @@ def test_save_is_atomic(tmp_path, tiny, monkeypatch):
     assert len(load_dataset(path)) == N_SCANS
 
 
-def test_collect_datasets_writes_three_splits(tmp_path, monkeypatch):
-    """The full pipeline on a toy budget: independent seeds per split, validation floors as specified."""
-    room = load_world("teaching_room")
-    monkeypatch.setattr(data_mod, "load_world", lambda name: room)
-    monkeypatch.setattr(data_mod, "generate_office", lambda rng: room)
+def test_collect_datasets_writes_three_splits(tmp_path):
+    """The full pipeline on a toy budget, on the real floors (nothing mocked): independent seeds per split, a
+    procedural office plus the two built-in floors for training, the validation floors as specified, and every
+    recorded true distance is the lidar's on the floor the metadata names."""
     paths = data_mod.collect_datasets(
         tmp_path, seed=3, n_train=60, n_val=20, n_generated=1, show_progress=False
     )
@@ -173,7 +172,18 @@ def test_collect_datasets_writes_three_splits(tmp_path, monkeypatch):
     train, v2, v3 = (load_dataset(paths[k]) for k in ("train", "val2f", "val3f"))
     assert len(train) == 60 and len(v2) == 20 and len(v3) == 20
     assert [w["source"] for w in train.metadata["worlds"]] == ["generate_office[0]", *data_mod.TRAIN_FLOORS]
+    assert train.metadata["worlds"][0]["name"].startswith("office_")
     assert v2.metadata["worlds"][0]["source"] == "university_floor"
     assert v3.metadata["worlds"][0]["source"] == "office_floor3"
+    for split in (train, v2, v3):
+        for index, info in enumerate(split.metadata["worlds"]):
+            if info["source"].startswith("generate_office"):
+                continue
+            floor = load_world(info["source"])
+            assert info["name"] == floor.name
+            rows = split.world == index
+            assert rows.sum() == info["scans"] > 0
+            _, y = Lidar(floor).scan(split.pose[rows].astype(np.float64))
+            np.testing.assert_allclose(split.y[rows], y, atol=1e-4)  # poses are stored as float32
     assert train.metadata["seed"] == v2.metadata["seed"] == 3
     assert len({train.metadata["split_seed"], v2.metadata["split_seed"], v3.metadata["split_seed"]}) == 3
