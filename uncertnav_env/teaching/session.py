@@ -1,0 +1,407 @@
+"""A teaching session: the env with its network channels, the robot's own maps (the Algorithm-1 uncertainty map
+of :class:`~uncertnav_env.wrappers.UncertaintyMapWrapper` and a laser-only SLAM map), planning on them, a
+pure-pursuit follower, and the picture of it all. No window here: :mod:`uncertnav_env.teaching.app` shows the
+frames with pygame, :mod:`uncertnav_env.teaching.lesson` scripts a session, and tests drive it directly.
+
+Planning on the robot's maps follows the benchmark's costmap (:mod:`uncertnav_env.planning.costmap`): the SLAM
+map is the trinary static layer, the uncertainty map (scale mode, occupied 0.75, free 0.02) the second layer,
+combined by maximum and inflated; navfn-like planning on it. One difference: space the robot has not seen yet is
+traversable at the highest cost (navfn ``allow_unknown``), so a goal in unexplored space can be reached.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from uncertnav_env.envs.uncertnav import UncertNavEnv
+from uncertnav_env.mapping.laser_map import LaserOccupancyMap
+from uncertnav_env.mapping.rosmap import RosMap
+from uncertnav_env.planning.costmap import CostmapParams, build_costmap
+from uncertnav_env.planning.follower import FollowerConfig, PathFollower
+from uncertnav_env.planning.navfn import NavfnPlanner
+from uncertnav_env.render import FrameState, Layers, Renderer
+from uncertnav_env.teaching import panel
+from uncertnav_env.teaching.keys import ANGULAR_STEP, LINEAR_STEP
+from uncertnav_env.wrappers import UncertaintyMapWrapper
+
+UNCERTAINTY_THRESHOLDS = (0.75, 0.02)
+"""(occupied, free) of the uncertainty map's scale-mode encoding (the paper's, as in the benchmark)."""
+TRAIL_LENGTH = 3000
+"""Most robot positions kept for the drawn trail."""
+MESSAGE_FRAMES = 90
+"""Frames a status message stays in the caption bar."""
+
+
+@dataclass(frozen=True)
+class TeachConfig:
+    """A teaching session's settings.
+
+    Attributes:
+        world: built-in world name or world-file path.
+        uncertainty: estimator of y-hat and u-hat: ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``.
+        width: window width [px] (map view + side panel), >= 800.
+        map_resolution: cell size [m] of the robot's maps.
+        map_alpha: Algorithm 1's correlation factor alpha. The paper's 0.01 suits a mapping run of
+            thousands of scans; a class watches a few hundred, so the default 0.02 lets a cell that several
+            scans agree on reach "occupied" within seconds.
+        replan_every: steps between replans while driving to a goal (the plan follows the growing map).
+        seed: seed of the env's first reset (lidar noise, MC Dropout masks).
+        costmap: footprint and inflation of the planner's costmap.
+        follower: the pure-pursuit follower that drives planned paths.
+    """
+
+    world: str | os.PathLike[str] = "teaching_room"
+    uncertainty: Literal["laplace", "gaussian", "mc_dropout"] = "laplace"
+    width: int = 1280
+    map_resolution: float = 0.05
+    map_alpha: float = 0.02
+    replan_every: int = 10
+    seed: int = 0
+    costmap: CostmapParams = field(default_factory=CostmapParams)
+    follower: FollowerConfig = field(default_factory=lambda: FollowerConfig(max_linear_speed=0.4))
+
+    def __post_init__(self) -> None:
+        if isinstance(self.width, bool) or not isinstance(self.width, int) or self.width < 800:
+            raise ValueError(f"TeachConfig.width must be an integer >= 800 [px], got {self.width!r}")
+        if (
+            isinstance(self.replan_every, bool)
+            or not isinstance(self.replan_every, int)
+            or self.replan_every < 1
+        ):
+            raise ValueError(f"TeachConfig.replan_every must be an integer >= 1, got {self.replan_every!r}")
+        if not (isinstance(self.map_resolution, int | float) and 0.01 <= self.map_resolution <= 0.5):
+            raise ValueError(
+                f"TeachConfig.map_resolution must be in [0.01, 0.5] m, got {self.map_resolution!r}"
+            )
+
+
+class TeachSession:
+    """One robot in one world, its maps and plans, and the window picture (see the module docstring)."""
+
+    def __init__(self, config: TeachConfig | None = None):
+        config = TeachConfig() if config is None else config
+        self.config = config
+        base = UncertNavEnv(config.world, uncertainty=config.uncertainty, collision="continue")
+        self.env = UncertaintyMapWrapper(base, resolution=config.map_resolution, alpha=config.map_alpha)
+        self.base = base
+        self.world = base.world
+        panel_w = round(panel.PANEL_WIDTH * config.width / 1280)
+        self.renderer = Renderer(
+            self.world, base.robot_config.radius, width=config.width - panel_w, legend=False
+        )
+        self.layout = panel.layout(self.renderer, config.width, panel_w)
+        self.text_size = 14 if config.width < 1600 else 18
+        self.plot = panel.ScanPlot(
+            (panel_w, panel.PLOT_HEIGHT), base.lidar.beam_angles, base.lidar_config.max_range
+        )
+        self._canvas = self._static_canvas()
+        self._help = panel.help_overlay((self.layout.view[2], self.layout.view[3]), self.text_size)
+        self.layers = Layers()
+        self.map_source: Literal["uncertainty", "slam"] = "uncertainty"
+        self.paused = False
+        self.show_help = False
+        self.caption = ""
+        """Caption text (a lesson's); status messages show when it is empty."""
+        self.hints = True
+        """Whether the HUD shows how to set a goal (a lesson turns it off)."""
+        self._seeded = False
+        self.reset()
+
+    # -- state -----------------------------------------------------------------------------------------------
+
+    def reset(self, start: tuple[float, float, float] | None = None) -> None:
+        """Robot to the world's start (or ``start``), maps cleared, goal and command dropped."""
+        options = {} if start is None else {"start": start}
+        seed = None if self._seeded else self.config.seed
+        self._seeded = True
+        self.obs, self.info = self.env.reset(seed=seed, options=options)
+        self.slam = LaserOccupancyMap(self.env.grid)
+        self._integrate_slam()
+        self.trail = [self.pose[:2].copy()]
+        self.steps = 0
+        self.contact_steps = 0
+        self.last_contact: tuple[str, str, int] | None = None
+        """(material, part, step) of the latest contact."""
+        self.command = (0.0, 0.0)
+        """Teleop command (v [m/s], w [rad/s]) while no goal is being driven to."""
+        self.goal: np.ndarray | None = None
+        self.plan: np.ndarray | None = None
+        self.slam_plan: np.ndarray | None = None
+        self.follower: PathFollower | None = None
+        self.reached = False
+        self._goal_index = -1
+        self._message, self._message_frames = "", 0
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Robot ``(x [m], y [m], yaw [rad])``."""
+        return np.asarray(self.info["pose"], np.float64)
+
+    @property
+    def driving(self) -> bool:
+        """Whether the follower is driving to a goal."""
+        return self.follower is not None
+
+    def say(self, message: str) -> None:
+        """Show a status message in the caption bar for a while."""
+        self._message, self._message_frames = message, MESSAGE_FRAMES
+
+    def _integrate_slam(self) -> None:
+        lidar = self.base.lidar
+        self.slam.integrate(self.pose, lidar.beam_angles, self.obs["laser"], lidar.config.max_range)
+
+    # -- driving ---------------------------------------------------------------------------------------------
+
+    def step(self, command: tuple[float, float] | None = None) -> None:
+        """One env step with ``command`` (v [m/s], w [rad/s]); default the follower's or the teleop command."""
+        if command is None:
+            command = self._drive_command()
+        rob = self.base.robot_config
+        action = np.array([command[0] / rob.max_linear_speed, command[1] / rob.max_angular_speed], np.float32)
+        self.last_command = command
+        self.obs, _, _, _, self.info = self.env.step(np.clip(action, -1.0, 1.0))
+        self.steps += 1
+        self._integrate_slam()
+        self.trail.append(self.pose[:2].copy())
+        if len(self.trail) > TRAIL_LENGTH:
+            del self.trail[: len(self.trail) - TRAIL_LENGTH]
+        if self.info["collision"]:
+            self.contact_steps += 1
+            self.last_contact = (self.info["collision_material"], self.info["collision_part"], self.steps)
+        if self.goal is not None and not self.reached:
+            if math.dist(self.pose[:2], self.goal) <= self.base.goal_tolerance:
+                self.reached, self.follower = True, None
+                self.say("goal reached")
+            elif self.driving and self.steps % self.config.replan_every == 0:
+                self.replan()
+
+    def _drive_command(self) -> tuple[float, float]:
+        if self.follower is not None:
+            return self.follower.command(self.pose)
+        if self.goal is not None:
+            return 0.0, 0.0
+        return self.command
+
+    def nudge(self, dv: float = 0.0, dw: float = 0.0) -> None:
+        """Change the teleop command by ``dv`` [m/s] and ``dw`` [rad/s] (drops a goal being driven to)."""
+        if self.goal is not None:
+            self.clear_goal()
+        rob = self.base.robot_config
+        v = float(np.clip(round(self.command[0] + dv, 3), -rob.max_linear_speed, rob.max_linear_speed))
+        w = float(np.clip(round(self.command[1] + dw, 3), -rob.max_angular_speed, rob.max_angular_speed))
+        self.command = (v, w)
+
+    def stop(self) -> None:
+        self.clear_goal()
+        self.command = (0.0, 0.0)
+
+    def set_goal(self, xy) -> bool:
+        """Plan to ``xy`` [m] on the robot's maps and drive there; False (and a message) when no plan exists."""
+        self.goal = np.asarray(xy, np.float64).reshape(2).copy()
+        self.reached = False
+        self.command = (0.0, 0.0)
+        return self.replan()
+
+    def next_goal(self) -> bool:
+        """Set the next named goal of the world."""
+        self._goal_index = (self._goal_index + 1) % len(self.world.goals)
+        goal = self.world.goals[self._goal_index]
+        self.say(f"goal: {goal.name}")
+        return self.set_goal(goal.xy)
+
+    def clear_goal(self) -> None:
+        self.goal, self.plan, self.slam_plan, self.follower, self.reached = None, None, None, None, False
+
+    def costmaps(self) -> tuple[np.ndarray, np.ndarray]:
+        """(costmap of the uncertainty map, costmap of the SLAM map) on the robot's maps as they are now."""
+        grid = self.env.grid
+        slam_values = self.slam.trinary()
+        umap = self.env.uncertainty_map
+        occ = np.where(umap.log_odds == 0.0, np.nan, umap.occupancy())
+        occupied, free = UNCERTAINTY_THRESHOLDS
+        values = RosMap.from_occupancy(
+            occ, grid, "scale", occupied_thresh=occupied, free_thresh=free
+        ).ros_values()
+        params = self.config.costmap
+        return (
+            build_costmap(slam_values, [values], grid, params),
+            build_costmap(slam_values, [], grid, params),
+        )
+
+    def replan(self, slam: bool | None = None) -> bool:
+        """Plan from the robot to the goal on the uncertainty map (and on the SLAM map when ``slam``, default:
+        when that layer is on); the follower drives the new plan. False when there is no plan."""
+        if self.goal is None:
+            return False
+        costs, slam_costs = self.costmaps()
+        start = self.pose[:2]
+        self.plan = NavfnPlanner(costs, self.env.grid, allow_unknown=True).plan(start, self.goal)
+        if slam if slam is not None else self.layers.slam_plan:
+            self.slam_plan = NavfnPlanner(slam_costs, self.env.grid, allow_unknown=True).plan(
+                start, self.goal
+            )
+        if self.plan is None:
+            self.follower = None
+            self.say("no plan: the goal (or the robot) is in or next to an obstacle on the map")
+            return False
+        self.follower = PathFollower(self.plan, self.config.follower)
+        return True
+
+    def click(self, x: int, y: int, button: int) -> None:
+        """A mouse click at window pixel ``(x, y)``: left (1) sets the goal there, right (3) cancels it."""
+        left, top, w, h = self.layout.view
+        if not (left <= x < left + w and top <= y < top + h):
+            return
+        if button == 1:
+            xy = self.renderer.to_world((x - left, y - top))
+            if self.set_goal(xy):
+                self.say(f"goal ({xy[0]:.1f}, {xy[1]:.1f}) m: driving the plan")
+        elif button == 3:
+            self.clear_goal()
+            self.say("goal cancelled")
+
+    def handle(self, command: str) -> None:
+        """Carry out a key command of :data:`uncertnav_env.teaching.keys.KEYS` (not the window's own:
+        screenshot and quit)."""
+        if command.startswith("layer:"):
+            name = command.split(":", 1)[1]
+            self.layers = self.layers.toggled(name)
+            if name == "slam_plan" and self.layers.slam_plan and self.goal is not None:
+                self.replan(slam=True)
+        elif command in ("forward", "backward"):
+            self.nudge(dv=LINEAR_STEP if command == "forward" else -LINEAR_STEP)
+        elif command in ("left", "right"):
+            self.nudge(dw=ANGULAR_STEP if command == "left" else -ANGULAR_STEP)
+        elif command == "stop":
+            self.stop()
+        elif command == "map_source":
+            self.map_source = "slam" if self.map_source == "uncertainty" else "uncertainty"
+            self.say(f"map layer: {self.map_label}")
+        elif command == "next_goal":
+            self.next_goal()
+        elif command == "pause":
+            self.paused = not self.paused
+        elif command == "single_step":
+            self.paused = True
+            self.step()
+        elif command == "reset":
+            self.reset()
+            self.say("reset: robot at the start, maps cleared")
+        elif command == "help":
+            self.show_help = not self.show_help
+        else:
+            raise ValueError(f"TeachSession.handle: unknown command {command!r}")
+
+    # -- picture ---------------------------------------------------------------------------------------------
+
+    @property
+    def map_label(self) -> str:
+        return (
+            "uncertainty map (Algorithm 1)" if self.map_source == "uncertainty" else "SLAM map (laser only)"
+        )
+
+    def map_log_odds(self) -> np.ndarray:
+        """Log-odds of occupied of the map the map layer shows (0 = unknown)."""
+        return self.slam.log_odds if self.map_source == "slam" else self.env.uncertainty_map.log_odds
+
+    def frame_state(self) -> FrameState:
+        """What the map view shows now."""
+        return FrameState.from_step(
+            self.env, self.obs, self.info,
+            goal_xy=self.goal,
+            paths=(np.asarray(self.trail),),
+            map_log_odds=self.map_log_odds() if self.layers.map else None,
+            map_grid=self.env.grid,
+            plan=self.plan,
+            slam_plan=self.slam_plan,
+        )  # fmt: skip
+
+    def _static_canvas(self) -> Image.Image:
+        lay = self.layout
+        img = Image.new("RGB", (lay.width, lay.height), (255, 255, 255))
+        d = ImageDraw.Draw(img)
+        left = lay.plot[0]
+        d.line((left, lay.view[1], left, lay.caption_top), fill=(180, 180, 180))
+        Renderer.draw_legend(d, (left + 10, lay.legend_top + 6), self.renderer.text_size)
+        return img
+
+    def frame(self, fps: float | None = None) -> np.ndarray:
+        """The whole window ``(H, W, 3)`` uint8: HUD, map view, scan plot and legend, caption, help."""
+        lay = self.layout
+        canvas = self._canvas.copy()
+        left, top, _, _ = lay.view
+        canvas.paste(self.renderer.image(self.frame_state(), self.layers), (left, top))
+        plot = self.plot.draw(
+            self.obs["laser"], self.info["true_distance"], self.obs.get("hallucinated"),
+            self.obs.get("uncertainty"), self.layers,
+        )  # fmt: skip
+        canvas.paste(plot, lay.plot[:2])
+        canvas.paste(panel.text_bar((lay.width, panel.HUD_HEIGHT), self._hud(fps), self.text_size), (0, 0))
+        text = self.caption or self._message
+        if self._message_frames > 0:
+            self._message_frames -= 1
+            if self._message_frames == 0:
+                self._message = ""
+        bar = panel.caption_bar((lay.width, lay.height - lay.caption_top), text, self.text_size + 2)
+        canvas.paste(bar, (0, lay.caption_top))
+        if self.show_help:
+            canvas.paste(self._help, (left + 10, top + 10), mask=self._help)
+        return np.asarray(canvas)
+
+    def _hud(self, fps: float | None) -> list[list[tuple[str, tuple[int, int, int]]]]:
+        white, grey, red, green = panel.BAR_TEXT, (160, 160, 160), (255, 110, 110), (130, 230, 130)
+        v, w = getattr(self, "last_command", (0.0, 0.0)) if self.driving else self.command
+        row1 = [(f"step {self.steps}  t {self.steps * self.base.dt:.1f} s   ", white)]
+        row1.append((f"v {v:+.2f} m/s  w {w:+.2f} rad/s   ", white))
+        if self.last_contact is not None:
+            material, part, step = self.last_contact
+            now = step == self.steps
+            row1.append(
+                (f"{'COLLISION' if now else 'last contact'}: {material} {part}", red if now else grey)
+            )
+            row1.append((f" ({self.contact_steps} contact steps)   ", grey))
+        else:
+            row1.append(("no collision   ", grey))
+        if self.goal is not None:
+            d = math.dist(self.pose[:2], self.goal)
+            row1.append((f"goal {d:.2f} m   ", white))
+            state = (
+                "SUCCESS"
+                if self.reached
+                else "driving"
+                if self.driving
+                else "planned"
+                if self.plan is not None
+                else "no plan"
+            )
+            row1.append((state, green if self.reached else red if state == "no plan" else white))
+        elif self.hints:
+            row1.append(("goal: click the map or press G", grey))
+        row2: list[tuple[str, tuple[int, int, int]]] = []
+        for i, (name, label) in enumerate(
+            (("ground_truth", "truth"), ("laser", "x"), ("true_distance", "y"), ("hallucinated", "y-hat"),
+             ("band", "u-hat"), ("map", "map"), ("plan", "plan"), ("slam_plan", "SLAM plan"))
+        ):  # fmt: skip
+            row2.append((f"{i + 1} {label}  ", panel.ON if getattr(self.layers, name) else panel.OFF))
+        row2.append((f"| map: {self.map_label}  ", white))
+        if self.paused:
+            row2.append(("PAUSED (p: resume, n: step)  ", (255, 210, 90)))
+        row2.append(("| h: help  ", grey))
+        if fps is not None:
+            row2.append((f"{fps:.0f} fps", grey))
+        return [row1, row2]
+
+
+def save_png(frame: np.ndarray, path: str | os.PathLike[str]) -> Path:
+    """Write a frame as PNG."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(frame).save(path)
+    return path
