@@ -1,10 +1,9 @@
 """Random navigation tasks: start poses and goals drawn over the reachable free space of a world, and a
 curriculum on the start-goal distance.
 
-Free space is rasterised at :data:`SAMPLE_RESOLUTION` from every solid the robot can hit (glass and table tops
-included: :func:`~uncertnav_env.mapping.ground_truth.rasterize_solids`), kept where the clearance is at least
-the robot radius plus :data:`CLEARANCE_MARGIN`, and restricted to the connected part that holds the world's
-start, so every sampled start can reach every sampled goal.
+Free space is the reached region of :func:`uncertnav_env.reachability.reachability` (every solid the robot can
+hit, glass and table tops included, grown by the robot radius plus :data:`CLEARANCE_MARGIN`, 4-connected to the
+world's start) on a raster of :data:`SAMPLE_RESOLUTION`, so every sampled start can reach every sampled goal.
 """
 
 from __future__ import annotations
@@ -13,10 +12,8 @@ import math
 from collections import deque
 
 import numpy as np
-from scipy import ndimage
 
-from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.mapping.ground_truth import rasterize_solids
+from uncertnav_env.reachability import reachability
 from uncertnav_env.world import World
 
 SAMPLE_RESOLUTION = 0.1
@@ -29,24 +26,14 @@ class FreeSpace:
     """The reachable free cells of ``world`` for a disc of ``robot_radius`` [m] and ``robot_height`` [m]."""
 
     def __init__(self, world: World, robot_radius: float, robot_height: float):
-        grid = GridSpec.around(world.bounds, SAMPLE_RESOLUTION, margin=0.0)
-        blocked = rasterize_solids(world.collidable_solids(robot_height), grid)
-        clearance = ndimage.distance_transform_edt(~blocked) * SAMPLE_RESOLUTION
-        free = clearance >= robot_radius + CLEARANCE_MARGIN
-        labels, _ = ndimage.label(free)
-        rc = grid.world_to_cell(np.asarray(world.start[:2]))
-        inside = grid.contains(rc) and free[rc[0], rc[1]]
-        if inside:
-            keep = labels == labels[rc[0], rc[1]]
-        else:  # the start itself is tight: the largest free component
-            sizes = np.bincount(labels.ravel())
-            sizes[0] = 0
-            keep = labels == int(np.argmax(sizes))
-        cells = np.argwhere(keep)
-        if len(cells) == 0:
-            raise ValueError(f"world {world.name!r}: no free space for a robot of radius {robot_radius} m")
-        self.points = grid.cell_center(cells)
+        reach = reachability(world, robot_radius + CLEARANCE_MARGIN, SAMPLE_RESOLUTION, robot_height)
+        self.points = reach.points()
         """Centres ``(M, 2)`` [m] of the reachable free cells."""
+        if len(self.points) == 0:
+            raise ValueError(
+                f"world {world.name!r}: no free space reachable from the start for a robot of radius "
+                f"{robot_radius} m (+ {CLEARANCE_MARGIN} m clearance)"
+            )
         self.resolution = SAMPLE_RESOLUTION
 
     def sample_start(self, rng: np.random.Generator) -> np.ndarray:

@@ -108,8 +108,10 @@ class UncertNavVectorEnv(VectorEnv):
     def estimator(self):
         """The estimator shared by all robots (loaded on first use, like the single env's)."""
         est = self.envs[0].estimator
-        for env in self.envs[1:]:
-            env._estimator = est
+        if est is not None and est is not self.envs[-1]._estimator:
+            est.threads = None  # one batched forward for all robots: torch's own thread count pays off
+            for env in self.envs[1:]:
+                env._estimator = est
         return est
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | Sequence | None = None):

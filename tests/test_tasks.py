@@ -1,0 +1,100 @@
+"""Task presets: random start/goal over reachable free space, curriculum, observation scaling, reward presets
+and their terms."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import uncertnav_env  # noqa: F401  (registers the ids)
+from uncertnav_env.envs.tasks import Curriculum
+from uncertnav_env.envs.uncertnav import UncertNavEnv
+from uncertnav_env.reachability import reachability
+
+
+def test_random_tasks_lie_in_reachable_free_space_within_the_distance_band():
+    env = gym.make("UncertNavRoomTask-v0")
+    base = env.unwrapped
+    reach = reachability(base.world)
+    lo, hi = base.goal_distance_range
+    starts = set()
+    for seed in range(30):
+        _, info = env.reset(seed=seed)
+        start, goal = info["pose"], info["goal_xy"]
+        assert lo - 1e-9 <= math.dist(start[:2], goal) <= hi + 1e-9
+        assert reach.is_reachable(np.array([start[:2], goal])).all()
+        assert base.physics.obstacle_near(start[:2], margin=0.09) is None
+        starts.add(tuple(np.round(start, 3)))
+    assert len(starts) == 30  # a new start every episode
+    _, a = env.reset(seed=4)
+    _, b = env.reset(seed=4)
+    np.testing.assert_array_equal(a["goal_xy"], b["goal_xy"])  # seeded
+
+
+def test_unit_observations_lie_in_zero_one():
+    env = gym.make("UncertNavRoomTask-v0", uncertainty="laplace")
+    obs, _ = env.reset(seed=0)
+    for key, space in env.observation_space.spaces.items():
+        assert space.contains(obs[key]), key
+    for key in ("laser", "hallucinated", "uncertainty"):
+        assert 0.0 <= obs[key].min() and obs[key].max() <= 1.0
+    assert env.observation_space["laser"].high.max() == 1.0
+    base = env.unwrapped
+    x, _, y_hat, _ = base.last_scan  # the scan in metres stays available
+    np.testing.assert_allclose(obs["laser"], x / 10.0, rtol=1e-6)
+    np.testing.assert_allclose(obs["goal"][0], min(base._goal_distance, 32.0) / 32.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("reward", ["dense", "sparse"])
+def test_reward_terms_sum_to_the_reward(reward):
+    env = gym.make("UncertNavTeaching-v0", reward=reward, collision="continue")
+    env.reset(seed=0)
+    progress_seen = False
+    for _ in range(60):
+        _, r, terminated, truncated, info = env.step(np.array([1.0, 0.1], np.float32))
+        terms = info["reward_terms"]
+        assert set(terms) == {"progress", "time", "success", "collision"}
+        assert r == pytest.approx(sum(terms.values()))
+        progress_seen |= terms["progress"] != 0.0
+        if info["collision"]:
+            assert terms["collision"] == -10.0
+        if terminated or truncated:
+            break
+    assert progress_seen == (reward == "dense")
+
+
+def test_curriculum_widens_the_band_with_success():
+    c = Curriculum(1.0, 5.0, initial=1.0, increment=0.5, window=4, threshold=0.75)
+    assert c.band() == (1.0, 2.0)
+    for ok in (True, True, False, True):
+        c.record(ok)
+    assert c.band() == (1.0, 2.5)
+    for _ in range(4):
+        c.record(False)
+    assert c.band() == (1.0, 2.5)
+    for _ in range(40):
+        c.record(True)
+    assert c.band() == (1.0, 5.0)
+    env = UncertNavEnv("teaching_room", task="random", goal_distance=(1.0, 6.0), curriculum=True)
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        assert math.dist(info["pose"][:2], info["goal_xy"]) <= 2.0 + 1e-9  # the initial band
+
+
+def test_bad_preset_options_name_the_argument():
+    for kwargs, name in [
+        ({"task": "maze"}, "task"),
+        ({"observation": "pixels"}, "observation"),
+        ({"reward": "shaped"}, "reward"),
+        ({"goal_distance": (5.0, 1.0)}, "goal_distance"),
+        ({"goal_distance": "far"}, "goal_distance"),
+        ({"curriculum": "yes"}, "curriculum"),
+        ({"max_goal_distance": 0}, "max_goal_distance"),
+    ]:
+        with pytest.raises(ValueError, match=name):
+            UncertNavEnv("teaching_room", **kwargs)
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        gym.make("UncertNavRoomTask-v0", magic=1)
