@@ -15,7 +15,7 @@ Reads the validation sets ``val2f.npz`` / ``val3f.npz`` written by :func:`uncert
 * calibration: fraction of true distances inside each model's 50 % and 90 % central intervals;
 * Pearson correlation of u-hat with y-hat (Fig. 5: strong for MC Dropout in the paper, absent for ours);
 * inference timings: H + U at batch 1 [ms/scan] and batch 64 [scans/s], MC Dropout (50 passes) [ms/scan],
-  against the targets of the issue (median of repeated runs; the machine may be shared).
+  against the targets of docs/design.md section 6 (median of repeated runs; the machine may be shared).
 
 Prints a table and one JSON document (also written to ``--out``) and draws Fig. 5 (u-hat against y-hat on
 Val2F, ours vs MC Dropout) to ``--figure``. MC Dropout is seeded by ``--seed``.

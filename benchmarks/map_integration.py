@@ -1,4 +1,4 @@
-"""Benchmark: integrating 128-beam scans into a 0.05 m map (target: <= 0.2 ms per scan in the room case).
+"""Benchmark: integrating 128-beam scans into a 0.05 m map (target: <= 0.2 ms per scan in the room case, docs/design.md section 6).
 
 Seeded synthetic scans of a 12 x 8 m room (ranges = exact distance to the walls, u_hat uniform in
 [0.03, 0.3] m), plus the worst case where every beam is a 10 m no-hit. Reports the compiled kernel per scan

@@ -1,4 +1,4 @@
-"""Benchmark: navfn-like planning on a 1,200 x 1,800-cell costmap (issue 4 target: <= 10 ms per plan,
+"""Benchmark: navfn-like planning on a 1,200 x 1,800-cell costmap (target, docs/design.md section 6: <= 10 ms per plan,
 amortised over 400 trips among 15 goals, one potential field per goal).
 
 A seeded synthetic floor of 90 x 60 m at 0.05 m (corridors, rooms with doors, furniture, unexplored patches,

@@ -1,4 +1,4 @@
-"""Throughput benchmark of issue 2: lidar rays/s against a naive per-beam Pymunk loop, side by side on the
+"""Throughput benchmark (targets: docs/design.md section 6): lidar rays/s against a naive per-beam Pymunk loop, side by side on the
 same world and poses; how the lidar's cost grows with the number of segments; ``UncertNav-v0`` reset time and
 env steps/s; and a physics step with our lidar against one with the naive Pymunk lidar.
 
@@ -6,7 +6,7 @@ env steps/s; and a physics step with our lidar against one with the naive Pymunk
 
 Seeded (poses, actions, noise); prints one JSON document and also writes it to ``--out``. Rates are the median
 over ``--repeats`` timed runs after a warm-up (the first numba call compiles or loads its cache); the machine
-may be shared, so the best run is reported too. Targets (issue 2): >= 2 M native rays/s; >= 5x the naive
+may be shared, so the best run is reported too. Targets (docs/design.md section 6): >= 2 M native rays/s; >= 5x the naive
 Pymunk loop; >= 10,000 env steps/s; reset <= 20 ms.
 """
 

@@ -213,7 +213,7 @@ def test_grid_buckets_each_segment_in_every_cell_it_touches(seg, cell):
 
 
 # ---------------------------------------------------------------------------------------------------------
-# The cues of SPEC.md section 1 on hand-built worlds with known distances
+# The cues of docs/design.md section 1 on hand-built worlds with known distances
 
 
 def make_world(*obstacles: dict) -> World:

@@ -5,7 +5,7 @@ For each beam the :class:`Lidar` returns
 * ``x``: the range a real 2D lidar mounted at height ``h*`` reports: the first solid with
   ``z_min <= h* <= z_max``; opaque materials return at any incidence, glass only when the beam is within
   ``glass_return_angle`` of the pane's normal (specular reflection: a real scanner sees a window head-on and
-  misses it at oblique incidence, SPEC.md section 1). Table tops and bench seats lie above the scan plane, so
+  misses it at oblique incidence, docs/design.md section 1). Table tops and bench seats lie above the scan plane, so
   the beam passes under them and returns from the legs or what stands behind;
 * ``y``: the true distance of eq. 1, ``min over h in [0, H]`` of the obstacle distance: the first solid
   the robot of height ``H`` can hit (``z_min < H``), glass and table tops included. Hence ``y <= x``
@@ -14,7 +14,7 @@ For each beam the :class:`Lidar` returns
 The defaults are those of a typical indoor robot lidar (e.g. Hokuyo UST-10LX, RPLIDAR S-series): 270 deg field
 of view, ~1 deg native resolution (256 native beams), 10 m range, 1 cm range noise. The ``native_beams`` are
 min-pooled to the ``n_beams`` bins the networks take, as the paper's data pipeline min-pools its
-higher-resolution ground truth down to the beam count (SPEC.md section 2): a bin reports the nearest return
+higher-resolution ground truth down to the beam count (docs/design.md section 2): a bin reports the nearest return
 among its native beams, so no thin obstacle disappears by subsampling.
 """
 

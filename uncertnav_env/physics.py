@@ -42,7 +42,7 @@ _RESTING_OVERLAP = 1e-3
 class RobotConfig:
     """The robot: a disc of ``radius`` [m] and ``height`` H [m] (paper eq. 1) with velocity limits.
 
-    Defaults follow the TurtleBot 2 of the paper's experiment (SPEC.md section 5: robot_radius 0.18 m).
+    Defaults follow the TurtleBot 2 of the paper's experiment (docs/design.md section 5.1: robot_radius 0.18 m).
     """
 
     radius: float = 0.18

@@ -4,7 +4,7 @@
 weights file (:mod:`uncertnav_env.models.estimators`) atomically:
 
 ================  =====================================================================================
-``hallucination`` H (SPEC.md section 2): RMSLE on values scaled by the max range, target ``min(x, y)``,
+``hallucination`` H (docs/design.md section 2): RMSLE on values scaled by the max range, target ``min(x, y)``,
                   random mirror flip (p = 0.5), Adam lr 1e-3, batch 32.
 ``mc_dropout``    H_D: the same with dropout 0.5 after every hidden convolutional layer (paper IV-B).
 ``gaussian``      U (paper III-B): input ``[x, H(x)]`` of the trained H, negative log-likelihood of eq. 3
@@ -86,7 +86,7 @@ class TrainConfig:
 
 
 def rmsle(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Root mean squared logarithmic error on scaled values (SPEC.md section 2)."""
+    """Root mean squared logarithmic error on scaled values (docs/design.md section 2)."""
     return torch.sqrt(torch.mean((torch.log1p(pred) - torch.log1p(target)) ** 2))
 
 

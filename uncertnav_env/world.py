@@ -3,7 +3,7 @@
 A world is a set of :class:`Solid` prisms (a polygon footprint in metres extruded over a height interval
 ``[z_min, z_max]`` in metres) built from the higher-level obstacles of a world file (walls, glass walls,
 tables, benches, open shelves, blocks). Whether the single-height 2D lidar sees a solid, and whether the
-robot can hit it, follows from its material and height interval alone (paper eq. 1, SPEC.md section 1):
+robot can hit it, follows from its material and height interval alone (paper eq. 1, docs/design.md section 1):
 
 * the lidar at height ``h*`` sees a solid when ``z_min <= h* <= z_max``; glass (``specular``) returns only
   near normal incidence;
@@ -58,7 +58,7 @@ class Material:
     """How a material reacts to a 2D lidar beam.
 
     ``opaque`` returns at any incidence; ``specular`` (glass) returns only when the beam is within the
-    lidar's specular angle of the surface normal (SPEC.md section 1).
+    lidar's specular angle of the surface normal (docs/design.md section 1).
     """
 
     name: str

@@ -1,5 +1,5 @@
 # University floor modelled on the setting of Verdoja, Lundell, Kyrki, "Deep Network Uncertainty Maps for
-# Indoor Navigation" (SPEC.md section 5): a 60 x 32 m floor with two long corridors joined by a cross corridor,
+# Indoor Navigation" (docs/design.md section 5): a 60 x 32 m floor with two long corridors joined by a cross corridor,
 # offices with doors, a glass-walled coffee room, glass meeting rooms, a library with open shelves, an open
 # study area, a lab, and tables and benches along the corridors. Six glass walls and about twenty tables and
 # benches are invisible to the lidar at h* = 0.3 m; 15 goals are spread over the floor.

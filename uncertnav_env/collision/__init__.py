@@ -1,6 +1,6 @@
 """The paper's navigation experiment (section IV-D, Table II) as one program: the collision benchmark.
 
-Pipeline (SPEC.md section 5):
+Pipeline (docs/design.md section 5):
 
 1. **Mapping run** (simulator mode): a "teleoperator" who sees every obstacle drives the robot in Pymunk through
    all goals (planned on the ground-truth map, followed by pure pursuit, a full turn at every goal) while the lidar

@@ -44,7 +44,7 @@ PAPER_TABLE_II = {"slam": (23, 5.75), "mc_dropout": (76, 19.0), "gaussian": (71,
 
 @dataclass(frozen=True)
 class BenchmarkConfig:
-    """Settings of the collision benchmark (defaults: the paper's setup, SPEC.md section 5).
+    """Settings of the collision benchmark (defaults: the paper's setup, docs/design.md section 5.1).
 
     Attributes:
         world: built-in world name or world-file path.

@@ -49,7 +49,7 @@ class Scenario:
 
 def method_costs(maps: dict[str, RosMap], params: CostmapParams) -> dict[str, np.ndarray]:
     """The global costmap of every method: the SLAM static layer, plus the method's uncertainty map as a
-    non-trinary second static layer (combined by maximum), inflated (SPEC.md section 5)."""
+    non-trinary second static layer (combined by maximum), inflated (docs/design.md section 5.3)."""
     slam = maps["slam"]
     slam_values = slam.ros_values()
     return {

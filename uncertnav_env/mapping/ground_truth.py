@@ -1,7 +1,7 @@
 """Ground-truth rasters of world solids: the hand-annotated obstacle maps of the paper's navigation experiment.
 
 The paper marks, by hand, the pixels of the obstacles the lidar cannot see (glass walls, tables, benches) and counts
-a plan as colliding when one of its waypoints lies in a marked pixel (section IV-D, SPEC.md section 5). The exact
+a plan as colliding when one of its waypoints lies in a marked pixel (section IV-D, docs/design.md section 5.5). The exact
 equivalent here marks every cell whose square touches a solid's footprint, so a 2 cm glass pane still occupies a
 continuous band of cells that no plan can cross without a waypoint inside it.
 """

@@ -7,7 +7,7 @@ the cell containing the return (a hit thickness of one cell) gets ``l_occ = log(
 max-range reading (``x >= max_range``: nothing returned) marks free space up to ``max_range`` and no hit.
 The prior is 0.5 (log-odds 0); cells no beam ever crossed stay *unknown*.
 
-:meth:`LaserOccupancyMap.trinary` thresholds it like a ROS SLAM map saved by map_saver (SPEC.md section 5).
+:meth:`LaserOccupancyMap.trinary` thresholds it like a ROS SLAM map saved by map_saver (docs/design.md section 5.1).
 Poses are taken as given; :func:`perturb_poses` makes odometry-like noisy poses for a SLAM-with-drift
 baseline (the caller decides which poses the map is built from).
 """
@@ -75,7 +75,7 @@ class LaserOccupancyMap:
 
     def trinary(self, occupied_thresh: float = 0.65, free_thresh: float = 0.196) -> np.ndarray:
         """ROS values ``(rows, cols)`` int8: 100 where P(occ) > occupied_thresh, 0 where P(occ) < free_thresh,
-        -1 otherwise and wherever never observed (map_saver thresholds, SPEC.md section 5)."""
+        -1 otherwise and wherever never observed (map_saver thresholds, docs/design.md section 5.1)."""
         if not (0.0 <= free_thresh < occupied_thresh <= 1.0):
             raise ValueError(
                 f"trinary: need 0 <= free_thresh < occupied_thresh <= 1, got {free_thresh}, {occupied_thresh}"

@@ -1,4 +1,4 @@
-"""ROS map_server maps: a YAML file plus a PGM/PNG image, with map_server's semantics (SPEC.md section 5).
+"""ROS map_server maps: a YAML file plus a PGM/PNG image, with map_server's semantics (docs/design.md section 5.2).
 
 YAML fields (all required except ``mode``, default ``trinary``; unknown fields are an error)::
 

@@ -1,4 +1,4 @@
-"""The measurement model of the uncertainty map (paper section III-C, eq. 7; SPEC.md section 4).
+"""The measurement model of the uncertainty map (paper section III-C, eq. 7; docs/design.md section 4).
 
 ``Q`` approximates the density of ``t = (y - y_hat) / u_hat`` by a quadratic B-spline with finite support
 ``[-4, 4]`` and unit integral. As the paper says, it is derived numerically: a non-negative least-squares

@@ -12,7 +12,7 @@ Choices the paper leaves open, made here:
 * The walk stops at ``t = 8`` (``y_hat + 2 tau``), where ``H`` is back to exactly 0.5 (no information),
   and never goes beyond the sensor's ``max_range``: a beam whose estimate is at or beyond ``max_range``
   ("no obstacle") contributes only its free part. Samples with ``o == 0.5`` are skipped and ``o`` is
-  clamped to ``clamp = (0.03, 0.97)`` before the log-odds (as supereight does, SPEC.md section 4).
+  clamped to ``clamp = (0.03, 0.97)`` before the log-odds (as supereight does, docs/design.md section 4).
 * ``u_hat`` is used as given (no floor): a ``u_hat`` much smaller than a cell makes the occupied band thinner
   than a cell, exactly as Algorithm 1 prescribes.
 

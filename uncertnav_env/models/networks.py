@@ -2,7 +2,7 @@
 
 * :class:`HallucinationNet` is H (and, with ``dropout > 0``, the MC-Dropout baseline H_D): the 1-D fully
   convolutional encoder-decoder of Lundell et al. (IROS 2018) that estimates the true robot-to-obstacle
-  distance y-hat from the raw laser x (SPEC.md section 2, paper section III / IV-B).
+  distance y-hat from the raw laser x (docs/design.md section 2, paper section III / IV-B).
 * :class:`UncertaintyNet` is U of paper section III-B: input ``[x, y-hat]`` (``(B, 2, N)``), four strided
   convolutions, four transposed convolutions, additive skips between matching layers, positive output u-hat.
 
@@ -23,7 +23,7 @@ KERNEL = 5
 STRIDE = 2
 PADDING = 2
 OUTPUT_PADDING = 1
-"""Every convolution uses kernel 5, stride 2 (SPEC.md section 2, paper section III-B); with padding 2 and,
+"""Every convolution uses kernel 5, stride 2 (docs/design.md section 2, paper section III-B); with padding 2 and,
 for the transposed ones, output padding 1, each layer exactly halves or doubles the length."""
 
 
@@ -48,7 +48,7 @@ def _check_input(x: torch.Tensor, channels: int, n_beams: int) -> None:
 
 
 class HallucinationNet(nn.Module):
-    """H: laser scan -> estimated true distance, both scaled to [0, 1] (SPEC.md section 2).
+    """H: laser scan -> estimated true distance, both scaled to [0, 1] (docs/design.md section 2).
 
     Encoder: ``Conv1d`` with ``channels`` (16, 32, 64, 128), kernel 5, stride 2; decoder: the mirrored
     ``ConvTranspose1d`` stack back to one channel. Every layer is conv -> BN -> ReLU; the output is clamped to

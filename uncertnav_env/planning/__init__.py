@@ -1,4 +1,4 @@
-"""Global planning as in the paper's ``move_base`` setup (section IV-B, SPEC.md section 5): a layered costmap
+"""Global planning as in the paper's ``move_base`` setup (section IV-B, docs/design.md section 5): a layered costmap
 with ROS ``costmap_2d`` semantics, a navfn-like potential-field planner, and a pure-pursuit path follower."""
 
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap

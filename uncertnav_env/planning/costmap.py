@@ -1,4 +1,4 @@
-"""Layered costmap with ROS ``costmap_2d`` semantics (paper section IV-B, SPEC.md section 5).
+"""Layered costmap with ROS ``costmap_2d`` semantics (paper section IV-B, docs/design.md section 5.3).
 
 The paper's global costmap stacks, in order: a static layer on the SLAM map (trinary), a second static layer
 on the uncertainty map (non-trinary, ``use_maximum``) and an inflation layer; the SLAM-only baseline omits the
@@ -48,7 +48,7 @@ ROS_LETHAL_THRESHOLD = 100
 
 @dataclass(frozen=True)
 class CostmapParams:
-    """Costmap parameters, defaults as in the paper's ``move_base`` setup (SPEC.md section 5).
+    """Costmap parameters, defaults as in the paper's ``move_base`` setup (docs/design.md section 5.1).
 
     Attributes:
         robot_radius: radius [m] of the round footprint = the inscribed radius; cells this close to a lethal

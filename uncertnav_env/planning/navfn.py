@@ -1,4 +1,4 @@
-"""A navfn-like global planner (ROS ``navfn``, the paper's global planner; SPEC.md section 5).
+"""A navfn-like global planner (ROS ``navfn``, the paper's global planner; docs/design.md section 5.4).
 
 Potential field: from the goal cell, a 4-neighbour wavefront in Dijkstra order with navfn's cell update. With
 ``ta <= tc`` the lower neighbour potentials along the two axes, ``h`` the cell's traversal cost and
