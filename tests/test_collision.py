@@ -7,10 +7,13 @@ import csv
 import json
 import math
 import shutil
+import signal
 import subprocess
+import sys
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -166,7 +169,11 @@ def test_benchmark_end_to_end_table_matches_csv_and_json(teaching_run, capsys):
         assert int(cells[2]) == r["collisions"] == int(c["collisions"])
         assert cells[3] == f"{r['collisions_pct']:.2f}%"
         assert r["trips"] == 12
-        assert 0 <= r["collisions"] <= r["disc_collisions"] + r["collisions"]
+        assert (
+            r["collisions"] <= r["disc_collisions"]
+        )  # a waypoint in an invisible obstacle: the disc touches it
+        assert r["success_pct"] == pytest.approx(100.0 - r["collisions_pct"] - r["no_plan_pct"])
+        assert "| no plan |" in lines[0]
         assert 0.0 <= r["spl"] <= 1.0
     for name in ("fig6_maps.png", "fig7_paths.png"):
         assert (teaching_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -191,16 +198,19 @@ def test_external_mode_on_written_maps_reproduces_the_paper_metric(teaching_run,
         "--out",
         str(tmp_path),
     ]
-    for key in ("laplace", "oracle"):
+    keys = [m.key for m in ex.PAPER_METHODS[1:] + ex.EXTRA_METHODS]
+    for key in keys:
         args += ["--uncertainty-map", f"{key}={maps / (key + '.yaml')}"]
     assert benchmark_main(args) == 0
     sim = {r["key"]: r for r in json.loads((teaching_run / "results.json").read_text())["rows"]}
     ext = {r["key"]: r for r in json.loads((tmp_path / "results.json").read_text())["rows"]}
-    assert set(ext) == {"slam", "laplace", "oracle"}
+    assert set(ext) == {"slam", *keys}
     for key in ext:
-        assert ext[key]["collisions"] == sim[key]["collisions"]
-        assert ext[key]["no_plan"] == sim[key]["no_plan"]
+        for score in ("collisions", "disc_collisions", "no_plan", "success_pct", "spl"):
+            assert ext[key][score] == pytest.approx(sim[key][score]), (key, score)
         assert "driven_collisions" not in ext[key]
+    # the comparison must be able to fail: some uncertainty layer, not only the SLAM map, has collisions
+    assert sum(ext[key]["collisions"] for key in keys) > 0
 
 
 def test_external_mode_rejects_maps_on_different_grids(teaching_run, tmp_path):
@@ -256,3 +266,240 @@ def test_config_rejects_methods_without_the_slam_map_or_with_duplicate_keys():
     assert [m.key for m in ex.BenchmarkConfig().methods] == [
         m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS
     ]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The three scores, success and SPL on hand-made trips where they disagree
+
+
+@pytest.fixture(scope="module")
+def score_room():
+    """A 6 x 4 m walled room: a glass pane across x = 3 (y 0..2), an opaque block whose top face lies at
+    y = 3.001 (just inside raster row 60, so that row is its last marked row), and a table top."""
+    from uncertnav_env.collision.scenario import Scenario, obstacle_costs
+    from uncertnav_env.mapping.ground_truth import rasterize_solids
+    from uncertnav_env.physics import Physics, RobotConfig
+    from uncertnav_env.planning.costmap import CostmapParams
+    from uncertnav_env.world import world_from_dict
+
+    data = {
+        "format": "uncertnav-world",
+        "version": 1,
+        "name": "scores",
+        "obstacles": [
+            {"kind": "wall", "points": [[0, 0], [6, 0], [6, 4], [0, 4], [0, 0]], "thickness": 0.1},
+            {"kind": "glass", "points": [[3, 0.05], [3, 2]], "mullion_spacing": 0, "thickness": 0.02},
+            {"kind": "block", "polygon": [[1.5, 2.8], [4.5, 2.8], [4.5, 3.001], [1.5, 3.001]], "height": 1.0},
+            {"kind": "table", "center": [4.3, 1.0], "size": [0.8, 0.8]},
+        ],
+        "start": {"xy": [0.5, 0.5]},
+        "goals": [
+            {"name": "w", "xy": [0.5, 1.0]},
+            {"name": "e", "xy": [5.5, 1.0]},
+            {"name": "n", "xy": [5.5, 3.5]},
+        ],
+    }
+    world = world_from_dict(data)
+    robot = RobotConfig()
+    grid = GridSpec((-0.5, -0.5), 0.05, (100, 140))
+    params = CostmapParams()
+    obstacle = rasterize_solids(world.collidable_solids(robot.height), grid)
+    invisible = rasterize_solids(world.invisible_solids(robot.height, 0.3), grid)
+    scenario = Scenario(
+        name="scores", grid=grid, goals=world.goal_points, goal_names=["w", "e", "n"], maps={}, costs={},
+        invisible=invisible, obstacle=obstacle, safe_costs=obstacle_costs(obstacle, grid, params),
+    )  # fmt: skip
+    physics = Physics(world, robot, dt=0.1)
+    return ex.trips.Referee(scenario, ex.BenchmarkConfig(), physics), world
+
+
+def _line(a, b, n=60):
+    return np.linspace(a, b, n)
+
+
+def test_the_three_scores_disagree_where_they_should(score_room):
+    referee, world = score_room
+    # (a, b, c): through the glass pane: a waypoint in it, the disc touches it, the driven robot hits it
+    glass = referee.score(0, 1, _line([0.5, 1.0], [5.5, 1.0]))
+    assert (glass.invisible_hit, glass.disc_hit, glass.driven_hit, glass.success) == (True, True, True, False)
+    # (b, c) only: along the block's top face at 0.10 m: no waypoint in an obstacle, but the disc scrapes it
+    graze = referee.score(0, 1, _line([0.5, 3.101], [5.5, 3.101]))
+    assert (graze.invisible_hit, graze.disc_hit, graze.driven_hit, graze.success) == (False, True, True, True)
+    # (b) only: 0.19 m from the face; the driven disc (0.18 m) clears it, the raster disc score is conservative:
+    # the face lies in row 60 (centre 3.025), the path in row 63 (centre 3.175), 0.15 m <= 0.18 m apart
+    near = referee.score(0, 1, _line([0.5, 3.191], [5.5, 3.191]))
+    assert (near.invisible_hit, near.disc_hit, near.driven_hit, near.reached) == (False, True, False, True)
+    # none: through the open middle of the room, past the pane's end
+    free = referee.score(0, 2, np.array([[0.5, 1.0], [2.6, 2.4], [5.5, 2.4], [5.5, 3.5]]))
+    assert (free.invisible_hit, free.disc_hit, free.driven_hit, free.reached) == (False, False, False, True)
+    # (a, b, c) on a table top: invisible to the lidar, hit by the robot
+    table = referee.score(2, 1, _line([5.5, 3.5], [4.3, 1.0]))
+    assert table.invisible_hit and table.disc_hit and table.driven_hit
+
+
+def test_success_and_spl_values(score_room):
+    referee, _ = score_room
+    safe = referee.safe_length(0, 2)
+    straight = math.dist([0.5, 1.0], [5.5, 3.5])
+    assert straight < safe < 1.3 * straight  # around the pane's end
+    safe_path = referee._safe.plan(referee.scenario.goals[0], referee.scenario.goals[2])
+    best = referee.score(0, 2, safe_path)
+    assert best.success and not best.disc_hit and best.length == pytest.approx(safe)
+    detour = np.array(
+        [[0.5, 1.0], [0.5, 2.4], [4.9, 2.4], [4.9, 3.6], [5.5, 3.6], [5.5, 3.5]]
+    )  # round the block
+    slow = referee.score(0, 2, detour)
+    assert slow.success and not slow.disc_hit and slow.length == pytest.approx(1.4 + 4.4 + 1.2 + 0.6 + 0.1)
+    hit = referee.score(0, 1, _line([0.5, 1.0], [5.5, 1.0]))
+    none = referee.score(0, 1, None)
+    assert not none.planned and not none.success and none.driven_hit is None
+    row = ex.trips.summarize(ex.PAPER_METHODS[0], [best, slow, hit, none], plan_time=0.4)
+    assert row["trips"] == 4 and row["collisions"] == 1 and row["disc_collisions"] == 1
+    assert row["driven_collisions"] == 1 and row["driven_collisions_pct"] == pytest.approx(100 / 3)
+    assert row["no_plan"] == 1 and row["no_plan_pct"] == 25.0
+    assert row["success_pct"] == 50.0  # best and slow
+    assert row["spl"] == pytest.approx((1.0 + safe / slow.length + 0.0 + 0.0) / 4)
+    assert row["plan_ms_per_trip"] == pytest.approx(100.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Inputs that lie (external maps) and trips without a plan
+
+
+def _external(teaching_run, tmp_path, slam="slam.yaml", goals=None, **config):
+    maps = teaching_run / "maps"
+    return ex.external_scenario(
+        maps / slam if isinstance(slam, str) else slam, {"laplace": maps / "laplace.yaml"},
+        maps / "ground_truth.yaml", goals or maps / "goals.yaml", ex.BenchmarkConfig(**config),
+    )  # fmt: skip
+
+
+def _goals_file(path, base, extra):
+    doc = yaml.safe_load(base.read_text())
+    doc["goals"] += [{"name": n, "xy": [float(v) for v in xy]} for n, xy in extra]
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_external_goals_must_lie_in_known_free_reachable_space(teaching_run, tmp_path):
+    from uncertnav_env.mapping.rosmap import read_ros_map
+    from uncertnav_env.reachability import UnreachableGoalsWarning
+    from uncertnav_env.world import WorldFileError
+
+    maps = teaching_run / "maps"
+    slam = read_ros_map(maps / "slam.yaml")
+    wall = slam.grid.cell_center(np.argwhere(slam.ros_values() == 100)[0])
+    bad = _goals_file(tmp_path / "goals.yaml", maps / "goals.yaml", [("far", (500.0, 500.0)), ("wall", wall)])
+    with pytest.raises(WorldFileError, match="goals.yaml: goals: unusable on the SLAM map") as info:
+        _external(teaching_run, tmp_path, goals=bad)
+    assert "'far': outside the SLAM map" in str(info.value) and "'wall': in an occupied cell" in str(
+        info.value
+    )
+    with pytest.warns(UnreachableGoalsWarning, match="EXCLUDED 2 of"):
+        scenario, _ = _external(teaching_run, tmp_path, goals=bad, allow_unreachable=True)
+    assert "far" not in scenario.goal_names and len(scenario.goals) == len(scenario.goal_names) >= 2
+    # a SLAM map read with negate: 1 (its image inverted): every goal lands in occupied space
+    text = (maps / "slam.yaml").read_text().replace("negate: 0", "negate: 1")
+    negated = tmp_path / "slam_negated.yaml"
+    negated.write_text(text.replace("image: slam.pgm", f"image: {maps / 'slam.pgm'}"))
+    with pytest.raises(WorldFileError, match=r"occupied cell .*negate: 1"):
+        _external(teaching_run, tmp_path, slam=negated)
+
+
+def test_trips_without_a_plan_are_a_column_a_warning_and_exit_3(teaching_run, tmp_path, capsys):
+    from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
+
+    maps = teaching_run / "maps"
+    grid = read_ros_map(maps / "slam.yaml").grid
+    write_ros_map(tmp_path / "wall.yaml", RosMap.from_ros_values(np.full(grid.shape, 100, np.int8), grid))
+    args = ["--slam-map", str(maps / "slam.yaml"), "--ground-truth", str(maps / "ground_truth.yaml")]
+    args += [
+        "--goals",
+        str(maps / "goals.yaml"),
+        "--trips",
+        "6",
+        "--uncertainty-map",
+        f"wall={tmp_path / 'wall.yaml'}",
+    ]
+    assert benchmark_main(args + ["--out", str(tmp_path / "a")]) == 3
+    err = capsys.readouterr().err
+    assert "warning: 6 of 6 trips (100.0%) on wall (external map) have no plan" in err
+    rows = {r["key"]: r for r in json.loads((tmp_path / "a" / "results.json").read_text())["rows"]}
+    assert rows["wall"]["no_plan"] == 6 and rows["wall"]["collisions"] == 0 and rows["slam"]["no_plan"] == 0
+    table = (tmp_path / "a" / "table.md").read_text()
+    assert "| wall | external map | 0 | 0.00% |" in table and "**Warning:** 6 of 6 trips" in table
+    with open(tmp_path / "a" / "results.csv") as fh:
+        assert [r["no_plan"] for r in csv.DictReader(fh)] == ["0", "6"]
+    assert benchmark_main(args + ["--out", str(tmp_path / "b"), "--allow-no-plan"]) == 0
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Result folders: staged, swapped in at once, locked
+
+KILLED_WRITER = """
+import os, signal, sys
+from uncertnav_env.collision.outdir import ResultFolder
+folder = ResultFolder(sys.argv[1]).__enter__()
+(folder.staging / "results.json").write_text("new")
+os.kill(os.getpid(), signal.SIGKILL)  # after results.json, before the figures and maps/
+"""
+
+
+def _write_run(out, tag, maps=True):
+    with ex.ResultFolder(out) as folder:
+        for name in ("results.json", "table.md", "fig6_maps.png"):
+            (folder.staging / name).write_text(tag)
+        if maps:
+            (folder.staging / "maps").mkdir()
+            (folder.staging / "maps" / "slam.yaml").write_text(tag)
+        folder.commit()
+
+
+def _contents(out):
+    return {p.relative_to(out).as_posix(): p.read_text() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+def test_a_killed_run_leaves_the_previous_result_folder_whole(tmp_path):
+    out = tmp_path / "collision"
+    _write_run(out, "old")
+    before = _contents(out)
+    proc = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(out)], timeout=120)
+    assert proc.returncode == -signal.SIGKILL
+    assert _contents(out) == before  # no file of the killed run, none missing
+    assert list(tmp_path.glob(".collision.staging-*"))  # its staging folder is left ...
+    _write_run(
+        out, "next", maps=False
+    )  # ... and the stale lock does not block the next run, which removes it
+    assert _contents(out) == {"results.json": "next", "table.md": "next", "fig6_maps.png": "next"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["collision"]  # no staging, old folder or lock left
+
+
+def test_a_second_run_on_the_same_folder_fails_clearly(tmp_path):
+    out = tmp_path / "collision"
+    with ex.ResultFolder(out):
+        with pytest.raises(ex.ResultFolderLocked, match="another uncertnav-benchmark run is writing"):
+            ex.ResultFolder(out).__enter__()
+        probe = "import sys; from uncertnav_env.collision.outdir import ResultFolder; ResultFolder(sys.argv[1]).__enter__()"
+        proc = subprocess.run(
+            [sys.executable, "-c", probe, str(out)], capture_output=True, text=True, timeout=120
+        )
+        assert proc.returncode != 0 and "ResultFolderLocked" in proc.stderr
+    _write_run(out, "after")  # released
+
+
+def test_result_folder_refuses_to_replace_other_files(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(
+        ex.ResultFolderError, match=r"holds files that are not benchmark results \(notes.txt\)"
+    ):
+        ex.ResultFolder(tmp_path).__enter__()
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    with pytest.raises(ex.ResultFolderError, match="is not a folder"):
+        ex.ResultFolder(tmp_path / "notes.txt").__enter__()
+    with (
+        pytest.raises(RuntimeError),
+        ex.ResultFolder(tmp_path / "new") as folder,
+    ):  # an error: nothing written
+        (folder.staging / "results.json").write_text("partial")
+        raise RuntimeError
+    assert not (tmp_path / "new").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
