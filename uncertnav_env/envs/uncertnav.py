@@ -73,16 +73,25 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     generator makes); farther goals read D. y-hat and u-hat are clipped to [0, R] (a scale beyond the range
     says nothing more).
 
+    With ``observation="unit"`` every channel is divided by its range: laser, y-hat and u-hat by R (in
+    [0, 1]), the goal distance by D (in [0, 1]) and the bearing by pi (in [-1, 1], the sign is the side);
+    :attr:`last_scan` keeps the scan in metres.
+
     ## Rewards
 
-    Per step: ``progress_weight * (d_prev - d)`` (metres of goal distance reduced) ``- time_penalty``, plus
-    ``success_reward`` when the goal is reached and ``- collision_penalty`` in every step with a contact.
-    Defaults: 1.0 per metre, 0.01 per step, +10 and -10.
+    ``reward="dense"`` (default), per step: ``progress_weight * (d_prev - d)`` (metres of goal distance
+    reduced) ``- time_penalty``, plus ``success_reward`` when the goal is reached and ``- collision_penalty``
+    in every step with a contact. ``reward="sparse"``: the same without the progress term. Defaults: 1.0 per
+    metre, 0.01 per step, +10 and -10. ``info["reward_terms"]`` holds the four terms (they sum to the reward).
 
     ## Starting State
 
-    The robot starts at rest at the world's start pose (or ``options["start"]``); the goal is drawn uniformly
-    from the world's named goals farther than ``goal_tolerance`` from the start (or ``options["goal"]``).
+    The robot starts at rest. ``task="goals"`` (default): at the world's start pose (or ``options["start"]``),
+    the goal drawn uniformly from the world's named goals farther than ``goal_tolerance`` from the start (or
+    ``options["goal"]``). ``task="random"``: start (uniform heading) and goal drawn uniformly over the free
+    space reachable from the world's start (:mod:`uncertnav_env.envs.tasks`), the goal at a straight-line
+    distance within ``goal_distance`` = (min, max) [m] of the start; with ``curriculum=True`` the maximum
+    starts at min + 1 m and grows by 0.5 m whenever 70% of the last 20 episodes succeeded.
     With ``world="procedural"`` every reset first generates a new floor from ``self.np_random``.
 
     ## Episode End
@@ -95,10 +104,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     ## Info
 
-    ``true_distance`` (N,) float32 [m] (y, eq. 1); ``pose`` (3,) float64 (x [m], y [m], yaw [rad]);
-    ``goal_xy`` (2,) float64 [m]; ``goal_distance`` [m]; ``collision`` (bool); ``collision_material``,
-    ``collision_part`` (str or None) and ``collision_obstacle`` (world-file obstacle index or None);
-    ``cost`` (Safety-Gymnasium style: 1.0 on collision else 0.0); ``is_success`` (bool).
+    Every key has one type and shape on every step (vector envs batch them): ``true_distance`` (N,) float32
+    [m] (y, eq. 1); ``pose`` (3,) float64 (x [m], y [m], yaw [rad]); ``goal_xy`` (2,) float64 [m];
+    ``goal_distance`` float [m]; ``collision`` bool; ``collision_material`` and ``collision_part`` str (``""``
+    without a collision; e.g. ``"glass"`` / ``"pane"``, ``"wood"`` / ``"top"``) and ``collision_obstacle`` int
+    (world-file obstacle index, -1 without a collision); ``cost`` float (Safety-Gymnasium style: 1.0 on
+    collision else 0.0); ``is_success`` bool; ``reward_terms`` dict of float (progress, time, success,
+    collision).
 
     ## Arguments
 
@@ -115,21 +127,30 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``lidar``: :class:`~uncertnav_env.lidar.LidarConfig` (default ``LidarConfig()``).
     * ``robot``: :class:`~uncertnav_env.physics.RobotConfig` (default ``RobotConfig()``).
     * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``: adds ``hallucinated`` and
-      ``uncertainty`` from the shipped estimator (:func:`uncertnav_env.models.load_estimator`); MC Dropout
+      ``uncertainty`` from the shipped estimator (:func:`uncertnav_env.models.load_estimator`), loaded on first
+      use in the process that steps the env and run on one torch thread (safe in forked workers); MC Dropout
       draws its masks from ``self.np_random``.
     * ``collision``: ``"terminate"`` or ``"continue"``.
     * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
-    * ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``, ``success_reward``, ``collision_penalty``,
-      ``time_penalty`` (see Rewards).
+    * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
+    * ``observation``: ``"metres"`` or ``"unit"`` (see Observation Space); ``max_goal_distance`` [m]: D
+      (default the floor's diagonal; the task presets fix it at 32 m so that one policy reads every world alike).
+    * ``reward``: ``"dense"`` or ``"sparse"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
+      ``success_reward``, ``collision_penalty``, ``time_penalty`` (see Rewards).
     * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (pygame window; install the
       ``human`` extra).
 
     Reset options: ``start`` = (x [m], y [m], yaw [rad]); ``goal`` = a goal name of the world or
     (x [m], y [m]). Both must leave room for the robot (else ``ValueError``).
 
+    Vector envs: ``gymnasium.make_vec(id, N, vectorization_mode="vector_entry_point")`` steps N robots with one
+    lidar call and one network forward (:mod:`uncertnav_env.envs.vector`); ``"sync"``/``"async"`` (fork or
+    spawn) and Stable-Baselines3's vector envs work too.
+
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version (info strings are ``""`` and the obstacle index -1 without a collision, so vector
+      envs can batch them).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
