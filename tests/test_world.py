@@ -353,7 +353,6 @@ def test_yaml_alias_bombs_fail_fast(tmp_path, text, field):
         ),
         ({"kind": "block", "polygon": [[2, 2], [1e12, 2], [2, 3]]}, "polygon", "beyond"),
         ({"kind": "table", "center": [5, -1e12], "size": [1, 1]}, "center", "beyond"),
-        ({"kind": "wall", "points": [[x, 2] for x in range(0, 10_003)]}, "points", "limit"),
     ],
 )
 def test_obstacle_limits_name_the_field(tmp_path, obstacle, field, words):
@@ -371,6 +370,9 @@ def test_world_and_file_size_limits(tmp_path, monkeypatch):
     monkeypatch.setattr(world_module, "MAX_SOLIDS", 10)
     error = write_and_load(tmp_path, room([{"kind": "table", "center": [5, 4], "size": [1, 1]}] * 2))
     assert error.field_path == "obstacles[2]" and "10 solids" in str(error)
+    monkeypatch.setattr(world_module, "MAX_PIECES", 20)
+    error = write_and_load(tmp_path, room([{"kind": "wall", "points": [[x / 4, 2] for x in range(4, 30)]}]))
+    assert error.field_path == "obstacles[1].points" and "26 points" in str(error)
     monkeypatch.setattr(world_module, "MAX_FILE_BYTES", 100)
     error = write_and_load(tmp_path, base())
     assert error.field_path == "<file>" and "limit of 100 bytes" in str(error)

@@ -229,6 +229,8 @@ def _text(f: _Fields, key: str, v: Any) -> str:
 
 
 def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) -> np.ndarray:
+    if isinstance(v, list) and len(v) > MAX_PIECES + 1:
+        raise f.error(key, f"{len(v)} points, more than the limit of {MAX_PIECES + 1}")
     if not isinstance(v, list) or any(
         not isinstance(p, list | tuple)
         or len(p) != 2
@@ -236,8 +238,6 @@ def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) 
         for p in v
     ):
         raise f.error(key, f"expected a list of [x, y] number pairs, got {_short(v)}")
-    if len(v) > MAX_PIECES + 1:
-        raise f.error(key, f"{len(v)} points, more than the limit of {MAX_PIECES + 1}")
     far = next((c for p in v for c in p if abs(c) > MAX_COORDINATE), None)
     if far is not None:
         raise f.error(key, f"coordinate {far!r} is beyond +-{MAX_COORDINATE:g} m")
