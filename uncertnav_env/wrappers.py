@@ -27,7 +27,7 @@ from uncertnav_env.mapping.spline import SplineModel
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
 from uncertnav_env.world import World
 
-SPLINE_OF = {"laplace": "laplace", "gaussian": "gaussian", "mc_dropout": "gaussian"}
+SPLINE_OF = {"laplace": "laplace", "gaussian": "gaussian", "mc_dropout": "gaussian", "oracle": "laplace"}
 """The measurement-model spline of each env uncertainty estimator (MC Dropout's std is a Gaussian scale)."""
 MIN_UNCERTAINTY = 1e-6
 """Floor [m] on u-hat: an estimator output rounded to 0 must not divide by zero."""

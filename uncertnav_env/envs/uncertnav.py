@@ -19,7 +19,12 @@ from uncertnav_env.world import World, load_world
 PROCEDURAL = "procedural"
 """``world`` value: a new generated floor at every reset (:func:`uncertnav_env.worldgen.generate_office`)."""
 
-UNCERTAINTY_MODELS = ("laplace", "gaussian", "mc_dropout")
+UNCERTAINTY_MODELS = ("laplace", "gaussian", "mc_dropout", "oracle")
+"""``uncertainty`` values: the shipped estimators, and ``"oracle"`` (the true distance y as y-hat, with a
+fixed u-hat of :data:`ORACLE_UNCERTAINTY`: an upper bound for what the channels can tell a policy)."""
+ORACLE = "oracle"
+ORACLE_UNCERTAINTY = 0.05
+"""u-hat [m] of the oracle channels (about the lidar's range noise and a map cell)."""
 _OPTION_KEYS = frozenset({"start", "goal"})
 
 
@@ -129,7 +134,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``: adds ``hallucinated`` and
       ``uncertainty`` from the shipped estimator (:func:`uncertnav_env.models.load_estimator`), loaded on first
       use in the process that steps the env and run on one torch thread (safe in forked workers); MC Dropout
-      draws its masks from ``self.np_random``.
+      draws its masks from ``self.np_random``. ``"oracle"``: the true distance y with u-hat = 0.05 m (an upper
+      bound, beyond the paper).
     * ``collision``: ``"terminate"`` or ``"continue"``.
     * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
     * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
@@ -226,7 +232,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         cfg, rob = self.lidar_config, self.robot_config
         n, r = cfg.n_beams, np.float32(cfg.max_range)
         self._estimator = None
-        if uncertainty is not None:
+        if uncertainty not in (None, ORACLE):
             from uncertnav_env.models import weights_path
 
             weights_path(uncertainty)  # fail now on missing weights; load on first use (fork safety)
@@ -271,7 +277,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """The distance/uncertainty estimator of ``uncertainty`` (None without), loaded on first use in the
         process that steps the env (fork safety: a parent that only builds the env never starts torch's thread
         pool) and limited to one torch thread per call."""
-        if self._estimator is None and self.uncertainty is not None:
+        if self._estimator is None and self.uncertainty not in (None, ORACLE):
             from uncertnav_env.models import load_estimator
 
             est = load_estimator(self.uncertainty, threads=1)
@@ -404,6 +410,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """The scan at the current pose: ``(x, y, y_hat, u_hat)`` float32 (N,) [m] (channels None without
         ``uncertainty``); lidar noise and MC Dropout masks come from ``np_random``."""
         x, y = self.lidar.scan(self.physics.pose, self.np_random)
+        if self.uncertainty == ORACLE:
+            return x, y, *oracle_channels(y)
         est = self.estimator
         if est is None:
             return x, y, None, None
@@ -507,6 +515,11 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         state = self.__dict__.copy()
         state["_window"] = None  # a window belongs to one process
         return state
+
+
+def oracle_channels(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(y_hat, u_hat)`` of ``uncertainty="oracle"`` for true distances ``y`` (any shape)."""
+    return y.copy(), np.full_like(y, ORACLE_UNCERTAINTY)
 
 
 _NO_TERMS = {"progress": 0.0, "time": 0.0, "success": 0.0, "collision": 0.0}

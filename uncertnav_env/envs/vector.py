@@ -32,7 +32,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from uncertnav_env.envs.uncertnav import PROCEDURAL, UncertNavEnv
+from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, oracle_channels
 from uncertnav_env.lidar import LidarBatch
 from uncertnav_env.world import World, load_world
 
@@ -175,7 +175,9 @@ class UncertNavVectorEnv(VectorEnv):
         x, y = self._batch.scan([env.lidar for env in envs], poses, noise)
         y_hat = u_hat = None
         est = self.estimator
-        if est is not None:
+        if envs[0].uncertainty == ORACLE:
+            y_hat, u_hat = oracle_channels(y)
+        elif est is not None:
             rng = None
             if est.stochastic:  # each robot draws its seed, as a single env does per call
                 rng = np.random.default_rng([int(env.np_random.integers(0, 2**63 - 1)) for env in envs])
