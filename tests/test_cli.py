@@ -106,6 +106,16 @@ def test_other_commands_report_user_errors_too(tmp_path, capsys):
     assert "no_data" in _error(capsys, "uncertnav-train")
 
 
+def test_a_readme_without_results_block_fails_before_the_mapping_run(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text("# no results block\n")
+    args = ["--world", "teaching_room", "--out", str(tmp_path / "o"), "--update-readme", str(readme)]
+    assert benchmark_main(args) == 2
+    assert "no <!-- results:start -->" in _error(capsys)
+    assert benchmark_main([*args[:-1], str(tmp_path / "missing.md")]) == 2
+    assert "missing.md" in _error(capsys)
+
+
 def test_argument_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as info:
         benchmark_main(["--trips", "0"])

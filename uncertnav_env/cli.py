@@ -62,6 +62,11 @@ def _check_out_folder(out: Path, default: bool) -> None:
         raise ValueError(f"--out {out}: cannot write in {existing} ({exc.strerror or exc})") from None
 
 
+def _has_results_block(readme: Path) -> bool:
+    text = readme.read_text(encoding="utf-8", errors="replace")  # a missing file raises OSError
+    return README_START in text and README_END in text
+
+
 def _check_goal_count(n_goals: int, where: str) -> None:
     if n_goals < 2:
         raise ValueError(
@@ -125,6 +130,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     if args.trips < 1:
         _benchmark_parser().error(f"--trips must be at least 1, got {args.trips}")
     _check_out_folder(args.out, default=args.out == DEFAULT_BENCHMARK_OUT)
+    if args.update_readme and not _has_results_block(args.update_readme):
+        raise ValueError(f"--update-readme {args.update_readme}: no {README_START} ... {README_END} block")
     external = [args.slam_map, args.ground_truth, args.goals]
     if any(v is not None for v in external) or args.uncertainty_map:
         if any(v is None for v in external):
@@ -147,7 +154,7 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             config, args.slam_map, maps, args.ground_truth, args.goals, args.out
         )
     else:
-        world = load_world(args.world)
+        world = load_world(args.world, check_reachable=False)  # the benchmark checks reachability itself
         _check_goal_count(len(world.goals), f"--world {args.world} ({world.source})")
         config = collision.BenchmarkConfig(
             world=args.world,
