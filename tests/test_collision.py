@@ -185,19 +185,15 @@ def test_oracle_map_avoids_every_invisible_obstacle(teaching_run):
     assert rows["oracle"]["no_plan"] == 0
 
 
+def external_args(maps, *more):
+    """Command line of the external-maps mode on the maps a simulator run wrote, plus ``more``."""
+    files = ["--slam-map", maps / "slam.yaml", "--ground-truth", maps / "ground_truth.yaml", "--goals"]
+    return [str(a) for a in [*files, maps / "goals.yaml", *more]]
+
+
 def test_external_mode_on_written_maps_reproduces_the_paper_metric(teaching_run, tmp_path):
     maps = teaching_run / "maps"
-    args = ["--slam-map", str(maps / "slam.yaml"), "--ground-truth", str(maps / "ground_truth.yaml")]
-    args += [
-        "--goals",
-        str(maps / "goals.yaml"),
-        "--trips",
-        "12",
-        "--trip-order",
-        "paper",
-        "--out",
-        str(tmp_path),
-    ]
+    args = external_args(maps, "--trips", 12, "--trip-order", "paper", "--out", tmp_path)
     keys = [m.key for m in ex.PAPER_METHODS[1:] + ex.EXTRA_METHODS]
     for key in keys:
         args += ["--uncertainty-map", f"{key}={maps / (key + '.yaml')}"]
@@ -244,8 +240,7 @@ def test_update_readme_rewrites_only_the_results_block(teaching_run, tmp_path):
 
 def test_several_seeds_add_pooled_rows(teaching_run, tmp_path):
     maps = teaching_run / "maps"
-    args = ["--slam-map", str(maps / "slam.yaml"), "--ground-truth", str(maps / "ground_truth.yaml")]
-    args += ["--goals", str(maps / "goals.yaml"), "--trips", "7", "--seeds", "3", "4", "--out", str(tmp_path)]
+    args = external_args(maps, "--trips", 7, "--seeds", 3, 4, "--out", tmp_path)
     args += ["--uncertainty-map", f"laplace={maps / 'laplace.yaml'}"]
     assert benchmark_main(args) == 0
     rows = json.loads((tmp_path / "results.json").read_text())["rows"]
@@ -412,15 +407,7 @@ def test_trips_without_a_plan_are_a_column_a_warning_and_exit_3(teaching_run, tm
     maps = teaching_run / "maps"
     grid = read_ros_map(maps / "slam.yaml").grid
     write_ros_map(tmp_path / "wall.yaml", RosMap.from_ros_values(np.full(grid.shape, 100, np.int8), grid))
-    args = ["--slam-map", str(maps / "slam.yaml"), "--ground-truth", str(maps / "ground_truth.yaml")]
-    args += [
-        "--goals",
-        str(maps / "goals.yaml"),
-        "--trips",
-        "6",
-        "--uncertainty-map",
-        f"wall={tmp_path / 'wall.yaml'}",
-    ]
+    args = external_args(maps, "--trips", 6, "--uncertainty-map", f"wall={tmp_path / 'wall.yaml'}")
     assert benchmark_main(args + ["--out", str(tmp_path / "a")]) == 3
     err = capsys.readouterr().err
     assert "warning: 6 of 6 trips (100.0%) on wall (external map) have no plan" in err

@@ -45,48 +45,43 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
 
     ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`)."""
     with ResultFolder(out_dir) as folder:
-        rows, staged = _simulator_run(config, folder.staging)
+        t_start = time.perf_counter()
+        rows: list[dict] = []
+        stage_bar = tqdm(total=len(config.seeds), desc="seeds", unit="seed", leave=False)
+        timer = StageTimer(stage_bar)
+        per_seed = []
+        world, excluded = _reachable_world(config)
+        physics = (
+            Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
+        )
+        for seed in config.seeds:
+            scenario = simulator_scenario(world, config, seed, timer)
+            timer("trips")
+            seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
+            rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
+            per_seed.append(trips)
+            stage_bar.update(1)
+        if len(config.seeds) > 1:
+            rows += pool_seeds(config.methods, per_seed, rows)
+        timer(None)
+        stage_bar.close()
+        meta = {
+            "mode": "simulator",
+            "config": _jsonable(asdict(config)),
+            "world": scenario.name,
+            "grid": {
+                "origin": scenario.grid.origin,
+                "resolution": scenario.grid.resolution,
+                "shape": scenario.grid.shape,
+            },
+            "goals": dict(zip(scenario.goal_names, scenario.goals.tolist(), strict=True)),
+            "excluded_goals": excluded,
+            "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
+            "stage_seconds": timer.seconds,
+            "wall_time_s": time.perf_counter() - t_start,
+        }
+        staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips)
         return rows, folder.publish(staged)
-
-
-def _simulator_run(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], dict[str, Path]]:
-    t_start = time.perf_counter()
-    rows: list[dict] = []
-    stage_bar = tqdm(total=len(config.seeds), desc="seeds", unit="seed", leave=False)
-    timer = StageTimer(stage_bar)
-    per_seed = []
-    world, excluded = _reachable_world(config)
-    physics = (
-        Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
-    )
-    for seed in config.seeds:
-        scenario = simulator_scenario(world, config, seed, timer)
-        timer("trips")
-        seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
-        rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
-        per_seed.append(trips)
-        stage_bar.update(1)
-    if len(config.seeds) > 1:
-        rows += pool_seeds(config.methods, per_seed, rows)
-    timer(None)
-    stage_bar.close()
-    meta = {
-        "mode": "simulator",
-        "config": _jsonable(asdict(config)),
-        "world": scenario.name,
-        "grid": {
-            "origin": scenario.grid.origin,
-            "resolution": scenario.grid.resolution,
-            "shape": scenario.grid.shape,
-        },
-        "goals": dict(zip(scenario.goal_names, scenario.goals.tolist(), strict=True)),
-        "excluded_goals": excluded,
-        "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
-        "stage_seconds": timer.seconds,
-        "wall_time_s": time.perf_counter() - t_start,
-    }
-    paths = write_outputs(out_dir, rows, meta, scenario, config.methods, plans, trips)
-    return rows, paths
 
 
 def _reachable_world(config: BenchmarkConfig) -> tuple[World, list[str]]:
@@ -121,38 +116,25 @@ def run_external_benchmark(
     """The benchmark on externally supplied maps; scores (a), (b), success and SPL (no driving). ``out_dir`` is
     locked and replaced at once, as in :func:`run_benchmark`."""
     with ResultFolder(out_dir) as folder:
-        rows, staged = _external_run(
-            config, slam_map, uncertainty_maps, ground_truth, goals_file, folder.staging
-        )
+        t_start = time.perf_counter()
+        scenario, methods = external_scenario(slam_map, uncertainty_maps, ground_truth, goals_file, config)
+        rows: list[dict] = []
+        per_seed = []
+        for seed in config.seeds:
+            seed_rows, plans, trips = evaluate(scenario, methods, config, seed, physics=None)
+            rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
+            per_seed.append(trips)
+        if len(config.seeds) > 1:
+            rows += pool_seeds(methods, per_seed, rows)
+        meta = {
+            "mode": "external maps",
+            "slam_map": str(slam_map),
+            "uncertainty_maps": {k: str(v) for k, v in uncertainty_maps.items()},
+            "ground_truth": str(ground_truth),
+            "goals": str(goals_file),
+            "config": _jsonable(asdict(config)),
+            "world": scenario.name,
+            "wall_time_s": time.perf_counter() - t_start,
+        }
+        staged = write_outputs(folder.staging, rows, meta, scenario, methods, plans, trips, write_maps=False)
         return rows, folder.publish(staged)
-
-
-def _external_run(
-    config: BenchmarkConfig,
-    slam_map: Path,
-    uncertainty_maps: dict[str, Path],
-    ground_truth: Path,
-    goals_file: Path,
-    out_dir: Path,
-) -> tuple[list[dict], dict[str, Path]]:
-    t_start = time.perf_counter()
-    scenario, methods = external_scenario(slam_map, uncertainty_maps, ground_truth, goals_file, config)
-    rows: list[dict] = []
-    per_seed = []
-    for seed in config.seeds:
-        seed_rows, plans, trips = evaluate(scenario, methods, config, seed, physics=None)
-        rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
-        per_seed.append(trips)
-    if len(config.seeds) > 1:
-        rows += pool_seeds(methods, per_seed, rows)
-    meta = {
-        "mode": "external maps",
-        "slam_map": str(slam_map),
-        "uncertainty_maps": {k: str(v) for k, v in uncertainty_maps.items()},
-        "ground_truth": str(ground_truth),
-        "goals": str(goals_file),
-        "config": _jsonable(asdict(config)),
-        "world": scenario.name,
-        "wall_time_s": time.perf_counter() - t_start,
-    }
-    return rows, write_outputs(out_dir, rows, meta, scenario, methods, plans, trips, write_maps=False)
