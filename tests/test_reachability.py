@@ -155,3 +155,19 @@ def test_reachable_points_and_samples_clear_every_solid_and_stay_connected():
     grid = reach.grid
     np.testing.assert_array_equal(grid.world_to_cell(sample), reach.cell(sample))
     np.testing.assert_allclose(grid.cell_center(np.argwhere(reach.reached)), pts)
+
+
+def test_the_benchmark_fails_on_unreachable_goals_or_excludes_them_on_request(tmp_path, capsys):
+    from uncertnav_env.cli import benchmark_main
+    from uncertnav_env.collision import BenchmarkConfig
+    from uncertnav_env.collision.run import _reachable_world
+
+    path = write(tmp_path, sealed_room(goals=((8.0, 4.0), (2.0, 6.0), (3.0, 2.0))))
+    assert (
+        benchmark_main(["--world", str(path), "--out", str(tmp_path / "out")]) == 2
+    )  # before the mapping run
+    assert "error:" in (err := capsys.readouterr().err) and "goals[0] 'g0' at [8.0, 4.0]" in err
+    assert not (tmp_path / "out").exists()
+    with pytest.warns(UnreachableGoalsWarning, match="EXCLUDED 1 of 3"):
+        world, excluded = _reachable_world(BenchmarkConfig(world=str(path), allow_unreachable=True))
+    assert [g.name for g in world.goals] == ["g1", "g2"] and excluded == ["goals[0] 'g0' at [8.0, 4.0]"]
