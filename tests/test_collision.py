@@ -393,6 +393,7 @@ def test_external_goals_must_lie_in_known_free_reachable_space(teaching_run, tmp
     with pytest.warns(UnreachableGoalsWarning, match="EXCLUDED 2 of"):
         scenario, _ = _external(teaching_run, tmp_path, goals=bad, allow_unreachable=True)
     assert "far" not in scenario.goal_names and len(scenario.goals) == len(scenario.goal_names) >= 2
+    assert [e.split(":")[0] for e in scenario.excluded_goals] == ["goals[3] 'far'", "goals[4] 'wall'"]
     # a SLAM map read with negate: 1 (its image inverted): every goal lands in occupied space
     text = (maps / "slam.yaml").read_text().replace("negate: 0", "negate: 1")
     negated = tmp_path / "slam_negated.yaml"

@@ -132,6 +132,7 @@ def run_external_benchmark(
             "uncertainty_maps": {k: str(v) for k, v in uncertainty_maps.items()},
             "ground_truth": str(ground_truth),
             "goals": str(goals_file),
+            "excluded_goals": scenario.excluded_goals,
             "config": _jsonable(asdict(config)),
             "world": scenario.name,
             "wall_time_s": time.perf_counter() - t_start,

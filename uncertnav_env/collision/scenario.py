@@ -4,7 +4,7 @@ the simulator (:mod:`~uncertnav_env.collision.mapping_run`) or from external ROS
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +45,8 @@ class Scenario:
     obstacle: np.ndarray
     safe_costs: np.ndarray
     mapping_poses: np.ndarray | None = None
+    excluded_goals: list[str] = field(default_factory=list)
+    """Goals left out because the robot cannot use them (``allow_unreachable``), with the reason."""
 
 
 def method_costs(maps: dict[str, RosMap], params: CostmapParams) -> dict[str, np.ndarray]:
@@ -96,6 +98,9 @@ def external_scenario(
     xy = np.array([g.xy for g in goals], dtype=np.float64).reshape(-1, 2)
     problems = goal_problems(xy, maps["slam"], costs["slam"], Path(slam_map))
     keep = _usable_goals(problems, [g.name for g in goals], Path(goals_file), config.allow_unreachable)
+    excluded = [
+        f"goals[{k}] {g.name!r}: {p}" for k, (g, p) in enumerate(zip(goals, problems, strict=True)) if p
+    ]
     scenario = Scenario(
         name=Path(slam_map).stem,
         grid=grid,
@@ -106,6 +111,7 @@ def external_scenario(
         invisible=invisible,
         obstacle=obstacle,
         safe_costs=obstacle_costs(obstacle, grid, config.costmap),
+        excluded_goals=excluded,
     )
     return scenario, methods
 
