@@ -10,9 +10,9 @@ Raster: every collidable solid is grown by the robot radius (its exact Minkowski
 buffer) and a cell is blocked when its centre lies in a grown solid, so even a 2 cm glass pane blocks a band of
 cells. The reached region is the 4-connected component of the start cell; between two adjacent free centres the
 robot deviates from free space by at most ``resolution**2 / (8 robot_radius)`` (1.7 mm at 0.05 m and 0.18 m).
-A point (the start, a goal) is reachable when its cell is reached, or, for a point whose own cell centre is too
-close to a solid (a goal 0.2 m from a wall lies up to 0.035 m closer at its cell centre), when the point itself
-clears every solid by the radius and a straight segment to a reached cell centre within two cells does too.
+A point (the start, a goal) is reachable when it clears every solid by the radius (exactly, on the polygons) and
+its cell is reached, or, for a point whose own cell centre is too close to a solid (a goal 0.2 m from a wall lies
+up to 0.035 m closer at its cell centre), when a clear straight segment leads to a reached cell within two cells.
 A margin of cells around the world lets an unenclosed world leak to the raster border (``enclosed`` False).
 
 This module imports only numpy and shapely (the flood fill is a union-find over the raster's row runs), so the
@@ -177,14 +177,15 @@ def flood_fill(free: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
 
 
 def _joined_cell(reach: Reachability, mask: np.ndarray, p: np.ndarray) -> tuple[int, int] | None:
-    """A True cell of ``mask`` that point ``p`` [m] joins: its own cell, or else (when ``p`` itself clears every
-    solid) the nearest one within ``_SNAP_CELLS`` cells that a clear straight segment leads to; None if none."""
+    """A True cell of ``mask`` that point ``p`` [m] joins, if ``p`` itself clears every solid by the robot radius:
+    its own cell, or else the nearest one within ``_SNAP_CELLS`` cells that a clear straight segment leads to;
+    None if none."""
+    if not reach.clear(shapely.Point(p)):
+        return None
     r, c = (int(v) for v in reach.cell(p))
     rows, cols = mask.shape
     if 0 <= r < rows and 0 <= c < cols and mask[r, c]:
         return r, c
-    if not reach.clear(shapely.Point(p)):
-        return None
     k = _SNAP_CELLS
     r0, c0 = max(0, r - k), max(0, c - k)
     near = np.argwhere(mask[r0 : r + k + 1, c0 : c + k + 1]) + [r0, c0]
