@@ -491,3 +491,14 @@ def test_result_folder_refuses_to_replace_other_files(tmp_path):
         (folder.staging / "results.json").write_text("partial")
         raise RuntimeError
     assert not (tmp_path / "new").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_result_folder_swap_without_renameat2(tmp_path, monkeypatch):
+    from uncertnav_env.collision import outdir
+
+    out = tmp_path / "collision"
+    _write_run(out, "old")
+    monkeypatch.setattr(outdir, "_exchange", lambda a, b: False)  # no atomic exchange: two renames
+    _write_run(out, "new", maps=False)
+    assert _contents(out) == {"results.json": "new", "table.md": "new", "fig6_maps.png": "new"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["collision"]

@@ -62,8 +62,9 @@ class ResultFolder:
         self.out.parent.mkdir(parents=True, exist_ok=True)
         self._lock_fd = _acquire(self.lock_path, self.out)
         try:
-            for stale in self.out.parent.glob(f".{self.out.name}.staging-*"):
-                shutil.rmtree(stale, ignore_errors=True)  # of a killed run: we hold the lock
+            for kind in ("staging", "old"):  # left by a killed run: we hold the lock
+                for stale in self.out.parent.glob(f".{self.out.name}.{kind}-*"):
+                    shutil.rmtree(stale, ignore_errors=True)
             self.staging = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.staging-", dir=self.out.parent))
             os.chmod(self.staging, 0o777 & ~_umask())
         except BaseException:
