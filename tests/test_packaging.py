@@ -13,6 +13,7 @@ import subprocess
 import sys
 import tomllib
 import venv
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -70,7 +71,6 @@ def test_built_wheel_runs_from_a_fresh_venv(tmp_path):
             "wheel",
             "-q",
             "--no-deps",
-            "--no-build-isolation",
             "-w",
             str(dist),
             str(src),
@@ -79,6 +79,10 @@ def test_built_wheel_runs_from_a_fresh_venv(tmp_path):
         120,
     )
     (wheel,) = dist.glob("uncertnav_env-*.whl")
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+    assert {f"uncertnav_env/worlds/{p.name}" for p in (ROOT / "worlds").glob("*.yaml")} <= names
+    assert "uncertnav_env/models/weights/laplace.pt" in names
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py, bin_dir = env_dir / "bin" / "python", env_dir / "bin"
