@@ -373,6 +373,11 @@ def test_world_and_file_size_limits(tmp_path, monkeypatch):
     monkeypatch.setattr(world_module, "MAX_PIECES", 20)
     error = write_and_load(tmp_path, room([{"kind": "wall", "points": [[x / 4, 2] for x in range(4, 30)]}]))
     assert error.field_path == "obstacles[1].points" and "26 points" in str(error)
+    monkeypatch.setattr(world_module, "MAX_GOALS", 3)
+    error = write_and_load(
+        tmp_path, room([], goals=[{"name": f"g{i}", "xy": [2.0 + i, 4.0]} for i in range(4)])
+    )
+    assert error.field_path == "goals" and "4 goals" in str(error)
     monkeypatch.setattr(world_module, "MAX_FILE_BYTES", 100)
     error = write_and_load(tmp_path, base())
     assert error.field_path == "<file>" and "limit of 100 bytes" in str(error)

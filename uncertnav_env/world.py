@@ -49,6 +49,8 @@ MAX_SOLIDS = 500_000
 """Most solids in one world."""
 MAX_PIECES = 10_000
 """Most solids one obstacle may build (wall segments, glass panes and mullions, shelf boards)."""
+MAX_GOALS = 10_000
+"""Most goals in one world or goals file."""
 MAX_COORDINATE = 1_000.0
 """Largest coordinate magnitude [m] of any point or built solid (an indoor floor fits in +-1 km)."""
 
@@ -445,7 +447,9 @@ def _goals(top: _Fields) -> list[Goal]:
     """The ``goals`` list of named points: non-empty, unique names."""
     raw_goals = top.get("goals")
     if not isinstance(raw_goals, list) or not raw_goals:
-        raise top.error("goals", f"expected a non-empty list, got {raw_goals!r}")
+        raise top.error("goals", f"expected a non-empty list, got {_short(raw_goals)}")
+    if len(raw_goals) > MAX_GOALS:
+        raise top.error("goals", f"{len(raw_goals)} goals, more than the limit of {MAX_GOALS}")
     goals = []
     for i, raw in enumerate(raw_goals):
         g = _Fields(raw, top.source, f"goals[{i}]")
