@@ -1,8 +1,9 @@
 """Packaging: the wheel carries the package, its weights and the built-in worlds (``worlds/`` as the data
 package ``uncertnav_env.worlds``), and works from a fresh virtual environment.
 
-The wheel test builds the wheel, installs it with its pinned dependencies into a new venv (about 50 s of the
-1.5-2 minutes it takes on 2 cores) and runs the env and a 5-trip benchmark from it. It is marked ``slow``:
+The wheel test builds the wheel, installs it with its pinned dependencies into a new venv (about 50 s, most
+of it torch) and runs the env and a 5-trip benchmark from it (numba compiles its kernels afresh there): about
+2 minutes of CPU time, 3.5-4 minutes on a busy 2-core machine. It is marked ``slow``:
 the default run skips it and ``.ci/run`` runs it as its own step after the test suite (``-m slow``)."""
 
 from __future__ import annotations
