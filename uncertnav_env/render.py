@@ -469,7 +469,11 @@ class Renderer:
         else:
             rgb = _map_rgb(cells, None)
         size = (right - left, bottom - top)
-        frame[top:bottom, left:right] = np.asarray(Image.fromarray(rgb, "RGB").resize(size, Image.NEAREST))
+        img = np.asarray(Image.fromarray(rgb, "RGB").resize(size, Image.NEAREST))
+        w, h = self.map_size  # whole cells may overhang the map area by a pixel: clip
+        x0, y0, x1, y1 = max(left, 0), max(top, 0), min(right, w), min(bottom, h)
+        if x1 > x0 and y1 > y0:
+            frame[y0:y1, x0:x1] = img[y0 - top : y1 - top, x0 - left : x1 - left]
 
     def frame(self, state: FrameState, layers: Layers | None = None) -> np.ndarray:
         """One picture ``(H, W, 3)`` uint8 of ``state`` with the chosen ``layers`` (default :class:`Layers`)."""

@@ -1,7 +1,8 @@
 """The scripted lesson ``glass``: a fixed, seeded route in ``teaching_room`` that stops, with captions, at the
 moments worth explaining.
 
-1. At an angle the lidar misses the glass pane; head-on it sees it (a head-on test is misleading).
+1. The lidar sees the glass pane where a beam meets it head-on, and misses it at an angle (so a head-on test
+   is misleading).
 2. Network H fills the pane in; network U is wide where H guesses.
 3. The robot drives along the pane and the uncertainty map (Algorithm 1) turns red where the glass is.
 4. A goal behind the glass: the plan on the SLAM map runs through the pane, the plan on the uncertainty map goes
@@ -107,20 +108,20 @@ GLASS: tuple[Beat, ...] = (
         "Driving up to the glass. Red dots: where the laser beams return (x). Green dots: the "
         "true distance to the first obstacle (y).",
     ),
-    Turn(55.0),
-    Say(
-        "At an angle the glass is invisible: the laser returns (red) lie on the far wall, the true distance "
-        "(green) stops at the pane. Only the metal mullions answer. The scan plot on the right shades every "
-        "beam the lidar misses.",
-        7.0,
-    ),
     Turn(0.0),
     Say(
-        "Head-on, the pane reflects the beams straight back: within about 10 degrees of its normal the lidar "
-        "does see the glass. So a test that drives straight at a window shows the opposite of the truth.",
+        "Head-on, the pane reflects the beams straight back: where a beam meets the glass within about 10 "
+        "degrees of its normal (the strip straight ahead of the robot) the lidar does see it. A test that "
+        "drives straight at a window sees it, and shows the opposite of the truth.",
         7.0,
     ),
-    Turn(55.0, "Back to the oblique view."),
+    Say(
+        "At an angle the glass is invisible: those beams pass through, their laser returns (red) lie on the "
+        "far wall, while the true distance (green) stops at the pane. Only the metal mullions answer. The scan "
+        "plot on the right shades every beam the lidar misses.",
+        7.0,
+    ),
+    Turn(40.0),
     Say(
         "Network H estimates the true distance from the whole scan: where the laser went through, its guesses "
         "y-hat (purple) come back to about where the pane is. Not exactly: H guesses from the shape of the "
@@ -195,7 +196,7 @@ def play(session: TeachSession, script: tuple[Beat, ...] = GLASS, fps: float = F
     caption), False for a held frame. ``fps`` [ticks/s] sets how many ticks a held caption lasts."""
     base = session.base
     teacher = ground_truth_planner(base.world, base.robot_config.radius, base.robot_config.height)
-    session.stop()
+    session.reset()  # a lesson starts at the world's start, with empty maps
     session.hints = False
     for beat in script:
         _show(session, beat)
@@ -258,12 +259,19 @@ def record_lesson(
     seed: int = 0,
     max_ticks: int | None = None,
     script: tuple[Beat, ...] = GLASS,
+    session: TeachSession | None = None,
 ) -> int:
     """Play the lesson without a window into a video (``.mp4`` or ``.gif``, :data:`FPS` frames/s); returns the
-    number of frames. ``max_ticks`` stops early (a short preview)."""
+    number of frames. ``max_ticks`` stops early (a short preview); ``session`` reuses a session of
+    :data:`WORLD` (else one is made from ``uncertainty``, ``width`` and ``seed``)."""
     from uncertnav_env.video import VideoWriter
 
-    session = TeachSession(TeachConfig(world=WORLD, uncertainty=uncertainty, width=width, seed=seed))
+    if session is None:
+        session = TeachSession(TeachConfig(world=WORLD, uncertainty=uncertainty, width=width, seed=seed))
+    elif session.world.name != WORLD:
+        raise ValueError(
+            f"record_lesson: the lesson plays in {WORLD}, the session is in {session.world.name}"
+        )
     frame = None
     with VideoWriter(path, FPS) as writer:
         for tick, changed in enumerate(play(session, script)):

@@ -29,6 +29,7 @@ from uncertnav_env.planning.navfn import NavfnPlanner
 from uncertnav_env.render import FrameState, Layers, Renderer
 from uncertnav_env.teaching import panel
 from uncertnav_env.teaching.keys import ANGULAR_STEP, LINEAR_STEP
+from uncertnav_env.world import World
 from uncertnav_env.wrappers import UncertaintyMapWrapper
 
 UNCERTAINTY_THRESHOLDS = (0.75, 0.02)
@@ -82,6 +83,13 @@ class TeachConfig:
             )
 
 
+def window_layout(world: World, robot_radius: float, width: int) -> tuple[Renderer, panel.Layout]:
+    """The map view's renderer and the window layout of ``world`` in a window ``width`` [px] wide."""
+    panel_w = round(panel.PANEL_WIDTH * width / 1280)
+    renderer = Renderer(world, robot_radius, width=width - panel_w, legend=False)
+    return renderer, panel.layout(renderer, width, panel_w)
+
+
 class TeachSession:
     """One robot in one world, its maps and plans, and the window picture (see the module docstring)."""
 
@@ -92,11 +100,8 @@ class TeachSession:
         self.env = UncertaintyMapWrapper(base, resolution=config.map_resolution, alpha=config.map_alpha)
         self.base = base
         self.world = base.world
-        panel_w = round(panel.PANEL_WIDTH * config.width / 1280)
-        self.renderer = Renderer(
-            self.world, base.robot_config.radius, width=config.width - panel_w, legend=False
-        )
-        self.layout = panel.layout(self.renderer, config.width, panel_w)
+        self.renderer, self.layout = window_layout(self.world, base.robot_config.radius, config.width)
+        panel_w = self.layout.plot[2]
         self.text_size = 14 if config.width < 1600 else 18
         self.plot = panel.ScanPlot(
             (panel_w, panel.PLOT_HEIGHT), base.lidar.beam_angles, base.lidar_config.max_range
