@@ -15,7 +15,7 @@ its cell is reached, or, for a point whose own cell centre is too close to a sol
 up to 0.035 m closer at its cell centre), when a clear straight segment leads to a reached cell within two cells.
 A margin of cells around the world lets an unenclosed world leak to the raster border (``enclosed`` False).
 
-This module imports only numpy and shapely (the flood fill is a union-find over the raster's row runs), so the
+This module imports only numpy and shapely (the flood fill joins the raster's row runs with numpy), so the
 check adds about 50 ms to :func:`~uncertnav_env.world.load_world` on the built-in floors and no heavy imports.
 """
 
@@ -138,39 +138,36 @@ def _blocked_raster(
 def flood_fill(free: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
     """The 4-connected component of True cells of ``free`` ``(rows, cols)`` that holds cell ``seed``; bool.
 
-    A union-find over the row runs of ``free``: two runs in adjacent rows join when their columns overlap."""
+    Components of the row runs of ``free`` (two runs in adjacent rows join when they share a column), found by
+    hooking and pointer jumping over all joined pairs at once (numpy, no Python loop per cell or run)."""
     rows, cols = free.shape
     edges = np.diff(np.pad(free, ((0, 0), (1, 1))).astype(np.int8), axis=1)
     run_row, run_start = np.nonzero(edges == 1)
     run_end = np.nonzero(edges == -1)[1]  # exclusive; runs come in row-major order, starts and ends aligned
-    first = np.searchsorted(run_row, np.arange(rows + 1))
-    parent = list(range(len(run_row)))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    starts, ends = run_start.tolist(), run_end.tolist()
-    for r in range(rows - 1):
-        i, j, i_end, j_end = first[r], first[r + 1], first[r + 1], first[r + 2]
-        while i < i_end and j < j_end:
-            if max(starts[i], starts[j]) < min(ends[i], ends[j]):
-                a, b = root(i), root(j)
-                if a != b:
-                    parent[b] = a
-            if ends[i] < ends[j]:
-                i += 1
-            else:
-                j += 1
-    sr, sc = seed
+    width = cols + 1  # row-major keys: row * width + column
+    below = (run_row + 1) * width
+    lo = np.searchsorted(run_row * width + run_end, below + run_start, side="right")
+    hi = np.searchsorted(run_row * width + run_start, below + run_end, side="left")
+    count = np.maximum(hi - lo, 0)  # runs of the next row that share a column with each run
+    a = np.repeat(np.arange(len(run_row)), count)
+    b = np.repeat(lo, count) + np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    label = np.arange(len(run_row))
+    while True:  # hook each pair's larger root onto the smaller one, then jump to the roots
+        low = np.minimum(label[a], label[b])
+        hooked = label.copy()
+        np.minimum.at(hooked, label[a], low)
+        np.minimum.at(hooked, label[b], low)
+        while not np.array_equal(jumped := hooked[hooked], hooked):
+            hooked = jumped
+        if np.array_equal(hooked, label):
+            break
+        label = hooked
     mask = np.zeros((rows, cols + 1), dtype=np.int32)
+    sr, sc = seed
     if not (0 <= sr < rows and 0 <= sc < cols and free[sr, sc]):
         return mask[:, :cols] > 0
-    runs = np.arange(first[sr], first[sr + 1])
-    seed_run = int(runs[(run_start[runs] <= sc) & (sc < run_end[runs])][0])
-    keep = np.array([root(i) for i in range(len(parent))]) == root(seed_run)
+    seed_run = np.searchsorted(run_row * width + run_start, sr * width + sc, side="right") - 1
+    keep = label == label[seed_run]
     np.add.at(mask, (run_row[keep], run_start[keep]), 1)
     np.add.at(mask, (run_row[keep], run_end[keep]), -1)
     return np.cumsum(mask, axis=1)[:, :cols] > 0
