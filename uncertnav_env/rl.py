@@ -578,10 +578,15 @@ def evaluate_run(
     progress: bool = False,
 ) -> Evaluation:
     """Evaluate the trained policy of a run or checkpoint folder; the env id, world and env options default to
-    the run's (without curriculum), ``seed`` to its ``eval_seed``."""
+    the run's (without curriculum), ``seed`` to its ``eval_seed``. Sets torch's thread count to the run's
+    ``torch_threads`` (1 by default: one-observation forwards are 10x slower with two threads on a busy
+    2-core machine)."""
+    import torch
+
     policy = load_policy(path)
     state = _read_json(checkpoint_dir(path) / "state.json", "checkpoint")
     config = TrainConfig.from_dict(state["config"])
+    torch.set_num_threads(config.torch_threads)  # one-observation forwards: extra threads only add overhead
     env_id = env_id or config.env_id
     kwargs = dict(config.env_kwargs) if env_kwargs is None else dict(env_kwargs)
     kwargs = evaluation_env_kwargs(env_id, kwargs)
