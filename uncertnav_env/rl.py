@@ -152,11 +152,21 @@ class TrainConfig:
     tensorboard: bool = True
     torch_threads: int = 1
     """torch threads (small MLPs run fastest on one; the env is the bottleneck)."""
+    numba_threads: int = 1
+    """Threads of the vector env's parallel lidar kernel. One by default: on a busy 2-core machine the
+    parallel kernel ran 8 robots at 735 env-steps/s with two threads against 8,000 with one."""
 
     def __post_init__(self):
         if self.algo not in ALGORITHMS:
             raise ValueError(f"algo: expected one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
-        for name in ("total_steps", "n_envs", "eval_episodes", "keep_checkpoints", "torch_threads"):
+        for name in (
+            "total_steps",
+            "n_envs",
+            "eval_episodes",
+            "keep_checkpoints",
+            "torch_threads",
+            "numba_threads",
+        ):
             _int(name, getattr(self, name), 1)
         for name in ("eval_every", "checkpoint_every"):
             _int(name, getattr(self, name), 0)
@@ -474,6 +484,7 @@ def train(
 
     ``time_limit_s`` [s] stops the training early (then final evaluation and checkpoint as usual; ``train.json``
     says ``"stopped": "time_limit"``, and ``--resume`` continues to ``total_steps``)."""
+    import numba
     import torch
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import set_random_seed
@@ -500,6 +511,7 @@ def train(
             )
         folder = None
     torch.set_num_threads(config.torch_threads)
+    numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
     env_kwargs = _env_kwargs(config)
     venv = make_training_env(config.env_id, config.n_envs, config.seed, **env_kwargs)
     if folder is not None:
@@ -620,6 +632,7 @@ _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
     ),
     "--keep-checkpoints": ("keep_checkpoints", int, "checkpoints kept (default 2)"),
     "--torch-threads": ("torch_threads", int, "torch threads (default 1)"),
+    "--numba-threads": ("numba_threads", int, "threads of the parallel lidar kernel (default 1)"),
 }
 
 
