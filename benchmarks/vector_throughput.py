@@ -68,7 +68,9 @@ def make(mode: str, n: int, channels: str | None, wrap: bool):
         return UncertaintyMapVectorWrapper(venv) if wrap else venv
     wrappers = [UncertaintyMapWrapper] if wrap else []
     vector_kwargs = {"context": "fork"} if mode == "async" else {}
-    return gym.make_vec(ENV_ID, n, vectorization_mode=mode, wrappers=wrappers, vector_kwargs=vector_kwargs, **kwargs)
+    return gym.make_vec(
+        ENV_ID, n, vectorization_mode=mode, wrappers=wrappers, vector_kwargs=vector_kwargs, **kwargs
+    )
 
 
 def async_fork_start(channels: str) -> float:
@@ -94,11 +96,16 @@ def main() -> None:
     results: list[dict] = []
 
     def cell(mode, n, name, wrap=False):
-        steps = measure(make(mode, n, CHANNELS[name], wrap), 0 if mode == "single" else n, args.seconds, args.seed)
+        steps = measure(
+            make(mode, n, CHANNELS[name], wrap), 0 if mode == "single" else n, args.seconds, args.seed
+        )
         row = {"mode": mode, "num_envs": 1 if mode == "single" else n, "channels": name, "map_wrapper": wrap,
                "env_steps_per_s": round(steps, 1)}  # fmt: skip
         results.append(row)
-        print(f"{mode:>7} N={row['num_envs']:>4} {name:>10}{' +map' if wrap else '     '} {steps:10.0f} steps/s", flush=True)
+        print(
+            f"{mode:>7} N={row['num_envs']:>4} {name:>10}{' +map' if wrap else '     '} {steps:10.0f} steps/s",
+            flush=True,
+        )
 
     for name in CHANNELS:
         cell("single", 1, name)
@@ -120,7 +127,11 @@ def main() -> None:
     print(f"AsyncVectorEnv(2, fork) with laplace channels: first observation after {start:.2f} s")
 
     def best(channels, wrap=False, n=None):
-        rows = [r for r in results if r["mode"] == "native" and r["channels"] == channels and r["map_wrapper"] == wrap]
+        rows = [
+            r
+            for r in results
+            if r["mode"] == "native" and r["channels"] == channels and r["map_wrapper"] == wrap
+        ]
         rows = [r for r in rows if n is None or r["num_envs"] == n]
         return max(r["env_steps_per_s"] for r in rows)
 
@@ -138,7 +149,11 @@ def main() -> None:
         "env_id": ENV_ID,
         "seed": args.seed,
         "seconds_per_cell": args.seconds,
-        "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpus": os.cpu_count()},
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.machine(),
+            "cpus": os.cpu_count(),
+        },
         "results": results,
         "figures": figures,
         "targets": TARGETS,
@@ -168,7 +183,11 @@ def plot(results: list[dict], path: Path) -> None:
                 if rows:
                     ax.plot([r["num_envs"] for r in rows], [r["env_steps_per_s"] for r in rows], style,
                             color=colour, label=f"{mode} {name}")  # fmt: skip
-            single = [r for r in results if r["mode"] == "single" and r["channels"] == name and r["map_wrapper"] == wrap]
+            single = [
+                r
+                for r in results
+                if r["mode"] == "single" and r["channels"] == name and r["map_wrapper"] == wrap
+            ]
             if single:
                 ax.axhline(single[0]["env_steps_per_s"], color=colour, lw=0.8, alpha=0.6)
         ax.set_xscale("log", base=2)

@@ -121,7 +121,9 @@ def test_lidar_batch_over_several_worlds_equals_one_scan_per_robot():
     lidars = [Lidar(w) for w in worlds]
     rng = np.random.default_rng(0)
     robots = [lidars[i % 2] for i in range(10)]
-    poses = np.array([[*r.grid.geometry[:2] + 2.0 + rng.uniform(0, 3, 2), rng.uniform(-3, 3)] for r in robots])
+    poses = np.array(
+        [[*r.grid.geometry[:2] + 2.0 + rng.uniform(0, 3, 2), rng.uniform(-3, 3)] for r in robots]
+    )
     noise_rngs = [np.random.default_rng(i) for i in range(10)]
     noise = np.vstack([r.draw_noise(g) for r, g in zip(robots, noise_rngs, strict=True)])
     x, y = LidarBatch().scan(robots, poses, noise)  # 10 poses: the parallel kernel
@@ -157,7 +159,10 @@ def test_bad_actions_and_options():
 # ---------------------------------------------------------------------------------------------------------
 # Vector-safe infos: one robot collides while the other does not, under every vectoriser
 
-def collide_scenario(kind: str, context: str = "-", uncertainty: str | None = None, wrap: bool = False) -> float:
+
+def collide_scenario(
+    kind: str, context: str = "-", uncertainty: str | None = None, wrap: bool = False
+) -> float:
     """Robot 0 drives into a wall while robot 1 stands, under vectoriser ``kind``; returns the seconds from
     construction to the first observation."""
     import time
@@ -220,7 +225,11 @@ def test_multi_process_vectorisers_with_one_robot_colliding():
     """Async (fork with channels first, in a fresh interpreter whose parent never ran torch; then spawn with
     the map wrapper) and SB3 SubprocVecEnv, all in one fresh interpreter with a hard timeout: a hang fails
     instead of stalling CI."""
-    scenarios = [("async", "fork", "laplace", False), ("async", "spawn", None, True), ("subproc", "fork", None, False)]
+    scenarios = [
+        ("async", "fork", "laplace", False),
+        ("async", "spawn", None, True),
+        ("subproc", "fork", None, False),
+    ]
     script = (
         f"import sys; sys.path.insert(0, {str(__import__('pathlib').Path(__file__).parent)!r})\n"
         "import test_vector as t\n"
@@ -241,7 +250,9 @@ def test_sb3_adapter_trains_ppo_with_the_map_wrapper():
     from uncertnav_env.envs.sb3 import SB3VecEnv, sb3_vec_env
     from uncertnav_env.wrappers import UncertaintyMapVectorWrapper
 
-    base = gym.make_vec("UncertNavRoomTask-v0", 4, vectorization_mode="vector_entry_point", autoreset_mode="SameStep")
+    base = gym.make_vec(
+        "UncertNavRoomTask-v0", 4, vectorization_mode="vector_entry_point", autoreset_mode="SameStep"
+    )
     venv = SB3VecEnv(UncertaintyMapVectorWrapper(base, source="oracle", crop_size=36))
     assert venv.observation_space["map"].shape == (1, 36, 36)
     venv.seed(5)

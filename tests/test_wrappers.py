@@ -67,7 +67,9 @@ def test_map_is_algorithm_1_on_the_scans_in_metres_and_reset_clears_it(observati
     crop = np.empty((1, 64, 64), np.uint8)
     egocentric_crop(ref.log_odds, ref.grid, info["pose"], 64, env.config.crop_resolution, crop[0])
     np.testing.assert_array_equal(obs["map"], crop)
-    assert obs["map"].min() < 100 and obs["map"].max() > 135  # free space and obstacles (alpha = 0.01: slowly)
+    assert (
+        obs["map"].min() < 100 and obs["map"].max() > 135
+    )  # free space and obstacles (alpha = 0.01: slowly)
     env.reset(seed=0)
     first = UncertaintyMap(env.grid, model="laplace")
     _, _, y_hat, u_hat = base.last_scan

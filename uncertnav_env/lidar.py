@@ -209,7 +209,9 @@ class LidarBatch:
         self._index: dict[int, int] = {}
         self._stack = None
 
-    def scan(self, lidars: list[Lidar], poses: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def scan(
+        self, lidars: list[Lidar], poses: np.ndarray, noise: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(x, y)`` float32 ``(R, n_beams)`` [m]; ``noise`` is ``(R, n_beams)`` (the rows of
         :meth:`Lidar.draw_noise`) or empty. Row ``r`` equals ``lidars[r].scan(poses[r], rng)`` when
         ``noise[r]`` holds that ``rng``'s draws."""

@@ -240,7 +240,9 @@ def stack_grids(grids: list[SegmentGrid] | tuple[SegmentGrid, ...]) -> GridStack
 
 
 @njit(cache=True)
-def _scan_pose(r, poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y):
+def _scan_pose(
+    r, poses, world, directions, pool, max_range, cos_glass, stack, noise, noise_std, out_x, out_y
+):
     """Cast and min-pool every ray of pose ``r`` (see :func:`cast_scan`); False if the pose is not finite."""
     geometries, cell_base, cell_start, entries = stack
     ox, oy, yaw = poses[r, 0], poses[r, 1], poses[r, 2]

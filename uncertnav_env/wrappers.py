@@ -208,7 +208,9 @@ class UncertaintyMapVectorWrapper(gym.vector.VectorWrapper):
 
         base = env.unwrapped
         if not isinstance(base, UncertNavVectorEnv):
-            raise ValueError(f"UncertaintyMapVectorWrapper: expected an UncertNavVectorEnv, got {type(base).__name__}")
+            raise ValueError(
+                f"UncertaintyMapVectorWrapper: expected an UncertNavVectorEnv, got {type(base).__name__}"
+            )
         defaults = dict(resolution=0.1, crop_size=64, crop_resolution=None, source="estimate", model=None,
                         alpha=0.01, oracle_uncertainty=None, margin=1.0)  # fmt: skip
         unknown = set(kwargs) - set(defaults)

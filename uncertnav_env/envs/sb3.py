@@ -99,6 +99,10 @@ def sb3_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> SB3VecEnv:
     """``SB3VecEnv(gymnasium.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point",
     autoreset_mode="SameStep", **kwargs))``."""
     venv = gym.make_vec(
-        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", autoreset_mode="SameStep", **kwargs
+        env_id,
+        num_envs=num_envs,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode="SameStep",
+        **kwargs,
     )
     return SB3VecEnv(venv)

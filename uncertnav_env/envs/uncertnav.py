@@ -239,7 +239,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         unit = observation == "unit"
         self._range_scale = np.float32(1.0 / cfg.max_range) if unit else np.float32(1.0)
         self._goal_scale = (
-            np.array([1.0 / self.max_goal_distance, 1.0 / math.pi], np.float32) if unit else np.ones(2, np.float32)
+            np.array([1.0 / self.max_goal_distance, 1.0 / math.pi], np.float32)
+            if unit
+            else np.ones(2, np.float32)
         )
         top = np.float32(1.0) if unit else r
         goal_box = np.array([self.max_goal_distance, math.pi], np.float32) * self._goal_scale

@@ -68,7 +68,9 @@ class UncertNavVectorEnv(VectorEnv):
                 f"UncertNavVectorEnv: max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
             )
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"UncertNavVectorEnv: render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(
+                f"UncertNavVectorEnv: render_mode must be None or 'rgb_array', got {render_mode!r}"
+            )
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -114,7 +116,9 @@ class UncertNavVectorEnv(VectorEnv):
                 env._estimator = est
         return est
 
-    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | Sequence | None = None):
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict | Sequence | None = None
+    ):
         seeds = self._per_env("seed", seed, lambda s: None if s is None else s + np.arange(self.num_envs))
         per_options = self._per_env("options", options, lambda o: [o] * self.num_envs)
         for env, s, o in zip(self.envs, seeds, per_options, strict=True):
@@ -158,7 +162,9 @@ class UncertNavVectorEnv(VectorEnv):
             self.final_infos = {int(i): final_rows[j] for j, i in enumerate(done)}
             infos = batch_infos(rows)
             for j, i in enumerate(done):
-                infos = self._add_info(infos, {"final_obs": final_obs[j], "final_info": final_rows[j]}, int(i))
+                infos = self._add_info(
+                    infos, {"final_obs": final_obs[j], "final_info": final_rows[j]}, int(i)
+                )
         else:
             self._autoreset = terminated | truncated
             self.last_infos, self.final_infos = rows, {}
@@ -195,7 +201,9 @@ class UncertNavVectorEnv(VectorEnv):
             return [None] * self.num_envs
         if isinstance(value, dict) or np.isscalar(value):
             if name == "seed" and (isinstance(value, bool) or not isinstance(value, int | np.integer)):
-                raise ValueError(f"reset: seed must be an int, a sequence of {self.num_envs} ints or None, got {value!r}")
+                raise ValueError(
+                    f"reset: seed must be an int, a sequence of {self.num_envs} ints or None, got {value!r}"
+                )
             return list(broadcast(value))
         values = list(value)
         if len(values) != self.num_envs:
@@ -208,11 +216,15 @@ class UncertNavVectorEnv(VectorEnv):
     def _check_actions(self, actions) -> np.ndarray:
         a = np.asarray(actions)
         if a.dtype.kind not in "fiu":
-            raise ValueError(f"step: actions must be numbers shaped ({self.num_envs}, 2), got {actions!r:.80}")
+            raise ValueError(
+                f"step: actions must be numbers shaped ({self.num_envs}, 2), got {actions!r:.80}"
+            )
         if a.dtype.kind != "f":
             a = a.astype(np.float64)
         if a.shape != (self.num_envs, 2):
-            raise ValueError(f"step: actions must have shape (num_envs, 2) = ({self.num_envs}, 2), got {a.shape}")
+            raise ValueError(
+                f"step: actions must have shape (num_envs, 2) = ({self.num_envs}, 2), got {a.shape}"
+            )
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
             raise ValueError(f"step: actions[{int(bad[0])}] must be finite, got {a[bad[0]].tolist()}")
