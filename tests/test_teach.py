@@ -181,10 +181,8 @@ def test_window_under_xvfb_keys_clicks_screenshots(tmp_path):
         driven = win.shot()
         moved = robot_centre(driven, lay.view)
         assert (moved[0] - start[0]) / renderer.scale > 0.2, "the robot did not drive forward"
-        assert map_red(driven, pane) > 3 * max(map_red(first, pane), 30), (
-            "the map did not turn red at the glass"
-        )
-        win.key("6")  # map layer off
+        assert map_red(driven, pane) > 400, "the map did not turn red at the glass"
+        win.key("6")  # map layer off: the red was the map's
         assert map_red(win.shot(), pane) < 30
 
         win.key("p", "d")  # pause, then a turn command: nothing moves while paused
@@ -200,7 +198,9 @@ def test_window_under_xvfb_keys_clicks_screenshots(tmp_path):
         assert win.shot()[card].mean() < 0.6 * b[card].mean()
         win.key("h", "space", "p", "6")  # help off, stop, resume, map back on
 
-        win.click(*px((1.5, 6.5)))  # a goal by the door: the planner plans and the robot drives
+        win.click(
+            *px((3.0, 2.8))
+        )  # a goal in space the map knows is free: the planner plans, the robot drives
         planned = win.shot()
         assert colour_count(planned, render.PLAN) > 100, "no plan drawn"
         assert colour_count(planned, render.GOAL) > 20

@@ -231,11 +231,14 @@ _LOG_ODDS_LUT = _map_colours(
 
 def _map_rgb(occupancy: np.ndarray | None, log_odds: np.ndarray | None) -> np.ndarray:
     if log_odds is not None:
-        scale = (_LOG_ODDS_LEVELS - 1) / (2 * _LOG_ODDS_RANGE)
-        idx = np.clip(np.rint(log_odds * scale + (_LOG_ODDS_LEVELS - 1) / 2), 0, _LOG_ODDS_LEVELS - 1)
-        return _LOG_ODDS_LUT[idx.astype(np.intp)]
-    idx = np.rint(np.clip(occupancy, 0.0, 1.0) * (_P_LEVELS - 1)).astype(np.intp)
-    return _P_LUT[idx]
+        levels, lut = _LOG_ODDS_LEVELS, _LOG_ODDS_LUT
+        idx = log_odds * ((levels - 1) / (2 * _LOG_ODDS_RANGE))
+        idx += (levels - 1) / 2 + 0.5  # + 0.5: truncation rounds
+    else:
+        levels, lut = _P_LEVELS, _P_LUT
+        idx = occupancy * (levels - 1) + 0.5
+    np.clip(idx, 0, levels - 1, out=idx)
+    return np.take(lut, idx.astype(np.int16), axis=0)
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ class App:
         self.pg = import_pygame("uncertnav-teach")
         self.screen = None
         self.shots = 0
+        self._shots_pending = 0
         self.running = False
 
     def open(self) -> None:
@@ -84,7 +85,7 @@ class App:
                 if command == "quit":
                     self.running = False
                 elif command == "screenshot":
-                    self.session.say(f"screenshot: {self.screenshot()}")
+                    self._shots_pending += 1  # taken once this frame is drawn: it shows every earlier key
                 elif command is not None and (self.lesson is None or command not in _TELEOP):
                     self.session.handle(command)
             elif event.type == pg.MOUSEBUTTONDOWN and self.lesson is None:
@@ -123,6 +124,9 @@ class App:
                 frame = session.frame(clock.get_fps())
                 self.screen.blit(to_surface(pg, frame), (0, 0))
                 pg.display.flip()
+                for _ in range(self._shots_pending):
+                    session.say(f"screenshot: {self.screenshot()}")
+                self._shots_pending = 0
                 if stepped and self.recorder is not None:
                     self.recorder.append(frame)
                 if max_seconds is not None and now - start > max_seconds:

@@ -36,6 +36,10 @@ UNCERTAINTY_THRESHOLDS = (0.75, 0.02)
 """(occupied, free) of the uncertainty map's scale-mode encoding (the paper's, as in the benchmark)."""
 TRAIL_LENGTH = 3000
 """Most robot positions kept for the drawn trail."""
+SMALL_WORLD = 20.0
+"""Longest side [m] of a world whose maps default to 0.05 m cells (0.1 m beyond)."""
+LARGE_MAP = 250_000
+"""Cells of a map beyond which replanning while driving defaults to every 2 s instead of 1 s."""
 MESSAGE_FRAMES = 90
 """Frames a status message stays in the caption bar."""
 
@@ -48,11 +52,13 @@ class TeachConfig:
         world: built-in world name or world-file path.
         uncertainty: estimator of y-hat and u-hat: ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``.
         width: window width [px] (map view + side panel), >= 800.
-        map_resolution: cell size [m] of the robot's maps.
+        map_resolution: cell size [m] of the robot's maps; default 0.05 for a world of at most
+            :data:`SMALL_WORLD` [m] a side, else 0.1 (a whole floor stays fast to draw and to plan on).
         map_alpha: Algorithm 1's correlation factor alpha. The paper's 0.01 suits a mapping run of
             thousands of scans; a class watches a few hundred, so the default 0.02 lets a cell that several
             scans agree on reach "occupied" within seconds.
-        replan_every: steps between replans while driving to a goal (the plan follows the growing map).
+        replan_every: steps between replans while driving to a goal (the plan follows the growing map);
+            default 10 (1 s), 20 on maps of more than :data:`LARGE_MAP` cells.
         seed: seed of the env's first reset (lidar noise, MC Dropout masks).
         costmap: footprint and inflation of the planner's costmap.
         follower: the pure-pursuit follower that drives planned paths.
@@ -61,9 +67,9 @@ class TeachConfig:
     world: str | os.PathLike[str] = "teaching_room"
     uncertainty: Literal["laplace", "gaussian", "mc_dropout"] = "laplace"
     width: int = 1280
-    map_resolution: float = 0.05
+    map_resolution: float | None = None
     map_alpha: float = 0.02
-    replan_every: int = 10
+    replan_every: int | None = None
     seed: int = 0
     costmap: CostmapParams = field(default_factory=CostmapParams)
     follower: FollowerConfig = field(default_factory=lambda: FollowerConfig(max_linear_speed=0.4))
@@ -71,13 +77,15 @@ class TeachConfig:
     def __post_init__(self) -> None:
         if isinstance(self.width, bool) or not isinstance(self.width, int) or self.width < 800:
             raise ValueError(f"TeachConfig.width must be an integer >= 800 [px], got {self.width!r}")
-        if (
+        if self.replan_every is not None and (
             isinstance(self.replan_every, bool)
             or not isinstance(self.replan_every, int)
             or self.replan_every < 1
         ):
             raise ValueError(f"TeachConfig.replan_every must be an integer >= 1, got {self.replan_every!r}")
-        if not (isinstance(self.map_resolution, int | float) and 0.01 <= self.map_resolution <= 0.5):
+        if self.map_resolution is not None and not (
+            isinstance(self.map_resolution, int | float) and 0.01 <= self.map_resolution <= 0.5
+        ):
             raise ValueError(
                 f"TeachConfig.map_resolution must be in [0.01, 0.5] m, got {self.map_resolution!r}"
             )
@@ -97,7 +105,12 @@ class TeachSession:
         config = TeachConfig() if config is None else config
         self.config = config
         base = UncertNavEnv(config.world, uncertainty=config.uncertainty, collision="continue")
-        self.env = UncertaintyMapWrapper(base, resolution=config.map_resolution, alpha=config.map_alpha)
+        x0, y0, x1, y1 = base.world.bounds
+        resolution = config.map_resolution or (0.05 if max(x1 - x0, y1 - y0) <= SMALL_WORLD else 0.1)
+        # the wrapper's egocentric crop is not used here: make it one cell
+        self.env = UncertaintyMapWrapper(
+            base, resolution=resolution, crop_size=1, crop_resolution=resolution, alpha=config.map_alpha
+        )
         self.base = base
         self.world = base.world
         self.renderer, self.layout = window_layout(self.world, base.robot_config.radius, config.width)
@@ -118,6 +131,9 @@ class TeachSession:
         """Whether the HUD shows how to set a goal (a lesson turns it off)."""
         self._seeded = False
         self.reset()
+        rows, cols = self.env.grid.shape
+        self.replan_every = config.replan_every or (10 if rows * cols <= LARGE_MAP else 20)
+        """Steps between replans while driving to a goal."""
 
     # -- state -----------------------------------------------------------------------------------------------
 
@@ -184,7 +200,7 @@ class TeachSession:
             if math.dist(self.pose[:2], self.goal) <= self.base.goal_tolerance:
                 self.reached, self.follower = True, None
                 self.say("goal reached")
-            elif self.driving and self.steps % self.config.replan_every == 0:
+            elif self.driving and self.steps % self.replan_every == 0:
                 self.replan()
 
     def _drive_command(self) -> tuple[float, float]:
@@ -254,7 +270,10 @@ class TeachSession:
             )
         if self.plan is None:
             self.follower = None
-            self.say("no plan: the goal (or the robot) is in or next to an obstacle on the map")
+            self.say(
+                "no plan: on the robot's map the goal (or the robot) is in or next to occupied (red) space; "
+                "drive closer so that the robot sees it"
+            )
             return False
         self.follower = PathFollower(self.plan, self.config.follower)
         return True
