@@ -325,6 +325,14 @@ def test_record_video_wrapper_is_record_video_compatible(tmp_path):
     assert len(imageio.mimread(env.videos[0])) == 5  # like gymnasium's: stops once it holds video_length + 1
     with pytest.raises(ValueError, match="rgb_array"):
         RecordVideo(gym.make("UncertNavTeaching-v0"), tmp_path)
+    wide = RecordVideo(
+        gym.make("UncertNavTeaching-v0", render_mode="rgb_array"), tmp_path, episode_trigger=lambda i: True,
+        video_length=2, name_prefix="wide", frame_width=1280, video_format="mp4",
+    )  # fmt: skip
+    wide.reset(seed=0)
+    wide.step(wide.action_space.sample())
+    wide.close()
+    assert imageio.get_reader(wide.videos[0]).get_meta_data()["size"][0] == 1280
 
 
 def test_mp4_of_odd_sized_frames(tmp_path):

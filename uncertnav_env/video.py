@@ -124,6 +124,10 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
         fps: frames per second of the video (default the env's ``metadata["render_fps"]``, else 30).
         disable_logger: accepted for compatibility (imageio prints nothing).
         video_format: ``"mp4"`` or ``"gif"``.
+        frame_width: width [px] of the video frames, e.g. 1280 or 1920 for a projector. An UncertNav env's
+            frames are drawn at that width (:class:`~uncertnav_env.render.Renderer` with ``width``, from the
+            observation and info of each step); any other env's frames are scaled. Default: ``render()``'s.
+        layers: for UncertNav envs with ``frame_width``, what to draw (:class:`~uncertnav_env.render.Layers`).
     """
 
     def __init__(
@@ -137,11 +141,13 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
         fps: int | None = None,
         disable_logger: bool = True,
         video_format: str = "mp4",
+        frame_width: int | None = None,
+        layers=None,
     ):
         gym.utils.RecordConstructorArgs.__init__(
             self, video_folder=video_folder, episode_trigger=episode_trigger, step_trigger=step_trigger,
             video_length=video_length, name_prefix=name_prefix, fps=fps, disable_logger=disable_logger,
-            video_format=video_format,
+            video_format=video_format, frame_width=frame_width, layers=layers,
         )  # fmt: skip
         gym.Wrapper.__init__(self, env)
         if env.render_mode in (None, "human", "ansi"):
@@ -173,9 +179,34 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._video_name: str | None = None
         self.step_id = -1
         self.episode_id = -1
+        if frame_width is not None and not (isinstance(frame_width, int) and frame_width >= 330):
+            raise ValueError(f"RecordVideo: frame_width must be an integer >= 330 [px], got {frame_width!r}")
+        self.frame_width, self.layers = frame_width, layers
+        self._renderer = None
+        self._last: tuple[dict, dict] | None = None
+
+    def _render(self):
+        base = self.env.unwrapped
+        if self.frame_width is None:
+            return self.env.render()
+        if self._last is not None and hasattr(base, "lidar") and hasattr(base, "world"):
+            from uncertnav_env.render import FrameState, Renderer
+
+            if self._renderer is None or self._renderer_world is not base.world:
+                self._renderer = Renderer(base.world, base.robot_config.radius, width=self.frame_width)
+                self._renderer_world = base.world
+            obs, info = self._last
+            return self._renderer.frame(FrameState.from_step(self.env, obs, info), self.layers)
+        frame = self.env.render()
+        if isinstance(frame, np.ndarray) and frame.shape[1] != self.frame_width:
+            from PIL import Image
+
+            h = round(frame.shape[0] * self.frame_width / frame.shape[1])
+            frame = np.asarray(Image.fromarray(frame).resize((self.frame_width, h), Image.BILINEAR))
+        return frame
 
     def _capture_frame(self) -> None:
-        frame = self.env.render()
+        frame = self._render()
         if isinstance(frame, list):
             frame = frame[-1] if frame else None
         if isinstance(frame, np.ndarray):
@@ -188,6 +219,7 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = super().reset(seed=seed, options=options)
+        self._last = (obs, info)
         self.episode_id += 1
         if self.recording and self.video_length == float("inf"):
             self.stop_recording()
@@ -201,6 +233,7 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self._last = (obs, info)
         self.step_id += 1
         if self.step_trigger and self.step_trigger(self.step_id):
             self.start_recording(f"{self.name_prefix}-step-{self.step_id}")
