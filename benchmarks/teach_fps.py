@@ -9,7 +9,8 @@ follower's command, a replan every ``replan_every`` steps on both maps), the who
 (:meth:`TeachSession.frame`: map view with every layer, scan plot, HUD, caption), and its blit to a pygame
 surface (SDL's dummy video driver: no screen needed). The robot drives a seeded goal sequence (the world's
 goals in turn). ``frame_only`` leaves the simulation step out (the window's frames between two simulation
-steps, at the default 30 frames/s and 10 steps/s). The lesson case writes ``--lesson-out`` (MP4, 1280 px).
+steps, at the default 30 frames/s and 10 steps/s, drawn anew here; the window itself reuses the picture of an
+unchanged state). The lesson case writes ``--lesson-out`` (MP4, 1280 px).
 
     python benchmarks/teach_fps.py [--frames 300] [--out benchmarks/results/teach_fps.json] [--no-lesson]
 """
@@ -56,7 +57,7 @@ def window_loop(world: str, frames: int, width: int, seed: int) -> dict:
             if session.reached or not session.driving:
                 session.next_goal()
                 goals += 1
-        screen.blit(to_surface(pygame, session.frame(30.0)), (0, 0))
+        screen.blit(to_surface(pygame, session.frame(30.0, redraw=True)), (0, 0))
         pygame.display.flip()
 
     for _ in range(10):  # warm-up: numba and torch first calls

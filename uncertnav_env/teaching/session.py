@@ -146,6 +146,8 @@ class TeachSession:
         self.slam = LaserOccupancyMap(self.env.grid)
         self._integrate_slam()
         self.trail = [self.pose[:2].copy()]
+        self._resets = getattr(self, "_resets", -1) + 1
+        self._picture: tuple[tuple, np.ndarray] | None = None
         self.steps = 0
         self.contact_steps = 0
         self.last_contact: tuple[str, str, int] | None = None
@@ -356,8 +358,26 @@ class TeachSession:
         Renderer.draw_legend(d, (left + 10, lay.legend_top + 6), self.renderer.text_size)
         return img
 
-    def frame(self, fps: float | None = None) -> np.ndarray:
-        """The whole window ``(H, W, 3)`` uint8: HUD, map view, scan plot and legend, caption, help."""
+    def _picture_key(self) -> tuple:
+        """What the picture depends on (the window draws anew only when it changed)."""
+        goal = None if self.goal is None else tuple(self.goal.tolist())
+        return (
+            self._resets, self.steps, self.layers, self.map_source, self.paused, self.show_help, self.caption,
+            self._message, goal, id(self.plan), id(self.slam_plan), self.command, self.reached, self.hints,
+        )  # fmt: skip
+
+    def frame(self, fps: float | None = None, redraw: bool = False) -> np.ndarray:
+        """The whole window ``(H, W, 3)`` uint8: HUD, map view, scan plot and legend, caption, help. A frame
+        of an unchanged state is the previous one (``fps``, shown in the HUD, is then not updated) unless
+        ``redraw``."""
+        key = self._picture_key()
+        if not redraw and self._picture is not None and self._picture[0] == key:
+            return self._picture[1]
+        picture = self._draw(fps)
+        self._picture = (self._picture_key(), picture)  # the key after drawing (a message may have expired)
+        return picture
+
+    def _draw(self, fps: float | None) -> np.ndarray:
         lay = self.layout
         canvas = self._canvas.copy()
         left, top, _, _ = lay.view
