@@ -315,6 +315,9 @@ class Renderer:
         self._goal_marks = [tuple(self.to_pixels(g.xy)) for g in world.goals]
         self._map_cache: _MapPlace | None = None
         self._solid_sprite = _Sprite.of(self._solids)
+        self._dot = max(1.5, self.scale / 45.0)
+        """Half-size [px] of a beam end point (larger on projector-sized frames)."""
+        self._band_width = max(3, round(self.scale / 30.0))
         marks = Image.new("RGBA", floor.size, (0, 0, 0, 0))
         dm = ImageDraw.Draw(marks)
         for gx, gy in self._goal_marks:
@@ -511,7 +514,7 @@ class Renderer:
             blend = ImageDraw.Draw(img, "RGBA")  # half-transparent: what lies under the band shows
             colour = (*UNCERTAINTY, round(255 * BAND_ALPHA))
             for a, b in zip(lo, hi, strict=True):
-                blend.line((*a, *b), fill=colour, width=3)
+                blend.line((*a, *b), fill=colour, width=self._band_width)
         if layers.ground_truth:
             self._draw_edges(draw)
         for plan, on, colour in (
@@ -527,8 +530,9 @@ class Renderer:
         ):
             if on and ranges is not None:
                 ranges = np.asarray(ranges)
+                d = self._dot
                 for ex, ey in ends(ranges)[ranges < state.max_range]:
-                    draw.rectangle((ex - 1.5, ey - 1.5, ex + 1.5, ey + 1.5), fill=colour)
+                    draw.rectangle((ex - d, ey - d, ex + d, ey + d), fill=colour)
         if state.goal_xy is not None:
             gx, gy = self.to_pixels(state.goal_xy)
             tol = max(state.goal_tolerance * self.scale, 5.0)
