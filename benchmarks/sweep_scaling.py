@@ -1,0 +1,214 @@
+"""Sweep scaling: the same sweep serially in this process and on a local Ray with 2 CPUs.
+
+Default sweep: 3 worlds (teaching_room, office_floor3, university_floor) x 4 seeds, 400 trips per map and cell,
+every method, plans driven in Pymunk. Measures, against the targets:
+
+* speed-up = serial wall time / Ray wall time (Ray start-up included; target >= 1.8 on 2 CPUs);
+* identical results: every cell's rows, less the timing fields, equal serially and on Ray;
+* Ray overhead per cell, two ways: *dispatch* (per cell, the time its CPU slot sat idle before it started
+  while it was ready, plus the time from its end to the driver receiving its result) and *all-in*
+  ((CPUs x Ray wall time - sum of the cells' run times) / cells: Ray start-up, worker start-up, imports, idle
+  tail, transfer), each as a share of the mean cell run time (target <= 5%);
+* how much slower a cell runs on Ray than serially (two workers share the 2 cores, with whatever else runs).
+
+Writes JSON (``--out``) and a PNG beside it: wall times and a timeline of the cells on each worker.
+
+    python benchmarks/sweep_scaling.py                       # the full sweep: about 10-15 minutes
+    python benchmarks/sweep_scaling.py --worlds teaching_room --seeds 2 --trips 50   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from uncertnav_env.sweep import RayExecutor, SerialExecutor, load_sweep, outcome, ray_available, run_sweep
+
+DEFAULT_OUT = Path("benchmarks/results/sweep_scaling/scaling.json")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--worlds", nargs="+", default=["teaching_room", "office_floor3", "university_floor"])
+    p.add_argument("--seeds", type=int, default=4, help="seeds 0 .. N-1 per world")
+    p.add_argument("--trips", type=int, default=400)
+    p.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = p.parse_args(argv)
+    if not ray_available():
+        print('sweep_scaling: Ray is not installed (pip install -e ".[ray]")', file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="sweep-scaling-") as tmp:
+        root = Path(tmp)
+        spec = {"worlds": args.worlds, "seeds": list(range(args.seeds)), "trips": args.trips}
+        (root / "sweep.yaml").write_text(yaml.safe_dump(spec), encoding="utf-8")
+        sweep = load_sweep(root / "sweep.yaml")
+        load_before = os.getloadavg()
+        serial = run_sweep(sweep, root / "serial", SerialExecutor(), log=_log)
+        t0 = time.perf_counter()
+        executor = RayExecutor("local", num_cpus=args.cpus)
+        ray_res = run_sweep(sweep, root / "ray", executor, log=_log)
+        ray_wall = time.perf_counter() - t0
+        load_after = os.getloadavg()
+    result = _measure(sweep, serial, ray_res, ray_wall, args.cpus)
+    result |= {
+        "sweep": spec,
+        "cpus": args.cpus,
+        "machine": {"cores": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": load_after},
+        "targets": {"speedup_min": 1.8, "overhead_per_cell_max_pct": 5.0},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    png = args.out.with_suffix(".png")
+    png.write_bytes(_figure(result))
+    s = result["summary"]
+    print(
+        f"serial {s['serial_wall_s']:.1f} s, Ray ({args.cpus} CPUs) {s['ray_wall_s']:.1f} s "
+        f"(start-up {s['ray_startup_s']:.1f} s): speed-up {s['speedup']:.2f} (target >= 1.8), "
+        f"{s['speedup_without_startup']:.2f} without start-up; identical: {s['identical']}; overhead per cell: "
+        f"dispatch {s['dispatch_overhead_pct']:.2f}%, all-in {s['allin_overhead_pct']:.1f}% of the mean cell "
+        f"(target <= 5%); a cell runs {s['cell_slowdown_on_ray']:.2f}x as long on Ray as serially; "
+        f"load average {load_before[0]:.1f} -> {load_after[0]:.1f}\n{args.out}\n{png}"
+    )
+    return 0 if s["identical"] else 1
+
+
+def _log(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _measure(sweep, serial, ray_res, ray_wall: float, cpus: int) -> dict:
+    names = [c.name for c in sweep.cells()]
+    identical = all(outcome(serial.cells[n]["rows"]) == outcome(ray_res.cells[n]["rows"]) for n in names)
+    cells = []
+    for n in names:
+        st, rt = serial.cells[n]["timing"], ray_res.cells[n]["timing"]
+        cells.append(
+            {
+                "name": n,
+                "serial_cell_s": st["cell_s"],
+                "ray_cell_s": rt["cell_s"],
+                "ray_worker": rt["pid"],
+                "ray_started": rt["started"],
+                "ray_ended": rt["ended"],
+                "ray_submitted": rt["submitted"],
+                "ray_received": rt["received"],
+                "serial_started": st["started"],
+                "serial_ended": st["ended"],
+            }
+        )
+    # dispatch: idle time of the cell's worker between becoming free (or the cell's submission, if later)
+    # and the cell's start, plus the hand-back from the cell's end to the driver's receipt.
+    by_worker: dict[int, list[dict]] = {}
+    for c in cells:
+        by_worker.setdefault(c["ray_worker"], []).append(c)
+    for tasks in by_worker.values():
+        tasks.sort(key=lambda c: c["ray_started"])
+        free = None
+        for c in tasks:
+            ready = c["ray_submitted"] if free is None else max(free, c["ray_submitted"])
+            c["dispatch_s"] = max(0.0, c["ray_started"] - ready) + max(
+                0.0, c["ray_received"] - c["ray_ended"]
+            )
+            free = c["ray_ended"]
+    mean_cell = sum(c["ray_cell_s"] for c in cells) / len(cells)
+    busy = sum(c["ray_cell_s"] for c in cells)
+    dispatch = sum(c["dispatch_s"] for c in cells) / len(cells)
+    allin = (cpus * ray_wall - busy) / len(cells)
+    serial_busy = sum(c["serial_cell_s"] for c in cells)
+    summary = {
+        "cells": len(cells),
+        "serial_wall_s": serial.wall_s,
+        "ray_wall_s": ray_wall,
+        "ray_startup_s": ray_res.startup_s,
+        "speedup": serial.wall_s / ray_wall,
+        "speedup_without_startup": serial.wall_s / (ray_wall - ray_res.startup_s),
+        "identical": identical,
+        "mean_ray_cell_s": mean_cell,
+        "mean_serial_cell_s": serial_busy / len(cells),
+        "dispatch_overhead_s": dispatch,
+        "dispatch_overhead_pct": 100.0 * dispatch / mean_cell,
+        "allin_overhead_s": allin,
+        "allin_overhead_pct": 100.0 * allin / mean_cell,
+        "cell_slowdown_on_ray": busy / serial_busy,
+        "ray_workers": len(by_worker),
+    }
+    return {"summary": summary, "cells": cells}
+
+
+def _figure(result: dict) -> bytes:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s, cells = result["summary"], result["cells"]
+    fig, (ax_bar, ax_gantt) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [1, 2.4]})
+    cpus = result["cpus"]
+    ax_bar.bar(["serial\n(1 process)"], [s["serial_wall_s"]], color="#777777")
+    ax_bar.bar(
+        [f"Ray\n({cpus} CPUs)"], [s["ray_wall_s"] - s["ray_startup_s"]], color="#1f77b4", label="cells"
+    )
+    ax_bar.bar(
+        [f"Ray\n({cpus} CPUs)"],
+        [s["ray_startup_s"]],
+        bottom=[s["ray_wall_s"] - s["ray_startup_s"]],
+        color="#aec7e8",
+        label="Ray start-up",
+    )
+    ax_bar.axhline(s["serial_wall_s"] / cpus, color="k", ls="--", lw=1, label=f"ideal (serial / {cpus})")
+    ax_bar.set_ylabel("wall time [s]")
+    ax_bar.set_title(f"speed-up {s['speedup']:.2f}x (target 1.8x)")
+    ax_bar.legend(fontsize=8, loc="upper right")
+    t0s = min(c["serial_started"] for c in cells)
+    t0r = min(c["ray_submitted"] for c in cells) - s["ray_startup_s"]
+    workers = sorted({c["ray_worker"] for c in cells})
+    colours = plt.get_cmap("tab10")
+    worlds = sorted({c["name"].split("-s")[0] for c in cells})
+    for c in cells:
+        colour = colours(worlds.index(c["name"].split("-s")[0]) % 10)
+        ax_gantt.barh(0, c["serial_ended"] - c["serial_started"], left=c["serial_started"] - t0s,
+                      color=colour, edgecolor="k", lw=0.5)  # fmt: skip
+        lane = 1 + workers.index(c["ray_worker"])
+        ax_gantt.barh(lane, c["ray_ended"] - c["ray_started"], left=c["ray_started"] - t0r,
+                      color=colour, edgecolor="k", lw=0.5)  # fmt: skip
+    ax_gantt.barh(
+        range(1, len(workers) + 1), [s["ray_startup_s"]] * len(workers), color="#dddddd", hatch="//", lw=0
+    )
+    for i, w in enumerate(worlds):
+        ax_gantt.barh(0, 0, color=colours(i % 10), label=w)
+    ax_gantt.barh(0, 0, color="#dddddd", hatch="//", label="Ray start-up")
+    ax_gantt.set_yticks(
+        range(len(workers) + 1), ["serial"] + [f"Ray worker {i + 1}" for i in range(len(workers))]
+    )
+    ax_gantt.invert_yaxis()
+    ax_gantt.set_xlabel("time since start [s]")
+    ax_gantt.set_title(
+        f"{s['cells']} cells; overhead per cell: dispatch {s['dispatch_overhead_pct']:.2f}%, all-in "
+        f"{s['allin_overhead_pct']:.1f}% of a cell; identical results: {s['identical']}",
+        fontsize=10,
+    )
+    ax_gantt.legend(fontsize=8, loc="lower right", ncol=2)
+    load = result["machine"]["loadavg_before"][0]
+    fig.suptitle(
+        f"Sweep scaling on this machine ({result['machine']['cores']} cores, load average {load:.1f} at the start)",
+        fontsize=11,
+    )
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
