@@ -435,14 +435,14 @@ def cell_hash(cell: Cell) -> str:
 
 @dataclass(frozen=True)
 class CellTask:
-    """What a worker gets: the cell's name and hash, its configuration and its inputs' contents."""
+    """What a worker gets: the cell's name and hash, its configuration and its world's content (the weights
+    files go separately: on Ray, put in the object store once per weights folder and shared by its cells)."""
 
     name: str
     hash: str
     config: BenchmarkConfig
     world_builtin: str | None
     world_text: str
-    weights_files: Mapping[str, bytes]
 
     @classmethod
     def of(cls, cell: Cell) -> CellTask:
@@ -452,11 +452,12 @@ class CellTask:
             cell.config(world="", weights_dir=None),
             cell.world.builtin,
             cell.world.text,
-            dict(cell.weights.files),
         )
 
 
-def run_cell(task: CellTask, attempt: int = 1, fault: Fault = None) -> dict:
+def run_cell(
+    task: CellTask, weights_files: Mapping[str, bytes] | None = None, attempt: int = 1, fault: Fault = None
+) -> dict:
     """Run one cell (in any process): its world and weights written to a temporary folder, the benchmark run
     there, every file of its result folder returned. Returns ``{"rows", "meta", "files", "timing"}``."""
     t0, started = time.perf_counter(), time.time()
@@ -473,10 +474,10 @@ def run_cell(task: CellTask, attempt: int = 1, fault: Fault = None) -> dict:
             world = str(root / "world.yaml")
             Path(world).write_text(task.world_text, encoding="utf-8")
         weights_dir = None
-        if task.weights_files:
+        if weights_files:
             weights_dir = str(root / "weights")
             os.mkdir(weights_dir)
-            for name, data in task.weights_files.items():
+            for name, data in weights_files.items():
                 (root / "weights" / name).write_bytes(data)
         config = dataclasses.replace(task.config, world=world, weights_dir=weights_dir)
         rows, _ = run_benchmark(config, root / "out")
@@ -530,7 +531,7 @@ class SerialExecutor:
     def next_done(self) -> tuple[Cell, int, dict | Failure]:
         cell, attempt, fault = self._queue.popleft()
         try:
-            return cell, attempt, run_cell(CellTask.of(cell), attempt, fault)
+            return cell, attempt, run_cell(CellTask.of(cell), cell.weights.files, attempt, fault)
         except Exception as exc:  # a failed cell is reported and retried, the sweep goes on
             return cell, attempt, Failure(f"{type(exc).__name__}: {exc}")
 
@@ -600,13 +601,17 @@ class RayExecutor:
         self._task = ray.remote(num_cpus=1, max_retries=0)(_ray_cell)
         self._refs: dict[Any, tuple[Cell, int]] = {}
         self._submitted: dict[Any, float] = {}
+        self._weights: dict[str, Any] = {}
 
     @property
     def cpus(self) -> float:
         return float(self._ray.cluster_resources().get("CPU", 0))
 
     def submit(self, cell: Cell, attempt: int, fault: Fault = None) -> None:
-        ref = self._task.remote(CellTask.of(cell), attempt, fault)
+        label = cell.weights.label
+        if label not in self._weights:  # once per weights folder, not once per cell
+            self._weights[label] = self._ray.put(dict(cell.weights.files))
+        ref = self._task.remote(CellTask.of(cell), self._weights[label], attempt, fault)
         self._refs[ref], self._submitted[ref] = (cell, attempt), time.time()
 
     def pending(self) -> int:
@@ -640,8 +645,8 @@ class RayExecutor:
             self._ray.shutdown()
 
 
-def _ray_cell(task: CellTask, attempt: int, fault: Fault) -> dict:
-    return run_cell(task, attempt, fault)
+def _ray_cell(task: CellTask, weights_files: Mapping[str, bytes], attempt: int, fault: Fault) -> dict:
+    return run_cell(task, weights_files, attempt, fault)
 
 
 # ---------------------------------------------------------------------------------------------------------
