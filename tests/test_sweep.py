@@ -294,3 +294,15 @@ def test_ray_retries_an_exception_and_a_killed_worker_and_reports_a_twice_failed
     assert any(f"cell {CELLS[2]} failed again" in line for line in report["lines"])
     # the rerun skips the three finished cells and runs the failed one
     assert sorted(report["skipped"]) == sorted([CELLS[0], CELLS[1], CELLS[3]]) and not report["failed_again"]
+
+
+@pytest.mark.timeout(120)
+def test_the_command_runs_a_sweep_and_results_only_keeps_just_the_results(tmp_path, capsys):
+    spec = {**TINY, "worlds": ["teaching_room"], "seeds": [3], "methods": ["slam"]}
+    sweep = _write_tiny(tmp_path, spec)
+    assert sw.main([str(sweep), "--out", str(tmp_path / "out"), "--trips", "2", "--results-only"]) == 0
+    printed = capsys.readouterr().out
+    assert "| teaching_room | SLAM only |" in printed and "table: " in printed
+    (folder,) = [p for p in (tmp_path / "out" / "cells").iterdir() if p.is_dir()]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(sw.RESULT_FILES)
+    assert json.loads((folder / "results.json").read_text())["rows"][0]["trips"] == 2

@@ -75,6 +75,8 @@ SHIPPED = "shipped"
 TIMING_KEYS = frozenset({"plan_ms_per_trip"})
 """Row fields that are measured times: the only fields that differ between two runs of the same cell."""
 DEFAULT_OUT = Path("benchmarks/results/sweep")
+RESULT_FILES = ("results.json", "results.csv", "table.md")
+"""What a cell returns with ``--results-only`` (about 10 kB instead of the figures and maps' megabytes)."""
 Fault = str | None
 """A test hook: what cell attempt k does before running (``"raise"``: an exception, ``"kill"``: SIGKILL its own
 process, as a crashed worker; None: nothing)."""
@@ -456,10 +458,15 @@ class CellTask:
 
 
 def run_cell(
-    task: CellTask, weights_files: Mapping[str, bytes] | None = None, attempt: int = 1, fault: Fault = None
+    task: CellTask,
+    weights_files: Mapping[str, bytes] | None = None,
+    attempt: int = 1,
+    fault: Fault = None,
+    results_only: bool = False,
 ) -> dict:
     """Run one cell (in any process): its world and weights written to a temporary folder, the benchmark run
-    there, every file of its result folder returned. Returns ``{"rows", "meta", "files", "timing"}``."""
+    there, every file of its result folder returned (``results_only``: just :data:`RESULT_FILES`, no figures
+    and maps). Returns ``{"rows", "meta", "files", "timing"}``."""
     t0, started = time.perf_counter(), time.time()
     if fault == "raise":
         raise RuntimeError(f"injected fault in cell {task.name}, attempt {attempt}")
@@ -483,6 +490,8 @@ def run_cell(
         rows, _ = run_benchmark(config, root / "out")
         out = root / "out"
         files = {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    if results_only:
+        files = {k: v for k, v in files.items() if k in RESULT_FILES}
     meta = json.loads(files["results.json"])["meta"]
     ended = time.time()
     timing = {
@@ -517,8 +526,9 @@ class SerialExecutor:
 
     name = "serial"
 
-    def __init__(self) -> None:
+    def __init__(self, results_only: bool = False) -> None:
         self._queue: deque[tuple[Cell, int, Fault]] = deque()
+        self.results_only = results_only
 
     def submit(self, cell: Cell, attempt: int, fault: Fault = None) -> None:
         if fault == "kill":
@@ -531,7 +541,11 @@ class SerialExecutor:
     def next_done(self) -> tuple[Cell, int, dict | Failure]:
         cell, attempt, fault = self._queue.popleft()
         try:
-            return cell, attempt, run_cell(CellTask.of(cell), cell.weights.files, attempt, fault)
+            return (
+                cell,
+                attempt,
+                run_cell(CellTask.of(cell), cell.weights.files, attempt, fault, self.results_only),
+            )
         except Exception as exc:  # a failed cell is reported and retried, the sweep goes on
             return cell, attempt, Failure(f"{type(exc).__name__}: {exc}")
 
@@ -574,7 +588,7 @@ class RayExecutor:
 
     name = "ray"
 
-    def __init__(self, address: str = "local", num_cpus: int | None = None):
+    def __init__(self, address: str = "local", num_cpus: int | None = None, results_only: bool = False):
         if not ray_available():
             raise ValueError(f'--ray {address}: Ray is not installed (pip install -e ".[ray]")')
         import ray
@@ -602,6 +616,7 @@ class RayExecutor:
         self._refs: dict[Any, tuple[Cell, int]] = {}
         self._submitted: dict[Any, float] = {}
         self._weights: dict[str, Any] = {}
+        self.results_only = results_only
 
     @property
     def cpus(self) -> float:
@@ -611,7 +626,7 @@ class RayExecutor:
         label = cell.weights.label
         if label not in self._weights:  # once per weights folder, not once per cell
             self._weights[label] = self._ray.put(dict(cell.weights.files))
-        ref = self._task.remote(CellTask.of(cell), self._weights[label], attempt, fault)
+        ref = self._task.remote(CellTask.of(cell), self._weights[label], attempt, fault, self.results_only)
         self._refs[ref], self._submitted[ref] = (cell, attempt), time.time()
 
     def pending(self) -> int:
@@ -645,8 +660,10 @@ class RayExecutor:
             self._ray.shutdown()
 
 
-def _ray_cell(task: CellTask, weights_files: Mapping[str, bytes], attempt: int, fault: Fault) -> dict:
-    return run_cell(task, weights_files, attempt, fault)
+def _ray_cell(
+    task: CellTask, weights_files: Mapping[str, bytes], attempt: int, fault: Fault, results_only: bool = False
+) -> dict:
+    return run_cell(task, weights_files, attempt, fault, results_only)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -916,6 +933,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--num-cpus", type=int, help="CPUs of a --ray local instance (default: all)")
     p.add_argument("--out", type=Path, help=f"result folder (default: {DEFAULT_OUT}/<sweep file stem>)")
     p.add_argument("--trips", type=int, help="trips per map and cell (overrides the sweep file)")
+    p.add_argument(
+        "--results-only",
+        action="store_true",
+        help="keep only each cell's results.json/.csv and table.md (no figures, no maps): kilobytes per cell "
+        "through the driver instead of megabytes",
+    )
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     return p
 
@@ -948,7 +971,10 @@ def _main(args: argparse.Namespace) -> int:
             raise ValueError(f'--ray {args.ray}: Ray is not installed (pip install -e ".[ray]")')
         check_ray_address(args.ray)
     sweep = load_sweep(args.sweep, generated_dir=out / "worlds", trips=args.trips)
-    executor = RayExecutor(args.ray, args.num_cpus) if args.ray is not None else SerialExecutor()
+    if args.ray is not None:
+        executor = RayExecutor(args.ray, args.num_cpus, results_only=args.results_only)
+    else:
+        executor = SerialExecutor(results_only=args.results_only)
     result = run_sweep(sweep, out, executor)
     print(format_pooled(result.pooled, result.failed))
     for kind, path in result.paths.items():
