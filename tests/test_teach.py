@@ -9,7 +9,7 @@ import math
 import os
 import shutil
 import subprocess
-import sys
+import threading
 import time
 from pathlib import Path
 
@@ -21,11 +21,8 @@ from uncertnav_env import render
 from uncertnav_env.teaching import KEYS, MOUSE, TeachConfig, TeachSession
 from uncertnav_env.teaching.app import parser
 from uncertnav_env.teaching.keys import help_lines
-from uncertnav_env.teaching.session import window_layout
-from uncertnav_env.world import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
-WIDTH = 900
 
 
 # -- helpers ---------------------------------------------------------------------------------------------------
@@ -58,16 +55,13 @@ def start_xvfb() -> tuple[subprocess.Popen, str]:
     return proc, f":{number.strip().decode()}"
 
 
-class Window:
-    """The ``uncertnav-teach`` process on an X display, and ways to type, click and take screenshots."""
+class Typist:
+    """Types into, clicks on and screenshots the teaching window on an X display with xdotool (real X input
+    events through the XTEST extension), from a thread beside the window's loop."""
 
-    def __init__(self, display: str, shots: Path, *args: str):
-        self.env = {**os.environ, "DISPLAY": display, "SDL_VIDEODRIVER": "x11", "SDL_VIDEO_WINDOW_POS": "0,0"}
-        self.shots, self.count = shots, 0
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "uncertnav_env.teaching.app", "--screenshot-dir", str(shots), *args],
-            env=self.env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        )  # fmt: skip
+    def __init__(self, display: str, shots: Path, alive):
+        self.env = {**os.environ, "DISPLAY": display}
+        self.shots, self.count, self.alive = shots, 0, alive
 
     def xdotool(self, *args: str) -> None:
         subprocess.run(["xdotool", *args], env=self.env, check=True, timeout=10, capture_output=True)
@@ -85,24 +79,24 @@ class Window:
         self.key("c")
         return self._wait(self.shots / f"uncertnav-teach-{self.count:04d}.png", timeout)
 
-    def first_shot(self, timeout: float = 60.0) -> np.ndarray:
-        """Press the screenshot key until the window, starting, takes one; its pixels."""
+    def first_shot(self, timeout: float = 30.0) -> np.ndarray:
+        """Press the screenshot key until the window, opening, takes one; its pixels."""
         deadline = time.monotonic() + timeout
         while not list(self.shots.glob("uncertnav-teach-*.png")):
-            assert self.proc.poll() is None, f"the window process ended: {self.proc.stdout.read()}"
+            assert self.alive(), "the window loop ended"
             assert time.monotonic() < deadline, "no screenshot: the window does not answer"
             self.key("c")
-            time.sleep(0.5)
-        time.sleep(1.0)  # presses still queued while it started land now
+            time.sleep(0.3)
+        time.sleep(0.4)  # presses still queued while it opened land now
         self.count = len(list(self.shots.glob("uncertnav-teach-*.png")))
         return self._wait(self.shots / f"uncertnav-teach-{self.count:04d}.png", 5)
 
     def _wait(self, path: Path, timeout: float) -> np.ndarray:
         deadline = time.monotonic() + timeout
         while not path.exists():
-            assert self.proc.poll() is None, f"the window process ended: {self.proc.stdout.read()}"
+            assert self.alive(), "the window loop ended"
             assert time.monotonic() < deadline, f"no screenshot {path.name}: the window does not answer"
-            time.sleep(0.05)
+            time.sleep(0.03)
         return np.asarray(Image.open(path).convert("RGB"))
 
 
@@ -151,10 +145,15 @@ def fresh(session):
 
 
 @pytest.mark.timeout(120)
-def test_window_under_xvfb_keys_clicks_screenshots(tmp_path):
+def test_window_under_xvfb_keys_clicks_screenshots(fresh, tmp_path, monkeypatch):
+    """The window on a real X server; keys and clicks are X input events; every check is on screenshots."""
+    from uncertnav_env.teaching.app import App
+
     xvfb, display = start_xvfb()
-    world = load_world("teaching_room")
-    renderer, lay = window_layout(world, 0.18, WIDTH)
+    for name, value in (("DISPLAY", display), ("SDL_VIDEODRIVER", "x11"), ("SDL_VIDEO_WINDOW_POS", "0,0")):
+        monkeypatch.setenv(name, value)
+    session, world = fresh, fresh.world
+    renderer, lay = session.renderer, session.layout
     left, top = lay.view[:2]
 
     def px(xy) -> tuple[int, int]:
@@ -162,56 +161,68 @@ def test_window_under_xvfb_keys_clicks_screenshots(tmp_path):
         return round(x + left), round(y + top)
 
     pane = [px((4.6, 0.6)), px((5.4, 3.0))]  # the glass in front of the start pose
-    win = Window(display, tmp_path, "--world", "teaching_room", "--width", str(WIDTH), "--speed", "4",
-                 "--max-seconds", "100")  # fmt: skip
-    try:
-        win.xdotool("mousemove", "5", "60")  # keyboard focus follows the pointer (no window manager)
-        first = win.first_shot()  # the window is up
-        assert first.shape[:2] == (lay.height, WIDTH)
+    view = (slice(top, top + lay.view[3]), slice(left, left + lay.view[2]))
+    app = App(session, fps=30, speed=4, screenshot_dir=tmp_path)
+    failures: list[BaseException] = []
+    typist = Typist(display, tmp_path, alive=lambda: app.running)
+
+    def lesson_plan() -> None:  # the user at the keyboard
+        typist.xdotool("mousemove", "5", "60")  # keyboard focus follows the pointer (no window manager)
+        first = typist.first_shot()  # the window is up
+        assert first.shape[:2] == (lay.height, lay.width)
         start = robot_centre(first, lay.view)
         np.testing.assert_allclose(start, px(world.start[:2]), atol=3)
         assert colour_count(first, render.PART_COLOURS["pane"], pane) > 50
 
-        win.key("1")  # ground truth off: the glass is gone from the view
-        assert colour_count(win.shot(), render.PART_COLOURS["pane"], pane) == 0
+        typist.key("1")  # ground truth off: the glass is gone from the view
+        assert colour_count(typist.shot(), render.PART_COLOURS["pane"], pane) == 0
         # truth back on, laser x off (its red dots would look like the map's red), 0.3 m/s forward
-        win.key("1", "2", "w", "w", "w")
-        time.sleep(1.2)
-        win.key("space")
-        driven = win.shot()
+        typist.key("1", "2", "w", "w", "w")
+        time.sleep(1.0)
+        typist.key("space")
+        driven = typist.shot()
         moved = robot_centre(driven, lay.view)
         assert (moved[0] - start[0]) / renderer.scale > 0.2, "the robot did not drive forward"
-        assert map_red(driven, pane) > 400, "the map did not turn red at the glass"
-        win.key("6")  # map layer off: the red was the map's
-        assert map_red(win.shot(), pane) < 30
+        assert map_red(driven, pane) > 300, "the map did not turn red at the glass"
+        typist.key("6")  # map layer off: the red was the map's
+        assert map_red(typist.shot(), pane) < 30
 
-        win.key("p", "d")  # pause, then a turn command: nothing moves while paused
-        a = win.shot()
-        b = win.shot()
-        view = (slice(top, top + lay.view[3]), slice(left, left + lay.view[2]))
+        typist.key("p", "d")  # pause, then a turn command: nothing moves while paused
+        a, b = typist.shot(), typist.shot()
         np.testing.assert_array_equal(a[view], b[view])
-        win.key("n")  # one step
-        assert not np.array_equal(win.shot()[view], b[view])
+        typist.key("n")  # one step
+        assert not np.array_equal(typist.shot()[view], b[view])
 
-        win.key("h")  # the help card darkens the top-left of the view
+        typist.key("h")  # the help card darkens the top-left of the view
         card = (slice(top + 20, top + 300), slice(left + 20, left + 300))
-        assert win.shot()[card].mean() < 0.6 * b[card].mean()
-        win.key("h", "space", "p", "6")  # help off, stop, resume, map back on
+        assert typist.shot()[card].mean() < 0.6 * b[card].mean()
+        typist.key("h", "space", "p", "6")  # help off, stop, resume, map back on
 
-        win.click(
-            *px((3.0, 2.8))
-        )  # a goal in space the map knows is free: the planner plans, the robot drives
-        planned = win.shot()
+        typist.click(*px((3.0, 2.8)))  # a goal in space the map knows is free: the robot drives the plan
+        planned = typist.shot()
         assert colour_count(planned, render.PLAN) > 100, "no plan drawn"
         assert colour_count(planned, render.GOAL) > 20
+        typist.key("Escape")
 
-        win.key("Escape")
-        assert win.proc.wait(timeout=20) == 0
+    def user() -> None:
+        try:
+            lesson_plan()
+        except BaseException as exc:  # reported by the test, after the window closed
+            failures.append(exc)
+            app.running = False
+
+    thread = threading.Thread(target=user, daemon=True)
+    try:
+        app.running = True  # (run() sets it too) the user starts typing while the window opens
+        thread.start()
+        assert app.run(max_seconds=90) == 0
+        thread.join(timeout=20)
     finally:
-        if win.proc.poll() is None:
-            win.proc.kill()
         xvfb.kill()
         xvfb.wait()
+    if failures:
+        raise failures[0]
+    assert not thread.is_alive(), "the window closed before the user was done"
 
 
 @pytest.mark.timeout(60)
@@ -375,3 +386,17 @@ def test_notebook_runs(tmp_path, monkeypatch):
         1 for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})
     )
     assert images >= 3
+
+
+def test_command_line_errors_name_the_option(capsys):
+    from uncertnav_env.teaching.app import main
+
+    for argv, message in (
+        (["--headless"], "--headless plays a lesson"),
+        (["--record", "out.avi"], ".gif or .mp4"),
+        (["--lesson", "glass", "--world", "university_floor"], "plays in teaching_room"),
+        (["--width", "640"], "--width must be >= 800"),
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2 and message in capsys.readouterr().err

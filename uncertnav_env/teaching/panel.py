@@ -107,7 +107,7 @@ class ScanPlot:
             d.line((x, top, x, bottom), fill=(232, 232, 232))
             d.text((x, bottom + 4), f"{a:+d}" if a else "0", fill=render.TEXT, font=self.font, anchor="mt")
         d.text(
-            ((left + right) / 2, self.size[1] - 2), "beam angle [deg] (+ = left of the heading)",
+            ((left + right) / 2, self.size[1] - 2), "beam angle [deg], + = left",
             fill=render.TEXT, font=self.font, anchor="mb",
         )  # fmt: skip
         d.rectangle((left, top, right, bottom), outline=(150, 150, 150))
@@ -200,6 +200,7 @@ def caption_bar(size: tuple[int, int], text: str, text_size: int) -> Image.Image
 def help_overlay(size: tuple[int, int], text_size: int) -> Image.Image:
     """An RGBA card listing every key and mouse binding (drawn once, pasted over the view when shown)."""
     lines = [("keys", "teaching window"), *help_lines()]
+    text_size = max(9, min(text_size, int((size[1] - 20) / (len(lines) + 2)) - 6))  # all rows fit
     f, fb = font(text_size), font(text_size + 2)
     step = text_size + 6
     probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
