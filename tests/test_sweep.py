@@ -177,6 +177,7 @@ BAD = [
     ("worlds: ['procedural:x']\nseeds: [0]\n", "worlds[0]", "procedural:N"),
     ("worlds: [teaching_room]\nseeds: [0, zero]\n", "seeds[1]", "integer"),
     ("worlds: [teaching_room]\nseeds: [0, 0]\n", "seeds[1]", "duplicate"),
+    ("worlds: [teaching_room]\nseeds: [-1]\n", "seeds[0]", ">= 0"),
     ("worlds: [teaching_room]\nseeds: [0]\nmethods: [slam, ours]\n", "methods[1]", "unknown method 'ours'"),
     ("worlds: [teaching_room]\nseeds: [0]\nweights: [nofolder]\n", "weights[0]", "no weights folder"),
     ("worlds: [teaching_room]\nseeds: [0]\nweights: [empty]\n", "weights[0]", "gaussian.pt: weights file not found"),

@@ -182,6 +182,9 @@ def load_sweep(
     proc_seed = _int(src, "procedural_seed", data.get("procedural_seed", 0))
     allow_unreachable = _bool(src, "allow_unreachable", data.get("allow_unreachable", False))
     seeds = tuple(_int(src, f"seeds[{i}]", s) for i, s in enumerate(_list(src, "seeds", data["seeds"])))
+    for i, s in enumerate(seeds):
+        if s < 0:
+            raise SweepFileError(src, f"seeds[{i}]", f"must be >= 0, got {s}")
     _unique(src, "seeds", seeds)
     methods = _methods(src, data.get("methods"))
     trip_count = _int(src, "trips", data.get("trips", 400)) if trips is None else trips
