@@ -307,3 +307,19 @@ def test_the_command_runs_a_sweep_and_results_only_keeps_just_the_results(tmp_pa
     (folder,) = [p for p in (tmp_path / "out" / "cells").iterdir() if p.is_dir()]
     assert sorted(p.name for p in folder.iterdir()) == sorted(sw.RESULT_FILES)
     assert json.loads((folder / "results.json").read_text())["rows"][0]["trips"] == 2
+
+
+@pytest.mark.timeout(120)
+def test_a_weights_folder_is_sent_to_the_cell_and_equal_weights_give_equal_results(serial, tmp_path):
+    from uncertnav_env.models.estimators import weights_path
+
+    (tmp_path / "mine").mkdir()
+    shutil.copy(weights_path("laplace"), tmp_path / "mine" / "laplace.pt")
+    spec = {**TINY, "worlds": ["teaching_room"], "seeds": [0], "weights": ["mine"]}
+    sweep = sw.load_sweep(_write_tiny(tmp_path, spec))
+    (cell,) = sweep.cells()
+    assert cell.name == "teaching_room-s0-mine-n0_0" and set(cell.weights.files) == {"laplace.pt"}
+    result = sw.run_sweep(sweep, tmp_path / "out", log=_quiet)
+    shipped = _cells(serial / "out")["teaching_room-s0-shipped-n0_0"]
+    assert sw.outcome(result.cells[cell.name]["rows"]) == sw.outcome(shipped["rows"])
+    assert cell.hash == shipped["hash"]  # the same bytes: the same content hash
