@@ -400,3 +400,15 @@ def test_command_line_errors_name_the_option(capsys):
         with pytest.raises(SystemExit) as exit_:
             main(argv)
         assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.timeout(60)
+def test_headless_lesson_from_the_command_line(tmp_path, monkeypatch, capsys):
+    from uncertnav_env.teaching import lesson
+    from uncertnav_env.teaching.app import main
+
+    full = lesson.record_lesson
+    monkeypatch.setattr(lesson, "record_lesson", lambda *a, **k: full(*a, **k, max_ticks=12))  # a preview
+    out = tmp_path / "lesson.gif"
+    assert main(["--lesson", "glass", "--headless", "--record", str(out), "--width", "800"]) == 0
+    assert out.stat().st_size > 0 and f"wrote {out}: 12 frames" in capsys.readouterr().out
