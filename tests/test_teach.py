@@ -412,3 +412,13 @@ def test_headless_lesson_from_the_command_line(tmp_path, monkeypatch, capsys):
     out = tmp_path / "lesson.gif"
     assert main(["--lesson", "glass", "--headless", "--record", str(out), "--width", "800"]) == 0
     assert out.stat().st_size > 0 and f"wrote {out}: 12 frames" in capsys.readouterr().out
+
+
+def test_window_without_pygame_names_the_extra(fresh, monkeypatch):
+    import sys
+
+    from uncertnav_env.teaching.app import App
+
+    monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` fail
+    with pytest.raises(ImportError, match=r"uncertnav_env\[teach\]"):
+        App(fresh)

@@ -612,13 +612,13 @@ class Window:
             self._screen = None
 
 
-def import_pygame(what: str):
+def import_pygame(what: str, extra: str = "human"):
     """``import pygame``, or an ImportError that names the extra to install."""
     try:
         import pygame
     except ImportError as exc:
         raise ImportError(
-            f'{what} needs pygame: install it with `pip install "uncertnav_env[human]"`'
+            f'{what} needs pygame: install it with `pip install "uncertnav_env[{extra}]"`'
         ) from exc
     return pygame
 

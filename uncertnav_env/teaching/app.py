@@ -42,7 +42,7 @@ class App:
             from uncertnav_env.video import VideoWriter
 
             self.recorder = VideoWriter(record, fps=min(self.fps, self.speed / session.base.dt))
-        self.pg = import_pygame("uncertnav-teach")
+        self.pg = import_pygame("uncertnav-teach", extra="teach")
         self.screen = None
         self.shots = 0
         self._shots_pending = 0
