@@ -19,8 +19,10 @@ from typing import Literal
 
 import numpy as np
 from PIL import Image, ImageDraw
+from scipy.special import expit
 
 from uncertnav_env.envs.uncertnav import UncertNavEnv
+from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.laser_map import LaserOccupancyMap
 from uncertnav_env.mapping.rosmap import RosMap
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap
@@ -40,6 +42,8 @@ SMALL_WORLD = 20.0
 """Longest side [m] of a world whose maps default to 0.05 m cells (0.1 m beyond)."""
 LARGE_MAP = 250_000
 """Cells of a map beyond which replanning while driving defaults to every 2 s instead of 1 s."""
+PLAN_MARGIN = 5.0
+"""Margin [m] around the robot and the goal of the map window a plan is first searched in."""
 MESSAGE_FRAMES = 90
 """Frames a status message stays in the caption bar."""
 
@@ -242,34 +246,57 @@ class TeachSession:
     def clear_goal(self) -> None:
         self.goal, self.plan, self.slam_plan, self.follower, self.reached = None, None, None, None, False
 
-    def costmaps(self) -> tuple[np.ndarray, np.ndarray]:
-        """(costmap of the uncertainty map, costmap of the SLAM map) on the robot's maps as they are now."""
-        grid = self.env.grid
-        slam_values = self.slam.trinary()
-        umap = self.env.uncertainty_map
-        occ = np.where(umap.log_odds == 0.0, np.nan, umap.occupancy())
+    def plan_window(self, start: np.ndarray, goal: np.ndarray) -> tuple[slice, slice]:
+        """The cells (rows, cols) within :data:`PLAN_MARGIN` of the box around ``start`` and ``goal`` [m]."""
+        g = self.env.grid
+        lo = g.world_to_cell(np.minimum(start, goal) - PLAN_MARGIN)
+        hi = g.world_to_cell(np.maximum(start, goal) + PLAN_MARGIN) + 1
+        (r0, c0), (r1, c1) = np.maximum(lo, 0), np.minimum(hi, g.shape)
+        return slice(int(r0), int(r1)), slice(int(c0), int(c1))
+
+    def costmaps(self, window: tuple[slice, slice] | None = None) -> tuple[GridSpec, np.ndarray, np.ndarray]:
+        """(grid, costmap of the uncertainty map, costmap of the SLAM map) on the robot's maps as they are now,
+        over the whole map or the cells of ``window`` (rows, cols)."""
+        g = self.env.grid
+        rows, cols = window if window is not None else (slice(0, g.shape[0]), slice(0, g.shape[1]))
+        res = g.resolution
+        grid = GridSpec(
+            (g.origin[0] + cols.start * res, g.origin[1] + rows.start * res), res,
+            (rows.stop - rows.start, cols.stop - cols.start),
+        )  # fmt: skip
+        slam_values = self.slam.trinary()[rows, cols]
+        log_odds = self.env.uncertainty_map.log_odds[rows, cols]
+        occ = np.where(log_odds == 0.0, np.nan, expit(log_odds))
         occupied, free = UNCERTAINTY_THRESHOLDS
         values = RosMap.from_occupancy(
             occ, grid, "scale", occupied_thresh=occupied, free_thresh=free
         ).ros_values()
         params = self.config.costmap
         return (
+            grid,
             build_costmap(slam_values, [values], grid, params),
             build_costmap(slam_values, [], grid, params),
         )
 
     def replan(self, slam: bool | None = None) -> bool:
         """Plan from the robot to the goal on the uncertainty map (and on the SLAM map when ``slam``, default:
-        when that layer is on); the follower drives the new plan. False when there is no plan."""
+        when that layer is on); the follower drives the new plan. False when there is no plan.
+
+        The plan is searched first on the cells near the robot and the goal (:meth:`plan_window`), then, if
+        there is none, on the whole map: on a whole floor that keeps a replan fast."""
         if self.goal is None:
             return False
-        costs, slam_costs = self.costmaps()
-        start = self.pose[:2]
-        self.plan = NavfnPlanner(costs, self.env.grid, allow_unknown=True).plan(start, self.goal)
-        if slam if slam is not None else self.layers.slam_plan:
-            self.slam_plan = NavfnPlanner(slam_costs, self.env.grid, allow_unknown=True).plan(
-                start, self.goal
-            )
+        start, goal = self.pose[:2], self.goal
+        with_slam = slam if slam is not None else self.layers.slam_plan
+        window = self.plan_window(start, goal)
+        whole = window == (slice(0, self.env.grid.shape[0]), slice(0, self.env.grid.shape[1]))
+        for cells in (window,) if whole else (window, None):
+            grid, costs, slam_costs = self.costmaps(cells)
+            self.plan = NavfnPlanner(costs, grid, allow_unknown=True).plan(start, goal)
+            if with_slam:
+                self.slam_plan = NavfnPlanner(slam_costs, grid, allow_unknown=True).plan(start, goal)
+            if self.plan is not None:
+                break
         if self.plan is None:
             self.follower = None
             self.say(
