@@ -1,6 +1,6 @@
 """Env-steps per second against the number of robots N, side by side in one run: a single env, gymnasium's
 SyncVectorEnv and AsyncVectorEnv over single envs, and the native vector env (one lidar call and one network
-forward per step for all robots), for laser-only, laplace, gaussian and mc_dropout channels and with the map
+forward per step for all robots; ``native`` on one thread, ``native_mt`` with ``threads="auto"``), for laser-only, laplace, gaussian and mc_dropout channels and with the map
 wrapper; plus the start-up time of AsyncVectorEnv(2) with channels under fork.
 
 Seeded; writes JSON (``--out``) and a PNG plot beside it. Robots drive random forward-biased actions with
@@ -63,8 +63,9 @@ def make(mode: str, n: int, channels: str | None, wrap: bool):
     if mode == "single":
         env = gym.make(ENV_ID, **kwargs)
         return UncertaintyMapWrapper(env) if wrap else env
-    if mode == "native":
-        venv = gym.make_vec(ENV_ID, n, vectorization_mode="vector_entry_point", **kwargs)
+    if mode in ("native", "native_mt"):
+        threads = "auto" if mode == "native_mt" else 1
+        venv = gym.make_vec(ENV_ID, n, vectorization_mode="vector_entry_point", threads=threads, **kwargs)
         return UncertaintyMapVectorWrapper(venv) if wrap else venv
     wrappers = [UncertaintyMapWrapper] if wrap else []
     vector_kwargs = {"context": "fork"} if mode == "async" else {}
@@ -110,9 +111,9 @@ def main() -> None:
     for name in CHANNELS:
         cell("single", 1, name)
         for n in native_ns:
-            if name == "mc_dropout" and n > 64 and args.quick:
-                continue
             cell("native", n, name)
+            if n >= 16:
+                cell("native_mt", n, name)
         for n in sync_ns:
             cell("sync", n, name)
         if name in ("laser", "laplace"):
@@ -121,6 +122,8 @@ def main() -> None:
     cell("single", 1, "laplace", wrap=True)
     for n in native_ns:
         cell("native", n, "laplace", wrap=True)
+        if n >= 16:
+            cell("native_mt", n, "laplace", wrap=True)
     for n in sync_ns:
         cell("sync", n, "laplace", wrap=True)
     start = async_fork_start("laplace")
@@ -174,7 +177,7 @@ def plot(results: list[dict], path: Path) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
     colours = {"laser": "C0", "laplace": "C1", "gaussian": "C2", "mc_dropout": "C3"}
-    styles = {"native": "-o", "sync": "--s", "async": ":^"}
+    styles = {"native": "-o", "native_mt": "-.D", "sync": "--s", "async": ":^"}
     for ax, wrap in zip(axes, (False, True), strict=True):
         for name, colour in colours.items():
             for mode, style in styles.items():

@@ -126,7 +126,7 @@ def test_lidar_batch_over_several_worlds_equals_one_scan_per_robot():
     )
     noise_rngs = [np.random.default_rng(i) for i in range(10)]
     noise = np.vstack([r.draw_noise(g) for r, g in zip(robots, noise_rngs, strict=True)])
-    x, y = LidarBatch().scan(robots, poses, noise)  # 10 poses: the parallel kernel
+    x, y = LidarBatch(threads=2).scan(robots, poses, noise)  # 10 poses: the parallel kernel
     for i, robot in enumerate(robots):
         xi, yi = robot.scan(poses[i], np.random.default_rng(i))
         np.testing.assert_array_equal(x[i], xi)

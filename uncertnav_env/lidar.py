@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from uncertnav_env.raycast import (
@@ -195,16 +196,25 @@ class Lidar:
 
 
 PARALLEL_MIN_POSES = 8
-"""Batches of at least this many poses are spread over numba's threads by :func:`scan_batch`."""
+"""With ``threads > 1``, batches of at least this many poses are spread over numba's threads."""
 
 
 class LidarBatch:
     """Scans a batch of robots in one kernel call: robot ``r`` at ``poses[r]`` seen by ``lidars[r]``. The
     lidars may be of different worlds (procedural floors) but share one :class:`LidarConfig`; the stacked
-    grids are rebuilt only when the set of lidars changes. Batches of at least :data:`PARALLEL_MIN_POSES`
-    are spread over numba's threads."""
+    grids are rebuilt only when the set of lidars changes.
 
-    def __init__(self) -> None:
+    ``threads``: 1 (default) runs the serial kernel; more (or ``"auto"``: numba's thread count, the cores)
+    spreads batches of at least :data:`PARALLEL_MIN_POSES` poses over that many numba threads. On an idle
+    machine this is faster; on a loaded one (or beside torch's own threads, as in RL training) spinning
+    threads can make it several times slower, hence opt-in."""
+
+    def __init__(self, threads: int | str = 1) -> None:
+        if threads == "auto":
+            threads = numba.config.NUMBA_NUM_THREADS
+        if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+            raise ValueError(f"LidarBatch: threads must be an integer >= 1 or 'auto', got {threads!r}")
+        self.threads = min(int(threads), numba.config.NUMBA_NUM_THREADS)
         self._unique: list[Lidar] = []  # kept alive, so their ids stay unique
         self._index: dict[int, int] = {}
         self._stack = None
@@ -228,8 +238,10 @@ class LidarBatch:
         if len(self._unique) > 1:
             world = np.fromiter((self._index[id(lidar)] for lidar in lidars), np.int64, len(lidars))
         p = _poses(poses)
-        kernel = cast_scan_parallel if len(p) >= PARALLEL_MIN_POSES else cast_scan
-        return first._cast(p, first._pool, noise, world, self._stack, kernel)
+        if self.threads == 1 or len(p) < PARALLEL_MIN_POSES:
+            return first._cast(p, first._pool, noise, world, self._stack, cast_scan)
+        numba.set_num_threads(self.threads)
+        return first._cast(p, first._pool, noise, world, self._stack, cast_scan_parallel)
 
 
 def _poses(poses: np.ndarray) -> np.ndarray:

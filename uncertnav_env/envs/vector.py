@@ -4,8 +4,8 @@ all of them per step.
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)`` builds
 :class:`UncertNavVectorEnv` for every registered id. Each robot is a full :class:`~.uncertnav.UncertNavEnv`
 (its own Pymunk space, generator, goal and episode) whose step is split in three phases: the physics and
-reward of every robot, then ONE :class:`~uncertnav_env.lidar.LidarBatch` kernel call (numba, parallel over
-cores) for all scans and ONE batched estimator forward (H + U, or the 50 MC Dropout passes of all scans),
+reward of every robot, then ONE :class:`~uncertnav_env.lidar.LidarBatch` kernel call (numba; over the cores
+with ``threads``) for all scans and ONE batched estimator forward (H + U, or the 50 MC Dropout passes of all scans),
 then each robot's observation and info.
 
 Equivalence: with the same seeds (``seed + i`` for robot ``i``, as gymnasium's vector envs) the observations,
@@ -44,6 +44,10 @@ class UncertNavVectorEnv(VectorEnv):
         num_envs: number of robots, an integer >= 1.
         max_episode_steps: time limit per episode (``None``: none); ``gymnasium.make_vec`` passes the id's.
         render_mode: ``None`` or ``"rgb_array"`` (a frame of robot 0).
+        autoreset_mode: ``"NextStep"`` (default) or ``"SameStep"`` (module docstring).
+        threads: threads of the batched lidar call (numba) and network forward (torch): 1 (default: the
+            serial kernel, one torch thread) or more / ``"auto"`` (the cores; :class:`~uncertnav_env.lidar.LidarBatch`):
+            faster on an idle machine, slower beside other busy threads (e.g. torch's during RL training).
         **env_kwargs: the :class:`~.uncertnav.UncertNavEnv` arguments, the same for every robot.
     """
 
@@ -55,6 +59,7 @@ class UncertNavVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        threads: int | str = 1,
         **env_kwargs: Any,
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
@@ -95,7 +100,7 @@ class UncertNavVectorEnv(VectorEnv):
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._batch = LidarBatch()
+        self._batch = LidarBatch(threads)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs)
@@ -111,7 +116,7 @@ class UncertNavVectorEnv(VectorEnv):
         """The estimator shared by all robots (loaded on first use, like the single env's)."""
         est = self.envs[0].estimator
         if est is not None and est is not self.envs[-1]._estimator:
-            est.threads = None  # one batched forward for all robots: torch's own thread count pays off
+            est.threads = self._batch.threads
             for env in self.envs[1:]:
                 env._estimator = est
         return est
