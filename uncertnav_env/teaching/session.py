@@ -158,6 +158,8 @@ class TeachSession:
         """(material, part, step) of the latest contact."""
         self.command = (0.0, 0.0)
         """Teleop command (v [m/s], w [rad/s]) while no goal is being driven to."""
+        self.last_command = (0.0, 0.0)
+        """The command (v [m/s], w [rad/s]) of the latest step."""
         self.goal: np.ndarray | None = None
         self.plan: np.ndarray | None = None
         self.slam_plan: np.ndarray | None = None
@@ -428,7 +430,7 @@ class TeachSession:
 
     def _hud(self, fps: float | None) -> list[list[tuple[str, tuple[int, int, int]]]]:
         white, grey, red, green = panel.BAR_TEXT, (160, 160, 160), (255, 110, 110), (130, 230, 130)
-        v, w = getattr(self, "last_command", (0.0, 0.0)) if self.driving else self.command
+        v, w = self.last_command if self.driving else self.command
         row1 = [(f"step {self.steps}  t {self.steps * self.base.dt:.1f} s   ", white)]
         row1.append((f"v {v:+.2f} m/s  w {w:+.2f} rad/s   ", white))
         if self.last_contact is not None:
