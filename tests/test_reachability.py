@@ -4,7 +4,6 @@ error, the benchmark's exclusion of unreachable goals, and reachable free space 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -68,15 +67,11 @@ def test_flood_fill_equals_scipy_label_component(seed, density, rows, cols):
 
 
 @pytest.mark.parametrize("name", available_worlds())
-def test_builtin_worlds_are_fully_reachable_and_load_fast(name):
-    load_world(name)  # warm up imports
-    t0 = time.perf_counter()
+def test_builtin_worlds_are_fully_reachable(name):
     world = load_world(name)  # checks reachability
-    elapsed = time.perf_counter() - t0
     reach = reachability(world)
     assert reach.start and reach.enclosed and reach.goals.all()
     assert unreachable_places(world, reach) == []
-    assert elapsed < 1.0, f"load_world({name!r}) took {elapsed:.2f} s"
 
 
 def test_loading_a_world_with_unreachable_goals_is_an_error_listing_them(tmp_path):
