@@ -159,3 +159,19 @@ def test_time_limit_stops_early_and_resumes(tmp_path):
     first = train(tiny(eval_every=0, checkpoint_every=0), out, progress=False, time_limit_s=0.0)
     assert first["stopped"] == "time_limit" and first["steps"] < 128
     assert train(None, out, resume=True, progress=False)["stopped"] == "total_steps"
+
+
+def test_map_wrapper_runs_in_training_and_evaluation(tmp_path):
+    config = tiny(
+        env_id="UncertNavRoomTask-v0",
+        env_kwargs={"uncertainty": "oracle", "max_episode_steps": 20},
+        map_wrapper={"crop_size": 36},
+        total_steps=64,
+        eval_every=0,
+        checkpoint_every=0,
+    )
+    result = train(config, tmp_path / "run", progress=False)
+    assert result["steps"] >= 64
+    policy = load_policy(tmp_path / "run")
+    assert policy.model.observation_space["map"].shape == (1, 36, 36)
+    assert evaluate_run(tmp_path / "run", episodes=1).to_dict()["summary"]["episodes"] == 1

@@ -149,6 +149,9 @@ class TrainConfig:
     keep_checkpoints: int = 2
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     """Overrides of :class:`PPOParams` / :class:`SACParams` fields."""
+    map_wrapper: dict[str, Any] | None = None
+    """Arguments of the uncertainty-map wrapper (:mod:`uncertnav_env.wrappers`; ``{}``: its defaults) to add
+    the ``"map"`` image to the observations of training and evaluation; None: no map."""
     tensorboard: bool = True
     torch_threads: int = 1
     """torch threads (small MLPs run fastest on one; the env is the bottleneck)."""
@@ -210,19 +213,46 @@ def _int(name: str, value: Any, low: int) -> None:
 # Environments
 
 
-def make_training_env(env_id: str, n_envs: int, seed: int, **env_kwargs):
+def make_training_env(env_id: str, n_envs: int, seed: int, map_wrapper: dict | None = None, **env_kwargs):
     """SB3 ``VecEnv`` of ``n_envs`` robots of ``env_id`` with ``env_kwargs``: the native batched vector env
-    (:mod:`uncertnav_env.envs.sb3`, one lidar call and one network forward for all robots) under SB3's
-    ``VecMonitor``; robot i is seeded with ``seed + i`` at the first reset. ValueError naming the option for an
-    unknown id or env option."""
+    (:mod:`uncertnav_env.envs.sb3`, one lidar call and one network forward for all robots), with the
+    uncertainty-map vector wrapper when ``map_wrapper`` (its arguments) is given, under SB3's ``VecMonitor``;
+    robot i is seeded with ``seed + i`` at the first reset. ValueError naming the option for an unknown id or
+    env option."""
+    import gymnasium as gym
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from uncertnav_env.envs.sb3 import sb3_vec_env
+    from uncertnav_env.envs.sb3 import SB3VecEnv
+    from uncertnav_env.wrappers import UncertaintyMapVectorWrapper
 
     check_env_options(env_id, env_kwargs)
-    venv = VecMonitor(sb3_vec_env(env_id, n_envs, **env_kwargs))
+    venv = gym.make_vec(
+        env_id, n_envs, vectorization_mode="vector_entry_point", autoreset_mode="SameStep", **env_kwargs
+    )
+    if map_wrapper is not None:
+        venv = UncertaintyMapVectorWrapper(venv, **map_wrapper)
+    venv = VecMonitor(SB3VecEnv(venv))
     venv.seed(seed)
     return venv
+
+
+def make_evaluation_env(
+    config: TrainConfig, env_id: str | None = None, world: str | None = None, env_kwargs=None
+):
+    """The single env a run is evaluated on: its id, world and options (without curriculum) unless given,
+    with its map wrapper."""
+    from uncertnav_env.wrappers import UncertaintyMapWrapper
+
+    env_id = env_id or config.env_id
+    kwargs = dict(config.env_kwargs) if env_kwargs is None else dict(env_kwargs)
+    world = world if world is not None else config.world
+    if world is not None:
+        kwargs["world"] = world
+    kwargs = evaluation_env_kwargs(env_id, kwargs)
+    env = make_env(env_id, **kwargs)
+    if config.map_wrapper is not None:
+        env = UncertaintyMapWrapper(env, **config.map_wrapper)
+    return env, {"env_id": env_id, "env_kwargs": to_jsonable(kwargs)}
 
 
 def _env_kwargs(config: TrainConfig) -> dict[str, Any]:
@@ -349,9 +379,7 @@ class _Run:
         self.out, self.config, self.evaluations = out, config, evaluations
         self.overhead_s = 0.0
         """Wall time [s] spent in evaluations and checkpoints."""
-        kwargs = evaluation_env_kwargs(config.env_id, _env_kwargs(config))
-        self.eval_env = make_env(config.env_id, **kwargs)
-        self.eval_setup = {"env_id": config.env_id, "env_kwargs": to_jsonable(kwargs)}
+        self.eval_env, self.eval_setup = make_evaluation_env(config)
 
     def evaluate(self, model, vec_normalize, step: int, final: bool = False) -> Evaluation:
         t0 = time.perf_counter()
@@ -513,7 +541,7 @@ def train(
     torch.set_num_threads(config.torch_threads)
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
     env_kwargs = _env_kwargs(config)
-    venv = make_training_env(config.env_id, config.n_envs, config.seed, **env_kwargs)
+    venv = make_training_env(config.env_id, config.n_envs, config.seed, config.map_wrapper, **env_kwargs)
     if folder is not None:
         model, vec_normalize, state = load_checkpoint(folder, venv)
         evaluations = [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
@@ -522,8 +550,13 @@ def train(
     else:
         atomic_write_text(config_path, json.dumps(config.to_dict(), indent=1) + "\n")
         if config.normalize:
-            venv = VecNormalize(
-                venv, norm_obs=True, norm_reward=config.algo == "ppo", gamma=config.params().gamma
+            keys = [k for k, space in venv.observation_space.spaces.items() if space.dtype != np.uint8]
+            venv = VecNormalize(  # images (the map) stay uint8 for the CNN
+                venv,
+                norm_obs=True,
+                norm_obs_keys=keys,
+                norm_reward=config.algo == "ppo",
+                gamma=config.params().gamma,
             )
         model = _sb3_class(config.algo)(
             "MultiInputPolicy",
@@ -599,19 +632,19 @@ def evaluate_run(
     state = _read_json(checkpoint_dir(path) / "state.json", "checkpoint")
     config = TrainConfig.from_dict(state["config"])
     torch.set_num_threads(config.torch_threads)  # one-observation forwards: extra threads only add overhead
-    env_id = env_id or config.env_id
-    kwargs = dict(config.env_kwargs) if env_kwargs is None else dict(env_kwargs)
-    kwargs = evaluation_env_kwargs(env_id, kwargs)
-    return evaluate(
-        policy,
-        env_id,
-        world=world if world is not None else config.world,
-        env_kwargs=kwargs,
-        episodes=episodes,
-        seed=config.eval_seed if seed is None else seed,
-        deterministic=deterministic,
-        progress=progress,
-    )
+    env, setup = make_evaluation_env(config, env_id, world, env_kwargs)
+    try:
+        return evaluate_env(
+            policy,
+            env,
+            episodes=episodes,
+            seed=config.eval_seed if seed is None else seed,
+            deterministic=deterministic,
+            progress=progress,
+            setup=setup,
+        )
+    finally:
+        env.close()
 
 
 # ---------------------------------------------------------------------------------------------------------
