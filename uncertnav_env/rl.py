@@ -138,7 +138,12 @@ class TrainConfig:
     seed: int = 0
     """Seeds the networks, the algorithm and the training envs (env i: seed + i)."""
     normalize: bool = True
-    """VecNormalize: running observation normalisation (and reward normalisation for PPO)."""
+    """VecNormalize: running reward normalisation for PPO (and observations with ``normalize_obs``)."""
+    normalize_obs: bool = False
+    """Running observation normalisation too. Off by default: the task presets already scale every channel to
+    [0, 1], and standardising lidar beams that sit at max range for thousands of steps turns their first return
+    into a +-10 outlier; measured on the room preset (PPO, 16 envs, 200k steps, collisions not ending the
+    episode): 2-10% success with it, 90% without."""
     eval_every: int = 50_000
     """Env steps between evaluations (0: only the final one)."""
     eval_episodes: int = 20
@@ -684,7 +689,8 @@ def _parser() -> argparse.ArgumentParser:
         t.add_argument(option, type=kind, help=text)
     t.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
                    help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128)")  # fmt: skip
-    t.add_argument("--no-normalize", action="store_true", help="no VecNormalize")
+    t.add_argument("--no-normalize", action="store_true", help="no VecNormalize (reward normalisation)")
+    t.add_argument("--normalize-obs", action="store_true", help="running observation normalisation too")
     t.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--time-limit", type=float, metavar="MINUTES",
@@ -714,6 +720,8 @@ def _train_config(args: argparse.Namespace) -> dict[str, Any]:
         given["hyperparameters"] = parse_env_kwargs(args.hp, option="--hp")
     if args.no_normalize:
         given["normalize"] = False
+    if args.normalize_obs:
+        given["normalize_obs"] = True
     if args.no_tensorboard:
         given["tensorboard"] = False
     return given
