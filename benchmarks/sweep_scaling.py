@@ -198,9 +198,10 @@ def _figure(result: dict) -> bytes:
         fontsize=10,
     )
     ax_gantt.legend(fontsize=8, loc="lower right", ncol=2)
-    load = result["machine"]["loadavg_before"][0]
+    before, after = result["machine"]["loadavg_before"][0], result["machine"]["loadavg_after"][0]
     fig.suptitle(
-        f"Sweep scaling on this machine ({result['machine']['cores']} cores, load average {load:.1f} at the start)",
+        f"Sweep scaling on this machine ({result['machine']['cores']} cores shared with other jobs: load "
+        f"average {before:.1f} at the start, {after:.1f} at the end)",
         fontsize=11,
     )
     fig.tight_layout()
