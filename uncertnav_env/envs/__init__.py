@@ -19,13 +19,15 @@ id                                  world                  distance    steps    
 ==================================  =====================  ==========  ==========  ====================
 ``UncertNavRoomTask-v0``            ``teaching_room``      1-4 m       200         room level
 ``UncertNavFloorTask-v0``           ``university_floor``   2-20 m      800         floor level
-``UncertNavProceduralRoomTask-v0``  generated per reset    1-4 m       200         room level
-``UncertNavProceduralTask-v0``      generated per reset    2-20 m      800         floor level, curriculum
+``UncertNavProceduralRoomTask-v0``  100 generated floors   1-4 m       200         room level
+``UncertNavProceduralTask-v0``      100 generated floors   2-20 m      800         floor level, curriculum
 ==================================  =====================  ==========  ==========  ====================
 
 Every preset keyword can be overridden (``gymnasium.make("UncertNavRoomTask-v0", reward="sparse")``; the
 held-out evaluation of a policy trained on procedural floors is ``world="university_floor"``). All presets
-observe goal distances up to 32 m (``max_goal_distance``), so one policy reads every world alike.
+observe goal distances up to 32 m (``max_goal_distance``), so one policy reads every world alike. The
+procedural presets draw a floor per reset from 100 generated once (``procedural_floors``, ``floor_seed`` 0; the
+training data of the networks came from other generator seeds).
 
 Every id also has a native vector env (:mod:`.vector`):
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``; ``"sync"`` and ``"async"``
@@ -60,12 +62,12 @@ ENV_IDS: dict[str, dict] = {
     "UncertNavProceduralRoomTask-v0": {
         "world": "procedural",
         "max_episode_steps": 200,
-        "kwargs": {**_TASK, "goal_distance": (1.0, 4.0)},
+        "kwargs": {**_TASK, "goal_distance": (1.0, 4.0), "procedural_floors": 100},
     },
     "UncertNavProceduralTask-v0": {
         "world": "procedural",
         "max_episode_steps": 800,
-        "kwargs": {**_TASK, "goal_distance": (2.0, 20.0), "curriculum": True},
+        "kwargs": {**_TASK, "goal_distance": (2.0, 20.0), "curriculum": True, "procedural_floors": 100},
     },
 }
 """Registered ids: the ``world`` argument, the time limit and the other keyword arguments of each."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import lru_cache
 
 import numpy as np
 
@@ -81,3 +82,32 @@ class Curriculum:
         if len(self._results) == self._results.maxlen and np.mean(self._results) >= self.threshold:
             self.upper = min(self.hi, self.upper + self.increment)
             self._results.clear()
+
+
+class FloorPool:
+    """``count`` generated office floors (:func:`uncertnav_env.worldgen.generate_office`; floor ``i`` from
+    ``default_rng([seed, i])``) with their lidar grids and free space, each built once on first use: a
+    procedural env with ``procedural_floors`` draws one per reset instead of generating a floor (about 100 ms)
+    every time. Shared (read-only) by every env of a process with the same arguments (:func:`floor_pool`)."""
+
+    def __init__(self, count: int, seed: int, lidar_config, robot_config):
+        self.count, self.seed = count, seed
+        self._lidar_config, self._robot = lidar_config, robot_config
+        self._floors: dict[int, tuple] = {}
+
+    def floor(self, i: int) -> tuple:
+        """``(world, lidar, free_space)`` of floor ``i`` in ``[0, count)``."""
+        if i not in self._floors:
+            from uncertnav_env.lidar import Lidar
+            from uncertnav_env.worldgen import generate_office
+
+            world = generate_office(np.random.default_rng([self.seed, i]))
+            lidar = Lidar(world, self._lidar_config, self._robot.height)
+            self._floors[i] = (world, lidar, FreeSpace(world, self._robot.radius, self._robot.height))
+        return self._floors[i]
+
+
+@lru_cache(maxsize=4)
+def floor_pool(count: int, seed: int, lidar_config, robot_config) -> FloorPool:
+    """The shared :class:`FloorPool` of these arguments (configs are frozen dataclasses)."""
+    return FloorPool(count, seed, lidar_config, robot_config)

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from uncertnav_env.envs.tasks import Curriculum, FreeSpace
+from uncertnav_env.envs.tasks import Curriculum, FreeSpace, floor_pool
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.physics import Collision, Physics, RobotConfig
 from uncertnav_env.render import Renderer, Window
@@ -97,7 +97,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     space reachable from the world's start (:mod:`uncertnav_env.envs.tasks`), the goal at a straight-line
     distance within ``goal_distance`` = (min, max) [m] of the start; with ``curriculum=True`` the maximum
     starts at min + 1 m and grows by 0.5 m whenever 70% of the last 20 episodes succeeded.
-    With ``world="procedural"`` every reset first generates a new floor from ``self.np_random``.
+    With ``world="procedural"`` every reset first generates a new floor from ``self.np_random``; with
+    ``procedural_floors=K`` as well (ignored for other worlds), it draws one of K floors generated once from ``floor_seed`` (shared by
+    every env of the process: about 100 ms per floor once instead of per reset).
 
     ## Episode End
 
@@ -128,7 +130,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ```
 
     * ``world``: built-in world name, world-file path, a :class:`~uncertnav_env.world.World`, or
-      ``"procedural"``.
+      ``"procedural"``; ``procedural_floors``, ``floor_seed``: see Starting State.
     * ``lidar``: :class:`~uncertnav_env.lidar.LidarConfig` (default ``LidarConfig()``).
     * ``robot``: :class:`~uncertnav_env.physics.RobotConfig` (default ``RobotConfig()``).
     * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``: adds ``hallucinated`` and
@@ -176,6 +178,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         observation: Literal["metres", "unit"] = "metres",
         reward: Literal["dense", "sparse"] = "dense",
         max_goal_distance: float | None = None,
+        procedural_floors: int | None = None,
+        floor_seed: int = 0,
         goal_tolerance: float = 0.3,
         dt: float = 0.1,
         progress_weight: float = 1.0,
@@ -210,11 +214,25 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
         self.render_mode = render_mode
         self.procedural = isinstance(world, str) and world == PROCEDURAL
+        self._pool = None
+        if procedural_floors is not None:
+            for name, value, low in (
+                ("procedural_floors", procedural_floors, 1),
+                ("floor_seed", floor_seed, 0),
+            ):
+                if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+                    raise ValueError(f"UncertNavEnv: {name} must be an integer >= {low}, got {value!r}")
+        if (
+            procedural_floors is not None and self.procedural
+        ):  # other worlds: unused (a preset's held-out world)
+            self._pool = floor_pool(
+                int(procedural_floors), int(floor_seed), self.lidar_config, self.robot_config
+            )
         if self.procedural:
             from uncertnav_env.worldgen import OfficeGenConfig, generate_office
 
             self._generate = generate_office
-            self.world = generate_office(np.random.default_rng(0))
+            self.world = self._pool.floor(0)[0] if self._pool else generate_office(np.random.default_rng(0))
             extent = math.hypot(OfficeGenConfig().width[1], OfficeGenConfig().depth[1])
         else:
             self.world = world if isinstance(world, World) else load_world(world)
@@ -227,7 +245,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self.max_goal_distance <= 0:
             raise ValueError(f"UncertNavEnv: max_goal_distance must be > 0 [m], got {max_goal_distance!r}")
         self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
-        self._build(self.world)
+        self._build(*(self._pool.floor(0) if self._pool else (self.world,)))
 
         cfg, rob = self.lidar_config, self.robot_config
         n, r = cfg.n_beams, np.float32(cfg.max_range)
@@ -266,12 +284,12 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._last: dict[str, np.ndarray] = {}
         self._window: Window | None = None
 
-    def _build(self, world: World) -> None:
-        """(Re)build the simulation of ``world``."""
+    def _build(self, world: World, lidar: Lidar | None = None, free_space: FreeSpace | None = None) -> None:
+        """(Re)build the simulation of ``world`` (its read-only lidar and free space may be given: a pool)."""
         self.world = world
         self.physics = Physics(world, self.robot_config, self.dt)
-        self.lidar = Lidar(world, self.lidar_config, self.robot_config.height)
-        self._free_space: FreeSpace | None = None
+        self.lidar = lidar or Lidar(world, self.lidar_config, self.robot_config.height)
+        self._free_space: FreeSpace | None = free_space
         self._renderer: Renderer | None = None
 
     @property
@@ -331,7 +349,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             raise ValueError(f"reset: unknown option(s) {sorted(unknown)} (allowed: start, goal)")
         if self.curriculum is not None and self._step_result is not None:
             self.curriculum.record(self._success)
-        if self.procedural:
+        if self._pool is not None:
+            self._build(*self._pool.floor(int(self.np_random.integers(self._pool.count))))
+        elif self.procedural:
             self._build(self._generate(self.np_random))
         if "start" in options:
             start = options["start"]

@@ -1,0 +1,243 @@
+"""PPO baselines on uncertainty channels for RL (beyond the paper): train on generated floors, evaluate on the
+held-out built-in floors, against the go-to-goal heuristic.
+
+Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.train`` on the native vector env):
+
+* ``laser``: laser only;
+* ``laplace``: laser + hallucinated y-hat + uncertainty u-hat (Ours-Laplace networks);
+* ``laplace_map``: ``laplace`` + the uncertainty-map image of the map wrapper (CNN);
+* ``oracle``: the true distance y as the channels (an upper bound).
+
+Each configuration trains with ``--seeds`` seeds for the same wall-clock budget (``--minutes`` each, two runs
+at a time on the two cores) on ``UncertNavProceduralRoomTask-v0`` (room-level tasks, 1-4 m, a floor per reset
+from 100 generated ones), then is evaluated on room-level tasks of the built-in floors ``teaching_room``,
+``office_floor3`` and ``university_floor`` (never seen in training), the same seeded tasks for every policy.
+Writes ``--out``/results.json, table.md and learning_curves.png (success and collisions by material against
+env steps, on the training preset).
+
+    python benchmarks/rl_baselines.py [--minutes 5] [--seeds 0 1 2] [--episodes 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+TRAIN_ID = "UncertNavProceduralRoomTask-v0"
+HELD_OUT = ("teaching_room", "office_floor3", "university_floor")
+CONFIGS = {
+    "laser": ({}, None),
+    "laplace": ({"uncertainty": "laplace"}, None),
+    "laplace_map": ({"uncertainty": "laplace"}, {}),
+    "oracle": ({"uncertainty": "oracle"}, None),
+}
+HYPERPARAMETERS = {"n_steps": 128, "batch_size": 512, "n_epochs": 5, "net_arch": [64, 64]}
+"""PPO with 16 robots: 2,048 env steps per update, 5 epochs of minibatches of 512, SB3's default 64 x 64 MLPs
+(and NatureCNN for the map image); everything else SB3's defaults (lr 3e-4, gamma 0.99, GAE 0.95, clip 0.2)."""
+N_ENVS = 16
+EVAL_SEED = 50_000
+
+
+def run_one(name: str, seed: int, out: Path, minutes: float, episodes: int) -> dict:
+    """Train one configuration (in this process) and evaluate it on the held-out floors."""
+    import torch
+
+    from uncertnav_env.rl import TrainConfig, evaluate_run, train
+
+    torch.set_num_threads(1)
+    env_kwargs, map_wrapper = CONFIGS[name]
+    run_dir = out / "runs" / f"{name}_seed{seed}"
+    config = TrainConfig(
+        env_id=TRAIN_ID,
+        env_kwargs=env_kwargs,
+        map_wrapper=map_wrapper,
+        total_steps=20_000_000,
+        n_envs=N_ENVS,
+        seed=seed,
+        eval_every=250_000,
+        eval_episodes=40,
+        checkpoint_every=1_000_000,
+        hyperparameters=HYPERPARAMETERS,
+        tensorboard=False,
+    )
+    trained = train(config, run_dir, progress=False, time_limit_s=60.0 * minutes)
+    held_out = {}
+    for world in HELD_OUT:
+        result = evaluate_run(run_dir, world=world, episodes=episodes, seed=EVAL_SEED)
+        result.write(run_dir / "held_out" / world)
+        held_out[world] = result.summary()
+    curve = json.loads((run_dir / "evaluations.json").read_text())
+    return {"config": name, "seed": seed, "train": trained, "held_out": held_out, "curve": curve}
+
+
+def heuristic(episodes: int) -> dict:
+    from uncertnav_env.evaluation import evaluate
+
+    return {
+        world: evaluate("go_to_goal", TRAIN_ID, world=world, episodes=episodes, seed=EVAL_SEED).summary()
+        for world in HELD_OUT
+    }
+
+
+def pooled(summaries: list[dict]) -> dict:
+    """Counts pooled over seeds and floors, with Wilson intervals; SPL and length means."""
+    from uncertnav_env.stats import wilson_interval
+
+    n = sum(s["episodes"] for s in summaries)
+    out = {"episodes": n}
+    for key in ("success", "collision", "timeout"):
+        k = sum(s[key]["count"] for s in summaries)
+        out[key] = {"count": k, "rate": k / n, "ci95": list(wilson_interval(k, n))}
+    materials: dict[str, int] = {}
+    for s in summaries:
+        for m, r in s["collision_by_material"].items():
+            materials[m] = materials.get(m, 0) + r["count"]
+    out["collision_by_material"] = {m: c / n for m, c in sorted(materials.items())}
+    out["spl"] = float(
+        np.average([s["spl"]["mean"] for s in summaries], weights=[s["episodes"] for s in summaries])
+    )
+    return out
+
+
+def table(rows: dict[str, dict], per_seed: dict[str, list[float]], steps: dict[str, list[int]]) -> str:
+    lines = [
+        "| policy | env steps (per seed) | success [95% CI] | per-seed success | collision | glass | wood | SPL |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, p in rows.items():
+        s, c = p["success"], p["collision"]
+        glass = p["collision_by_material"].get("glass", 0.0)
+        wood = p["collision_by_material"].get("wood", 0.0)
+        seeds = ", ".join(f"{x:.0%}" for x in per_seed.get(name, [])) or "-"
+        st = ", ".join(f"{x / 1e6:.2f}M" for x in steps.get(name, [])) or "-"
+        lines.append(
+            f"| {name} | {st} | {s['rate']:.1%} [{s['ci95'][0]:.1%}-{s['ci95'][1]:.1%}] | {seeds} | "
+            f"{c['rate']:.1%} | {glass:.1%} | {wood:.1%} | {p['spl']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot(runs: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
+    colours = {name: f"C{i}" for i, name in enumerate(CONFIGS)}
+    for r in runs:
+        curve = sorted(r["curve"], key=lambda e: e["step"])
+        steps = [e["step"] / 1e6 for e in curve]
+        kw = {"color": colours[r["config"]], "alpha": 0.8, "label": r["config"] if r["seed"] == 0 else None}
+        axes[0].plot(steps, [e["success"]["rate"] for e in curve], "-o", ms=3, **kw)
+        axes[1].plot(
+            steps,
+            [e["collision_by_material"].get("glass", {}).get("rate", 0.0) for e in curve],
+            "-o",
+            ms=3,
+            **kw,
+        )
+        axes[2].plot(
+            steps,
+            [e["collision_by_material"].get("wood", {}).get("rate", 0.0) for e in curve],
+            "-o",
+            ms=3,
+            **kw,
+        )
+    for ax, title in zip(
+        axes, ("success", "collision with glass", "collision with wood (tables, benches)"), strict=True
+    ):
+        ax.set_xlabel("env steps [millions]")
+        ax.set_title(title)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"PPO on {TRAIN_ID} (training preset, 40 seeded episodes per point; one line per seed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl"))
+    p.add_argument("--minutes", type=float, default=5.0, help="training wall time per run [min]")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
+    p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
+    p.add_argument("--parallel", type=int, default=2, help="runs at a time (one core each)")
+    p.add_argument("--run", nargs=2, metavar=("CONFIG", "SEED"), help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.run:  # a worker: one run, its record as JSON on stdout's last line
+        record = run_one(args.run[0], int(args.run[1]), args.out, args.minutes, args.episodes)
+        print(json.dumps(record))
+        return
+    t0 = time.perf_counter()
+    jobs = [(name, seed) for name in args.configs for seed in args.seeds]
+
+    def launch(job):
+        cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
+               "--minutes", str(args.minutes), "--episodes", str(args.episodes)]  # fmt: skip
+        done = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
+        )
+        if done.returncode != 0:
+            raise RuntimeError(f"run {job}: {done.stderr[-2000:]}")
+        print(f"finished {job[0]} seed {job[1]}", flush=True)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    with ThreadPoolExecutor(args.parallel) as pool:
+        runs = list(pool.map(launch, jobs))
+    g2g = heuristic(args.episodes)
+    rows = {"go_to_goal heuristic": pooled(list(g2g.values()))}
+    per_seed, steps = {}, {}
+    for name in args.configs:
+        mine = [r for r in runs if r["config"] == name]
+        rows[f"PPO {name}"] = pooled([s for r in mine for s in r["held_out"].values()])
+        per_seed[f"PPO {name}"] = [pooled(list(r["held_out"].values()))["success"]["rate"] for r in mine]
+        steps[f"PPO {name}"] = [r["train"]["steps"] for r in mine]
+    per_floor = {
+        world: {"go_to_goal heuristic": g2g[world]["success"]["rate"]}
+        | {
+            f"PPO {n}": float(
+                np.mean([r["held_out"][world]["success"]["rate"] for r in runs if r["config"] == n])
+            )
+            for n in args.configs
+        }  # fmt: skip
+        for world in HELD_OUT
+    }
+    text = table(rows, per_seed, steps)
+    out = {
+        "benchmark": "rl_baselines",
+        "train_env": TRAIN_ID,
+        "held_out_floors": list(HELD_OUT),
+        "minutes_per_run": args.minutes,
+        "seeds": args.seeds,
+        "episodes_per_floor": args.episodes,
+        "eval_seed": EVAL_SEED,
+        "hyperparameters": HYPERPARAMETERS,
+        "n_envs": N_ENVS,
+        "pooled": rows,
+        "success_per_floor": per_floor,
+        "runs": [{k: v for k, v in r.items() if k != "curve"} for r in runs],
+        "wall_s": time.perf_counter() - t0,
+    }
+    from uncertnav_env.atomic import atomic_write_text
+    from uncertnav_env.evaluation import to_jsonable
+
+    atomic_write_text(args.out / "results.json", json.dumps(to_jsonable(out), indent=1) + "\n")
+    atomic_write_text(args.out / "table.md", text)
+    plot(runs, args.out / "learning_curves.png")
+    print(text)
+    print(json.dumps(per_floor, indent=1))
+
+
+if __name__ == "__main__":
+    main()
