@@ -15,6 +15,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from uncertnav_env.models.registry import ESTIMATOR_NAMES
+
 README_START, README_END = "<!-- results:start -->", "<!-- results:end -->"
 DEFAULT_BENCHMARK_OUT = Path("benchmarks/results/collision")
 USER_ERRORS = (ValueError, OSError)
@@ -251,7 +253,7 @@ def train_main(argv: list[str] | None = None) -> int:
     from uncertnav_env import training
 
     p = argparse.ArgumentParser(prog="uncertnav-train", description="Train one network from scratch.")
-    p.add_argument("model", choices=["hallucination", "mc_dropout", "gaussian", "laplace"])
+    p.add_argument("model", choices=ESTIMATOR_NAMES)
     p.add_argument("--data", type=Path, default=Path("data"))
     p.add_argument("--out", type=Path, help="weights file (default: weights/MODEL.pt)")
     p.add_argument("--seed", type=int, default=0)

@@ -50,8 +50,9 @@ from uncertnav_env.models.estimators import (
     torch_threads,
 )
 from uncertnav_env.models.networks import HallucinationNet, UncertaintyNet
+from uncertnav_env.models.registry import ESTIMATOR_NAMES
 
-MODEL_NAMES = ("hallucination", "mc_dropout", "gaussian", "laplace")
+MODEL_NAMES = ESTIMATOR_NAMES
 
 
 @dataclass(frozen=True)

@@ -25,10 +25,11 @@ from uncertnav_env.mapping.crop import egocentric_crop
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import SplineModel
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
+from uncertnav_env.models.registry import ESTIMATORS
 from uncertnav_env.world import World
 
-SPLINE_OF = {"laplace": "laplace", "gaussian": "gaussian", "mc_dropout": "gaussian", "oracle": "laplace"}
-"""The measurement-model spline of each env uncertainty estimator (MC Dropout's std is a Gaussian scale)."""
+SPLINE_OF = {name: kind.spline for name, kind in ESTIMATORS.items() if kind.spline} | {"oracle": "laplace"}
+"""The measurement-model spline of each env ``uncertainty`` channel (MC Dropout's std is a Gaussian scale)."""
 MIN_UNCERTAINTY = 1e-6
 """Floor [m] on u-hat: an estimator output rounded to 0 must not divide by zero."""
 

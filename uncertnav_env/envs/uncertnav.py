@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from uncertnav_env.envs.tasks import Curriculum, FreeSpace, floor_pool
 from uncertnav_env.lidar import Lidar, LidarConfig
+from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.physics import Collision, Physics, RobotConfig
 from uncertnav_env.render import Renderer, Window
 from uncertnav_env.world import World, load_world
@@ -19,7 +20,7 @@ from uncertnav_env.world import World, load_world
 PROCEDURAL = "procedural"
 """``world`` value: a new generated floor at every reset (:func:`uncertnav_env.worldgen.generate_office`)."""
 
-UNCERTAINTY_MODELS = ("laplace", "gaussian", "mc_dropout", "oracle")
+UNCERTAINTY_MODELS = (*UNCERTAINTY_ESTIMATORS, "oracle")
 """``uncertainty`` values: the shipped estimators, and ``"oracle"`` (the true distance y as y-hat, with a
 fixed u-hat of :data:`ORACLE_UNCERTAINTY`: an upper bound for what the channels can tell a policy)."""
 ORACLE = "oracle"

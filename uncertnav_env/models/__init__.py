@@ -2,45 +2,39 @@
 
 ``load_estimator(name)`` returns an :class:`Estimator` for ``"hallucination"`` (H), ``"gaussian"`` /
 ``"laplace"`` (H + U) or ``"mc_dropout"`` (H_D, 50 passes) with the shipped weights; ``predict(x)`` maps laser
-ranges [m] to ``(y_hat, u_hat)`` [m]. Networks: :mod:`.networks`; error distributions: :mod:`.distributions`.
+ranges [m] to ``(y_hat, u_hat)`` [m]. Networks: :mod:`.networks`; error distributions: :mod:`.distributions`;
+the names: :mod:`.registry`. The torch-backed names load on first access, so importing the registry (as the env
+does) does not import torch.
 """
 
-from uncertnav_env.models.distributions import (
-    DISTRIBUTIONS,
-    ErrorDistribution,
-    get_distribution,
-    register_distribution,
-)
-from uncertnav_env.models.estimators import (
-    ESTIMATOR_NAMES,
-    WEIGHTS_DIR,
-    Estimator,
-    HallucinationEstimator,
-    MCDropoutEstimator,
-    UncertaintyEstimator,
-    WeightsFileError,
-    load_estimator,
-    load_estimator_file,
-    weights_path,
-)
-from uncertnav_env.models.networks import HallucinationNet, UncertaintyNet, inference_network
+from importlib import import_module
 
-__all__ = [
-    "DISTRIBUTIONS",
-    "ESTIMATOR_NAMES",
-    "WEIGHTS_DIR",
-    "ErrorDistribution",
-    "Estimator",
-    "HallucinationEstimator",
-    "HallucinationNet",
-    "MCDropoutEstimator",
-    "UncertaintyEstimator",
-    "UncertaintyNet",
-    "WeightsFileError",
-    "inference_network",
-    "get_distribution",
-    "load_estimator",
-    "load_estimator_file",
-    "register_distribution",
-    "weights_path",
-]
+from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS, UNCERTAINTY_ESTIMATORS
+
+_LAZY = {
+    "DISTRIBUTIONS": "distributions",
+    "ErrorDistribution": "distributions",
+    "get_distribution": "distributions",
+    "register_distribution": "distributions",
+    "WEIGHTS_DIR": "estimators",
+    "Estimator": "estimators",
+    "HallucinationEstimator": "estimators",
+    "MCDropoutEstimator": "estimators",
+    "UncertaintyEstimator": "estimators",
+    "WeightsFileError": "estimators",
+    "load_estimator": "estimators",
+    "load_estimator_file": "estimators",
+    "weights_path": "estimators",
+    "HallucinationNet": "networks",
+    "UncertaintyNet": "networks",
+    "inference_network": "networks",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(import_module(f"uncertnav_env.models.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["ESTIMATORS", "ESTIMATOR_NAMES", "UNCERTAINTY_ESTIMATORS", *_LAZY]

@@ -43,12 +43,12 @@ from torch import nn
 from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.models.distributions import get_distribution
 from uncertnav_env.models.networks import HallucinationNet, UncertaintyNet, inference_network
+from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS
 
 WEIGHTS_FORMAT = "uncertnav-estimator"
 WEIGHTS_VERSION = 1
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 """Where the shipped weights live: ``<name>.pt`` for every name in :data:`ESTIMATOR_NAMES`."""
-ESTIMATOR_NAMES = ("hallucination", "gaussian", "laplace", "mc_dropout")
 NETWORK_CLASSES: dict[str, type[nn.Module]] = {
     "HallucinationNet": HallucinationNet,
     "UncertaintyNet": UncertaintyNet,
@@ -260,7 +260,7 @@ def load_estimator_file(path: os.PathLike[str] | str, threads: int | None = 1) -
         metadata = data["metadata"]
     except (KeyError, TypeError, ValueError) as exc:
         raise WeightsFileError(path, f"missing or invalid field {exc}") from exc
-    roles = {"hallucination": {"h"}, "mc_dropout": {"h"}, "gaussian": {"h", "u"}, "laplace": {"h", "u"}}
+    roles = {n: set(kind.roles) for n, kind in ESTIMATORS.items()}
     if name not in roles:
         raise WeightsFileError(path, f"estimator: unknown {name!r} (known: {', '.join(ESTIMATOR_NAMES)})")
     if not isinstance(raw, Mapping) or set(raw) != roles[name]:

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.render import import_pygame, to_surface
 from uncertnav_env.teaching.keys import COMMAND_OF, help_text
 from uncertnav_env.teaching.session import TeachConfig, TeachSession
@@ -153,7 +154,7 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--world", default=None, help="built-in world or world file (default teaching_room)")
-    p.add_argument("--uncertainty", choices=["laplace", "gaussian", "mc_dropout"], default="laplace",
+    p.add_argument("--uncertainty", choices=UNCERTAINTY_ESTIMATORS, default="laplace",
                    help="network giving y-hat and u-hat (default laplace)")  # fmt: skip
     p.add_argument("--lesson", choices=["glass"], help="play a scripted lesson (teaching_room)")
     p.add_argument("--record", type=Path, metavar="OUT.gif|OUT.mp4",
