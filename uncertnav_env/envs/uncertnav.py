@@ -216,6 +216,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.render_mode = render_mode
         self.procedural = isinstance(world, str) and world == PROCEDURAL
         self._pool = None
+        self._pool_physics: dict[int, Physics] = {}
         if procedural_floors is not None:
             for name, value, low in (
                 ("procedural_floors", procedural_floors, 1),
@@ -351,7 +352,19 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self.curriculum is not None and self._step_result is not None:
             self.curriculum.record(self._success)
         if self._pool is not None:
-            self._build(*self._pool.floor(int(self.np_random.integers(self._pool.count))))
+            i = int(self.np_random.integers(self._pool.count))
+            if i not in self._pool_physics:  # this env's Pymunk space of floor i, built once (about 10 ms)
+                self._build(*self._pool.floor(i))
+                self._pool_physics[i] = self.physics
+            else:
+                world, lidar, free_space = self._pool.floor(i)
+                self.world, self.physics, self.lidar, self._free_space = (
+                    world,
+                    self._pool_physics[i],
+                    lidar,
+                    free_space,
+                )
+                self._renderer = None
         elif self.procedural:
             self._build(self._generate(self.np_random))
         if "start" in options:
