@@ -1,0 +1,147 @@
+"""Worlds from ROS occupancy maps: simulate your own building.
+
+:func:`from_ros_map` turns a map_server map (``slam.yaml``, what a laser SLAM saw) and optionally a second map
+of the same grid marking the obstacles the laser does not see (``invisible``: glass, table tops; e.g. the
+hand-annotated ground truth of the benchmark's external-maps mode) into a :class:`~uncertnav_env.world.World`:
+
+* occupied cells of the SLAM map (ROS value 100) become opaque ``block`` obstacles (``concrete``, ``height``);
+* unknown cells (-1) become solid too (``unknown="solid"``, the default: the robot cannot leave the mapped
+  building) or stay free (``unknown="free"``);
+* occupied cells of ``invisible`` that the SLAM map does not mark become ``invisible_material`` blocks: glass is
+  specular over the full height (the lidar sees it only head-on), any other material a 5 cm slab from 0.70 to
+  0.75 m, above the scan plane (a table top the beam passes under, which the robot still hits).
+
+Cells are merged into rectangles (runs along each row, stacked while consecutive rows repeat them), so a wall of
+one-cell-thick pixels is one block per straight stretch. Goals come from a goals file (``goals``, the
+benchmark's format) or are spread over the free space reachable from the first one (farthest-point sampling);
+the start is the first goal, heading +x.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.mapping.rosmap import read_ros_map
+from uncertnav_env.reachability import check_reachable
+from uncertnav_env.world import MATERIALS, World, WorldFileError, load_goals, world_from_dict
+
+TOP_Z = (0.70, 0.75)
+"""Height interval [m] of invisible cells of an opaque material: a table top above the 0.3 m scan plane."""
+AUTO_GOALS = 8
+"""Goals placed when no goals file is given."""
+
+
+def rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Cover the True cells of ``mask`` ``(rows, cols)`` with disjoint rectangles ``(r0, c0, r1, c1)``
+    (inclusive-exclusive): maximal runs along each row, merged with the identical runs of the rows below."""
+    done: list[tuple[int, int, int, int]] = []
+    open_runs: dict[tuple[int, int], int] = {}  # (c0, c1) -> first row
+    padded = np.zeros(mask.shape[1] + 2, dtype=np.int8)
+    for r in range(mask.shape[0] + 1):
+        runs: set[tuple[int, int]] = set()
+        if r < mask.shape[0]:
+            padded[1:-1] = mask[r]
+            edges = np.flatnonzero(np.diff(padded))
+            runs = set(zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True))
+        for run in list(open_runs):
+            if run not in runs:
+                done.append((open_runs.pop(run), run[0], r, run[1]))
+        for run in runs:
+            open_runs.setdefault(run, r)
+    return done
+
+
+def from_ros_map(
+    slam: str | os.PathLike[str],
+    invisible: str | os.PathLike[str] | None = None,
+    *,
+    invisible_material: str = "glass",
+    unknown: Literal["solid", "free"] = "solid",
+    goals: str | os.PathLike[str] | None = None,
+    height: float = 2.5,
+    name: str | None = None,
+) -> World:
+    """The world of the ROS map ``slam`` (module docstring); errors name the file and the field."""
+    slam_map = read_ros_map(slam)
+    values = slam_map.ros_values()
+    grid = slam_map.grid
+    if invisible_material not in MATERIALS:
+        raise ValueError(
+            f"invisible_material: unknown {invisible_material!r} (known: {', '.join(MATERIALS)})"
+        )
+    if unknown not in ("solid", "free"):
+        raise ValueError(f"unknown: expected 'solid' or 'free', got {unknown!r}")
+    opaque = (values == 100) | ((values < 0) if unknown == "solid" else False)
+    hidden = np.zeros_like(opaque)
+    if invisible is not None:
+        gt = read_ros_map(invisible)
+        if gt.grid != grid:
+            raise WorldFileError(
+                str(invisible), "grid", f"{gt.grid} differs from the SLAM map's {grid} ({slam})"
+            )
+        hidden = (gt.ros_values() == 100) & ~opaque
+    obstacles = _blocks(opaque, grid, "concrete", 0.0, height) + _blocks(
+        hidden, grid, invisible_material, *((0.0, height) if invisible_material == "glass" else TOP_Z)
+    )
+    if not obstacles:
+        raise WorldFileError(str(slam), "image", "no occupied cell: nothing to simulate")
+    goal_list = (
+        [{"name": g.name, "xy": list(g.xy)} for g in load_goals(goals)]
+        if goals is not None
+        else _spread_goals(opaque | hidden, grid, str(slam))
+    )
+    spec: dict[str, Any] = {
+        "format": "uncertnav-world",
+        "version": 1,
+        "name": name or Path(slam).stem,
+        "description": f"converted from the ROS map {Path(slam).name}"
+        + (f" with the invisible obstacles of {Path(invisible).name}" if invisible else ""),
+        "start": {"xy": goal_list[0]["xy"], "yaw_deg": 0.0},
+        "goals": goal_list,
+        "obstacles": obstacles,
+    }
+    world = world_from_dict(spec, source=str(slam))
+    check_reachable(world)  # UnreachableError lists goals the robot cannot reach
+    return world
+
+
+def _blocks(mask: np.ndarray, grid: GridSpec, material: str, z_min: float, height: float) -> list[dict]:
+    ox, oy, res = grid.origin[0], grid.origin[1], grid.resolution
+    out = []
+    for r0, c0, r1, c1 in rectangles(mask):
+        x0, y0, x1, y1 = ox + c0 * res, oy + r0 * res, ox + c1 * res, oy + r1 * res
+        block = {"kind": "block", "polygon": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]], "height": height}
+        block["material"] = material
+        if z_min > 0:
+            block["z_min"] = z_min
+        out.append(block)
+    return out
+
+
+def _spread_goals(blocked: np.ndarray, grid: GridSpec, source: Any) -> list[dict]:
+    """:data:`AUTO_GOALS` goals on free cells at least 0.5 m from anything, in the largest such region, by
+    farthest-point sampling from its most central cell."""
+    from scipy import ndimage
+
+    clearance = ndimage.distance_transform_edt(~blocked) * grid.resolution
+    free = clearance >= 0.5
+    labels, n = ndimage.label(free)
+    if n == 0:
+        raise WorldFileError(source, "image", "no free space 0.5 m away from every obstacle to put goals in")
+    largest = np.argmax(np.bincount(labels.ravel())[1:]) + 1
+    cells = np.argwhere(labels == largest)
+    points = grid.cell_center(cells)
+    chosen = [int(np.argmax(clearance[labels == largest]))]
+    distance = np.hypot(*(points - points[chosen[0]]).T)
+    while len(chosen) < min(AUTO_GOALS, len(points)):
+        chosen.append(int(np.argmax(distance)))
+        distance = np.minimum(distance, np.hypot(*(points - points[chosen[-1]]).T))
+    return [
+        {"name": f"g{i}", "xy": [round(float(x), 3), round(float(y), 3)]}
+        for i, (x, y) in enumerate(points[chosen])
+    ]
