@@ -529,11 +529,16 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as exc:
         p.error(str(exc))
-    print(result.format())
-    if args.out is not None:
-        for path in result.write(args.out).values():
-            print(f"wrote {path}")
+    report(result, args.out)
     return 0
+
+
+def report(result: Evaluation, out: Path | None) -> None:
+    """Print ``result`` and, with ``out``, write its files and say where (the command lines' output)."""
+    print(result.format())
+    if out is not None:
+        for path in result.write(out).values():
+            print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -53,6 +53,7 @@ from uncertnav_env.evaluation import (
     evaluate_env,
     make_env,
     parse_env_kwargs,
+    report,
     to_jsonable,
 )
 
@@ -774,10 +775,7 @@ def main(argv: list[str] | None = None) -> int:
             )
     except (ValueError, TypeError) as exc:
         p.error(str(exc))
-    print(result.format())
-    if args.out is not None:
-        for path in result.write(args.out).values():
-            print(f"wrote {path}")
+    report(result, args.out)
     return 0
 
 
