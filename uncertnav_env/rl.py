@@ -63,16 +63,18 @@ from uncertnav_env.evaluation import (
 
 @dataclass(frozen=True)
 class PPOParams:
-    """PPO hyper-parameters (Stable-Baselines3 names; defaults chosen for 8 parallel envs on a laptop CPU).
+    """PPO hyper-parameters (Stable-Baselines3 names; defaults chosen for 16 robots of the native vector env on
+    a 2-core CPU, the setting of ``benchmarks/rl_baselines.py``).
 
-    One update collects ``n_steps * n_envs`` env steps (2,048 with 8 envs), then ``n_epochs`` passes of
-    minibatches of ``batch_size``."""
+    One update collects ``n_steps * n_envs`` env steps (2,048 with 16 robots), then ``n_epochs`` passes of
+    minibatches of ``batch_size``: short rollouts and few epochs keep the update cost (on one torch thread)
+    below the env's."""
 
     learning_rate: float = 3e-4
-    n_steps: int = 256
+    n_steps: int = 128
     """Env steps per env per rollout."""
     batch_size: int = 512
-    n_epochs: int = 10
+    n_epochs: int = 5
     gamma: float = 0.99
     """Discount per step (0.1 s): a horizon of about 10 s."""
     gae_lambda: float = 0.95
@@ -80,8 +82,8 @@ class PPOParams:
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    net_arch: tuple[int, ...] = (256, 256)
-    """Hidden layers of the policy and value MLPs (separate networks)."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layers of the policy and value MLPs (separate networks; SB3's default)."""
 
     def sb3_kwargs(self) -> dict[str, Any]:
         kwargs = asdict(self)
@@ -135,7 +137,7 @@ class TrainConfig:
     """Env options, e.g. ``{"uncertainty": "laplace"}``."""
     total_steps: int = 200_000
     """Env steps of the whole run (all envs together), resumes included."""
-    n_envs: int = 8
+    n_envs: int = 16
     seed: int = 0
     """Seeds the networks, the algorithm and the training envs (env i: seed + i)."""
     normalize: bool = True
@@ -659,7 +661,7 @@ def evaluate_run(
 _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
     "--algo": ("algo", str, "ppo or sac (default ppo)"),
     "--steps": ("total_steps", int, "env steps of the run, all envs together (default 200000)"),
-    "--n-envs": ("n_envs", int, "parallel envs (default 8)"),
+    "--n-envs": ("n_envs", int, "parallel envs (default 16)"),
     "--seed": ("seed", int, "training seed (default 0)"),
     "--eval-every": ("eval_every", int, "env steps between evaluations, 0: final only (default 50000)"),
     "--eval-episodes": ("eval_episodes", int, "episodes per evaluation (default 20)"),
