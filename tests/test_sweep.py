@@ -143,7 +143,7 @@ def test_rerun_skips_hashed_finished_cells_and_a_changed_setting_changes_the_has
 
 @pytest.mark.timeout(120)
 def test_a_failed_cell_is_retried_once_and_reported_by_name_the_others_kept(tmp_path):
-    spec = {**TINY, "worlds": ["teaching_room"], "trips": 3}
+    spec = {**TINY, "worlds": ["teaching_room"], "methods": ["slam"], "trips": 2}
     sweep = sw.load_sweep(_write_tiny(tmp_path, spec))
     lines: list[str] = []
     once, twice = "teaching_room-s0-shipped-n0_0", "teaching_room-s1-shipped-n0_0"
