@@ -133,7 +133,7 @@ def main() -> None:
         rows = [
             r
             for r in results
-            if r["mode"] == "native" and r["channels"] == channels and r["map_wrapper"] == wrap
+            if r["mode"].startswith("native") and r["channels"] == channels and r["map_wrapper"] == wrap
         ]
         rows = [r for r in rows if n is None or r["num_envs"] == n]
         return max(r["env_steps_per_s"] for r in rows)
