@@ -226,11 +226,11 @@ class LidarBatch:
         :meth:`Lidar.draw_noise`) or empty. Row ``r`` equals ``lidars[r].scan(poses[r], rng)`` when
         ``noise[r]`` holds that ``rng``'s draws."""
         first = lidars[0]
-        if any(lidar.config != first.config for lidar in lidars):
-            raise ValueError("LidarBatch.scan: every lidar must have the same LidarConfig")
         if len(self._index) != len({id(lidar) for lidar in lidars}) or any(
             id(lidar) not in self._index for lidar in lidars
-        ):
+        ):  # a new set of lidars (checked once, not every step)
+            if any(lidar.config != first.config for lidar in lidars):
+                raise ValueError("LidarBatch.scan: every lidar must have the same LidarConfig")
             self._unique = list({id(lidar): lidar for lidar in lidars}.values())
             self._index = {id(lidar): i for i, lidar in enumerate(self._unique)}
             self._stack = stack_grids([lidar.grid for lidar in self._unique])
