@@ -62,6 +62,17 @@ def test_run_writes_its_files(run):
     assert result["steps"] == 128 and result["env_steps_per_s"] > 0
 
 
+def test_observation_normalisation_follows_the_config(run, tmp_path):
+    assert not load_policy(run).vec_normalize.norm_obs  # default: rewards normalised, observations not
+    train(
+        tiny(normalize_obs=True, total_steps=64, eval_every=0, checkpoint_every=0),
+        tmp_path / "n",
+        progress=False,
+    )
+    normalised = load_policy(tmp_path / "n").vec_normalize
+    assert normalised.norm_obs and normalised.norm_obs_keys == ["goal", "laser"]
+
+
 def test_same_seed_same_evaluation(run, tmp_path):
     train(tiny(), tmp_path / "again", progress=False)
     assert (tmp_path / "again" / "eval" / "final.json").read_bytes() == (

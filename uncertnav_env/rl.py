@@ -561,7 +561,7 @@ def train(
             keys = [k for k, space in venv.observation_space.spaces.items() if space.dtype != np.uint8]
             venv = VecNormalize(  # images (the map) stay uint8 for the CNN
                 venv,
-                norm_obs=True,
+                norm_obs=config.normalize_obs,
                 norm_obs_keys=keys,
                 norm_reward=config.algo == "ppo",
                 gamma=config.params().gamma,
