@@ -11,9 +11,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from uncertnav_env.world import load_world, save_world, world_from_dict
-from uncertnav_env.worldgen import OfficeGenConfig, generate_office, reachability
+from uncertnav_env.worldgen import DIVERSE_OFFICE, OfficeGenConfig, generate_office, reachability
 
 CONFIG = OfficeGenConfig()
+DEFAULT_FLOOR_5_DIGEST = "64429396f6fbad68"
+"""sha256 of the default floor of seed 5 (as generated before the optional features were added)."""
 
 
 def generate(seed, config=CONFIG):
@@ -144,23 +146,58 @@ def test_generated_world_save_load_round_trip(tmp_path):
 
 def test_furniture_that_cuts_the_floor_apart_is_resampled():
     """A cabinet placed across the main corridor cuts the floor in two; the generator must move it."""
-    from uncertnav_env.worldgen import _Floor, _Piece
+    from uncertnav_env.worldgen import _connect, _Furnisher, _Piece, _Plan, _Structure
 
-    floor = _Floor(np.random.default_rng(2), CONFIG)
-    floor.layout()
-    corridor = next(r for r in floor.regions if r.name == "corridor0")
-    x = floor.width / 2 + 3.0
+    rng, plan = np.random.default_rng(2), _Plan()
+    _Structure(rng, CONFIG, plan).build()
+    corridor = next(r for r in plan.regions if r.name == "corridor0")
+    x = plan.width / 2 + 3.0
     box = (x, corridor.box[1], x + 0.6, corridor.box[3])
     entry = {
         "kind": "block",
         "polygon": [[box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]]],
     }
-    floor.pieces.append(_Piece("cabinet", entry, box))
+    plan.pieces.append(_Piece("cabinet", entry, box))
     cut_world = world_from_dict(
-        floor.mapping("cut", [{"name": "east", "xy": [floor.width - 1.0, floor.start[1]]}])
+        plan.mapping("cut", [{"name": "east", "xy": [plan.width - 1.0, plan.start[1]]}])
     )
     assert not reachability(cut_world).goals.any()
-    _, reach = floor.connected("fixed")
-    assert all(p.box != box for p in floor.pieces)
-    rows, cols = reach.cell(np.asarray(floor.anchors)).T
+    _, reach = _connect(plan, _Furnisher(rng, CONFIG, plan), "fixed")
+    assert all(p.box != box for p in plan.pieces)
+    rows, cols = reach.cell(np.asarray(plan.anchors)).T
     assert reach.reached[rows, cols].all()
+
+
+def test_default_floors_are_unchanged_by_the_optional_features():
+    """Features that are off draw no random numbers: the default floor of a seed is pinned by a digest."""
+    import hashlib
+
+    digest = hashlib.sha256(dump(generate(5)).encode()).hexdigest()[:16]
+    assert digest == DEFAULT_FLOOR_5_DIGEST
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_diverse_floors_are_valid_and_hold_the_extra_variety(seed):
+    world = generate(seed, DIVERSE_OFFICE)
+    check_valid(world, DIVERSE_OFFICE)
+    obstacles = world.spec["obstacles"]
+    glass = [o for o in obstacles if o["kind"] == "glass"]
+    assert glass and any("mullion_spacing" in o for o in glass)
+    assert any(o["kind"] == "block" and o["height"] < 0.3 or "z_min" in o for o in obstacles)
+    heights = {o.get("height") for o in obstacles if o["kind"] == "table"}
+    assert len(heights) > 3
+
+
+def test_diverse_floors_hold_every_glass_variant_and_low_furniture():
+    parts, low_tops, frames, sills, bare = Counter(), 0, 0, 0, 0
+    for seed in range(4):
+        world = generate(seed, DIVERSE_OFFICE)
+        parts.update(s.part for s in world.invisible_solids(1.2, 0.3))
+        obstacles = world.spec["obstacles"]
+        low_tops += sum(o["kind"] == "table" and o["height"] < 0.5 for o in obstacles)
+        sills += sum(o["kind"] == "wall" and "thickness" in o and o["height"] < 1.0 for o in obstacles)
+        bare += sum(o["kind"] == "glass" and o.get("mullion_spacing") == 0.0 for o in obstacles)
+        walls = [o for o in obstacles if o["kind"] == "wall" and len(o["points"]) == 2]
+        frames += sum(np.hypot(*np.subtract(*o["points"])) < 0.16 for o in walls)
+    assert {"pane", "top", "seat", "block"} <= set(parts)
+    assert low_tops and sills and bare and frames
