@@ -30,15 +30,18 @@ from uncertnav_env.raycast import (
     COLLIDABLE,
     OPAQUE,
     SPECULAR,
+    adaptive_cell_size,
     build_segment_grid,
     cast_scan,
     cast_scan_parallel,
+    merge_collinear,
     stack_grids,
 )
 from uncertnav_env.world import World
 
 GRID_CELL_SIZE = 1.0
-"""Cell size [m] of the ray-casting acceleration grid: about the spacing of indoor clutter."""
+"""Largest cell size [m] of the ray-casting acceleration grid: about the spacing of indoor clutter. Denser
+worlds (map-derived ones) get smaller cells (:func:`~uncertnav_env.raycast.adaptive_cell_size`)."""
 
 
 @dataclass(frozen=True)
@@ -109,7 +112,7 @@ def _real(value: object) -> float:
 def flagged_segments(world: World, lidar_height: float, robot_height: float) -> tuple[np.ndarray, np.ndarray]:
     """All solid edges ``(S, 4)`` rows ``x0, y0, x1, y1`` [m] that matter to a lidar at ``lidar_height`` [m]
     or to a robot of ``robot_height`` [m], with their :mod:`~uncertnav_env.raycast` flags ``(S,)``."""
-    edges, flags = [np.zeros((0, 4))], [np.zeros(0, dtype=np.int64)]
+    polygons, flags = [], []
     for solid in world.solids:
         seen = solid.visible_at(lidar_height)
         flag = (
@@ -118,10 +121,16 @@ def flagged_segments(world: World, lidar_height: float, robot_height: float) -> 
             | (COLLIDABLE if solid.collidable(robot_height) else 0)
         )
         if flag:
-            e = solid.edges()
-            edges.append(e)
-            flags.append(np.full(len(e), flag, dtype=np.int64))
-    return np.vstack(edges), np.concatenate(flags)
+            polygons.append(solid.polygon)
+            flags.append(flag)
+    if not polygons:
+        return np.zeros((0, 4)), np.zeros(0, dtype=np.int64)
+    sizes = np.array([len(p) for p in polygons], dtype=np.int64)
+    start = np.repeat(np.cumsum(sizes) - sizes, sizes)  # first vertex of each vertex's polygon
+    index = np.arange(len(start))
+    following = np.where(index + 1 - start == np.repeat(sizes, sizes), start, index + 1)  # wraps around
+    vertices = np.concatenate(polygons)
+    return np.hstack([vertices, vertices[following]]), np.repeat(np.array(flags, dtype=np.int64), sizes)
 
 
 class Lidar:
@@ -130,7 +139,8 @@ class Lidar:
     The solid edges and the acceleration grid are built once; each :meth:`scan` is one compiled kernel call
     (:func:`~uncertnav_env.raycast.cast_scan`) over all poses and beams. Read-only attributes: ``segments``
     ``(S, 4)`` [m] and ``flags`` ``(S,)`` (:func:`flagged_segments`), ``grid``
-    (:class:`~uncertnav_env.raycast.SegmentGrid`), ``native_angles`` and ``beam_angles`` [rad].
+    (:class:`~uncertnav_env.raycast.SegmentGrid` of those segments, collinear ones merged, in cells sized by
+    their density), ``native_angles`` and ``beam_angles`` [rad].
 
     Noise model (only when :meth:`scan` gets an ``rng``): independent Gaussian range noise of standard
     deviation ``noise_std`` [m] on each returned ``x`` bin, clipped to ``[0, max_range]``; bins with no return
@@ -146,7 +156,9 @@ class Lidar:
         self.config = config
         self.robot_height = float(robot_height)
         self.segments, self.flags = flagged_segments(world, config.height, self.robot_height)
-        self.grid = build_segment_grid(self.segments, self.flags, GRID_CELL_SIZE)
+        merged, merged_flags = merge_collinear(self.segments, self.flags)
+        cell = adaptive_cell_size(merged, merged_flags, GRID_CELL_SIZE)
+        self.grid = build_segment_grid(merged, merged_flags, cell)
         self.native_angles = config.native_angles
         self.beam_angles = config.beam_angles
         for array in (self.segments, self.flags, self.native_angles, self.beam_angles):

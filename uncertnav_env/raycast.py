@@ -43,6 +43,87 @@ _PAD = 1e-6
 """Padding [m] of each cell when bucketing segments, so that hits on cell borders are found in either cell."""
 
 
+MERGE_TOLERANCE = 1e-9
+"""Direction [rad] and offset [m] within which two segments count as collinear for :func:`merge_collinear`."""
+DENSE_CELL_ENTRIES = 6.0
+"""Mean segments per non-empty cell above which :func:`adaptive_cell_size` shrinks the cells (docs/design.md:
+the built-in floors hold 3-4 at 1 m, a map-derived world 12, where testing segments dominates a ray's cost)."""
+MIN_CELL_SIZE = 0.25
+"""Smallest cell [m] :func:`adaptive_cell_size` picks: below it the cells a ray steps through cost more than
+the segments they save (a 0.05 m map cell is the smallest segment of a map-derived world)."""
+MAX_CELLS = 4_000_000
+"""Most cells of a grid :func:`adaptive_cell_size` picks (32 MB of cell offsets)."""
+
+
+def merge_collinear(segments: np.ndarray, flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Join segments ``(S, 4)`` of equal ``flags`` ``(S,)`` that lie on one line and touch or overlap into one
+    segment each: the same point set, so every ray meets the result exactly where it met the first of them.
+
+    Map-derived worlds are made of abutting rectangles whose edges continue one another along walls; joined,
+    they are fewer and longer segments (fewer tests per grid cell). Lines are compared within
+    :data:`MERGE_TOLERANCE`; merged endpoints are original vertices. Returns ``(segments, flags)``."""
+    seg = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4)
+    flags = np.asarray(flags, dtype=np.int64).reshape(-1)
+    point = (seg[:, 0] == seg[:, 2]) & (seg[:, 1] == seg[:, 3])  # zero length: no line to merge along
+    if len(seg) - np.count_nonzero(point) < 2:
+        return seg.copy(), flags.copy()
+    if point.any():
+        merged, merged_flags = merge_collinear(seg[~point], flags[~point])
+        return np.vstack([merged, seg[point]]), np.concatenate([merged_flags, flags[point]])
+    p, q = seg[:, :2], seg[:, 2:]
+    back = (q[:, 0] < p[:, 0]) | ((q[:, 0] == p[:, 0]) & (q[:, 1] < p[:, 1]))  # orient along +x (or +y)
+    p, q = np.where(back[:, None], q, p), np.where(back[:, None], p, q)
+    d = q - p
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    a, b = np.sum(u * p, axis=1), np.sum(u * q, axis=1)  # extent along the line
+    key_angle = np.round(np.arctan2(u[:, 1], u[:, 0]) / MERGE_TOLERANCE).astype(np.int64)
+    key_offset = np.round((u[:, 0] * p[:, 1] - u[:, 1] * p[:, 0]) / MERGE_TOLERANCE).astype(np.int64)
+    order = np.lexsort((a, key_offset, key_angle, flags))
+    new_line = np.ones(len(seg), dtype=np.bool_)
+    new_line[1:] = (np.diff(flags[order]) != 0) | (np.diff(key_angle[order]) != 0)
+    new_line[1:] |= np.diff(key_offset[order]) != 0
+    run, last = _merge_runs(new_line, a[order], b[order], MERGE_TOLERANCE)
+    first = np.flatnonzero(np.r_[True, np.diff(run) != 0])
+    merged = np.hstack([p[order][first], q[order][last]])
+    return merged, flags[order][first]
+
+
+@njit(cache=True)
+def _merge_runs(new_line, a, b, tol):
+    """Runs of sorted intervals ``[a, b]`` on one line that touch or overlap: the run of each interval, and per
+    run the interval reaching furthest (its end is the run's)."""
+    run = np.empty(len(a), dtype=np.int64)
+    last = np.empty(len(a), dtype=np.int64)
+    r, reach = -1, 0.0
+    for i in range(len(a)):
+        if new_line[i] or a[i] > reach + tol:
+            r += 1
+            reach = b[i]
+            last[r] = i
+        elif b[i] > reach:
+            reach = b[i]
+            last[r] = i
+        run[i] = r
+    return run, last[: r + 1]
+
+
+def adaptive_cell_size(segments: np.ndarray, flags: np.ndarray, base: float = 1.0) -> float:
+    """The cell size [m] for :func:`build_segment_grid`: ``base``, divided by sqrt(2) (half the cell area)
+    while the non-empty cells hold more than :data:`DENSE_CELL_ENTRIES` segments on average, down to
+    :data:`MIN_CELL_SIZE` and at most :data:`MAX_CELLS` cells. Sparse floors keep ``base``; map-derived
+    worlds, whose 1 m cells hold a dozen short segments, get cells of about 0.35 m."""
+    cell = float(base)
+    while cell / math.sqrt(2.0) >= MIN_CELL_SIZE - 1e-12:
+        grid = build_segment_grid(segments, flags, cell)
+        counts = np.diff(grid.cell_start)
+        if not counts.any() or counts.sum() <= DENSE_CELL_ENTRIES * np.count_nonzero(counts):
+            break
+        if grid.n_cells * 2 > MAX_CELLS:
+            break
+        cell /= math.sqrt(2.0)
+    return cell
+
+
 @dataclass(frozen=True, eq=False)
 class SegmentGrid:
     """Segments bucketed in a uniform grid, laid out for :func:`cast_scan`.
@@ -127,72 +208,89 @@ def _bucket(segments, x0, y0, cell, nx, lo_x, hi_x, lo_y, hi_y, pair_cell, pair_
     return n
 
 
+@njit(cache=True, inline="always")
+def _clip_to_grid(ox, oy, dx, dy, max_range, geometry):
+    """The part ``[t0, t1]`` of the ray ``o + t d``, ``t`` in ``[0, max_range]``, inside the grid box (slab
+    method); ``t0 > t1`` when it misses the box."""
+    x0, y0, cell = geometry[0], geometry[1], geometry[2]
+    x1, y1 = x0 + geometry[3] * cell, y0 + geometry[4] * cell
+    t0, t1 = 0.0, max_range
+    if dx != 0.0:
+        inv = 1.0 / dx
+        ta, tb = (x0 - ox) * inv, (x1 - ox) * inv
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    elif ox < x0 or ox > x1:
+        return 1.0, 0.0
+    if dy != 0.0:
+        inv = 1.0 / dy
+        ta, tb = (y0 - oy) * inv, (y1 - oy) * inv
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    elif oy < y0 or oy > y1:
+        return 1.0, 0.0
+    return t0, t1
+
+
+@njit(cache=True, inline="always")
+def _dda_axis(o, d, lo, cell, i):
+    """Amanatides-Woo set-up along one axis for the ray in cell ``i``: (step, ray parameter of the next cell
+    border, parameter between borders)."""
+    if d == 0.0:
+        return 0, np.inf, np.inf
+    inv = 1.0 / d
+    if d > 0.0:
+        return 1, (lo + (i + 1) * cell - o) * inv, cell * inv
+    return -1, (lo + i * cell - o) * inv, -cell * inv
+
+
+@njit(cache=True, inline="always")
+def _hit(k, ox, oy, dx, dy, entries):
+    """Ray parameter ``t >= 0`` where the ray meets entry ``k`` (-1 if not) and the |cos| of the angle
+    between ray and segment normal (0 for a collinear, grazing hit)."""
+    ex, ey, length = entries[k, 2], entries[k, 3], entries[k, 4]
+    wx, wy = entries[k, 0] - ox, entries[k, 1] - oy
+    denom = dx * ey - dy * ex  # cross(d, e) = |e| sin(angle between ray and segment)
+    abs_denom = abs(denom)
+    if abs_denom > _PARALLEL * length:
+        # s = s_num / denom in [0, 1] and t = t_num / denom >= 0, tested without dividing
+        sign = 1.0 if denom > 0.0 else -1.0
+        s_num = sign * (wx * dy - wy * dx)
+        if s_num < -_S_EPS * abs_denom or s_num > (1.0 + _S_EPS) * abs_denom:
+            return -1.0, 0.0
+        t_num = sign * (wx * ey - wy * ex)
+        if t_num < -_T_EPS * abs_denom:
+            return -1.0, 0.0
+        return max(t_num / abs_denom, 0.0), abs_denom / length
+    # parallel: a hit only when collinear, at the nearer end
+    if abs(wx * dy - wy * dx) > _T_EPS:
+        return -1.0, 0.0
+    ta = wx * dx + wy * dy
+    tb = ta + ex * dx + ey * dy
+    if max(ta, tb) < -_T_EPS:
+        return -1.0, 0.0
+    return max(min(ta, tb), 0.0), 0.0
+
+
 @njit(cache=True)
 def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries):
     """Distances ``(x, y)`` [m] along the unit ray ``o + t d``; ``max_range`` where nothing is hit."""
     best_x = max_range
     best_y = max_range
-    x0, y0, cell = geometry[0], geometry[1], geometry[2]
-    nx, ny = int(geometry[3]), int(geometry[4])
-    x1, y1 = x0 + nx * cell, y0 + ny * cell
-    # Clip the ray [0, max_range] to the grid box (slab method).
-    t0, t1 = 0.0, max_range
-    inv_x = inv_y = 0.0
-    if dx != 0.0:
-        inv_x = 1.0 / dx
-        ta, tb = (x0 - ox) * inv_x, (x1 - ox) * inv_x
-        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
-    elif ox < x0 or ox > x1:
-        return best_x, best_y
-    if dy != 0.0:
-        inv_y = 1.0 / dy
-        ta, tb = (y0 - oy) * inv_y, (y1 - oy) * inv_y
-        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
-    elif oy < y0 or oy > y1:
-        return best_x, best_y
+    t0, t1 = _clip_to_grid(ox, oy, dx, dy, max_range, geometry)
     if t0 > t1:
         return best_x, best_y
+    x0, y0, cell = geometry[0], geometry[1], geometry[2]
+    nx, ny = int(geometry[3]), int(geometry[4])
     inv_cell = 1.0 / cell
     ix = min(max(int(math.floor((ox + t0 * dx - x0) * inv_cell)), 0), nx - 1)
     iy = min(max(int(math.floor((oy + t0 * dy - y0) * inv_cell)), 0), ny - 1)
-    # Amanatides-Woo set-up: ray parameter of the next x / y cell border and the step between borders.
-    step_x, t_max_x, t_delta_x = 0, np.inf, np.inf
-    if dx > 0.0:
-        step_x, t_max_x, t_delta_x = 1, (x0 + (ix + 1) * cell - ox) * inv_x, cell * inv_x
-    elif dx < 0.0:
-        step_x, t_max_x, t_delta_x = -1, (x0 + ix * cell - ox) * inv_x, -cell * inv_x
-    step_y, t_max_y, t_delta_y = 0, np.inf, np.inf
-    if dy > 0.0:
-        step_y, t_max_y, t_delta_y = 1, (y0 + (iy + 1) * cell - oy) * inv_y, cell * inv_y
-    elif dy < 0.0:
-        step_y, t_max_y, t_delta_y = -1, (y0 + iy * cell - oy) * inv_y, -cell * inv_y
+    step_x, t_max_x, t_delta_x = _dda_axis(ox, dx, x0, cell, ix)
+    step_y, t_max_y, t_delta_y = _dda_axis(oy, dy, y0, cell, iy)
     while True:
         c = iy * nx + ix
         for k in range(cell_start[c], cell_start[c + 1]):
-            ex, ey, length = entries[k, 2], entries[k, 3], entries[k, 4]
-            wx, wy = entries[k, 0] - ox, entries[k, 1] - oy
-            denom = dx * ey - dy * ex  # cross(d, e) = |e| sin(angle between ray and segment)
-            abs_denom = abs(denom)
-            if abs_denom > _PARALLEL * length:
-                # s = s_num / denom in [0, 1] and t = t_num / denom >= 0, tested without dividing
-                sign = 1.0 if denom > 0.0 else -1.0
-                s_num = sign * (wx * dy - wy * dx)
-                if s_num < -_S_EPS * abs_denom or s_num > (1.0 + _S_EPS) * abs_denom:
-                    continue
-                t_num = sign * (wx * ey - wy * ex)
-                if t_num < -_T_EPS * abs_denom:
-                    continue
-                t = max(t_num / abs_denom, 0.0)
-                cos_incidence = abs_denom / length  # |cos| of the angle between ray and segment normal
-            else:  # parallel: a hit only when collinear, at the nearer end (grazing: never a glass return)
-                if abs(wx * dy - wy * dx) > _T_EPS:
-                    continue
-                ta = wx * dx + wy * dy
-                tb = ta + ex * dx + ey * dy
-                if max(ta, tb) < -_T_EPS:
-                    continue
-                t = max(min(ta, tb), 0.0)
-                cos_incidence = 0.0
+            t, cos_incidence = _hit(k, ox, oy, dx, dy, entries)
+            if t < 0.0:
+                continue
             flags = int(entries[k, 5])
             if t < best_y and flags & COLLIDABLE:
                 best_y = t

@@ -16,6 +16,7 @@ Every error names the file, the field and the value (:class:`WorldFileError`).
 from __future__ import annotations
 
 import importlib.resources
+import json
 import math
 import os
 import reprlib
@@ -230,9 +231,30 @@ def _text(f: _Fields, key: str, v: Any) -> str:
     return v
 
 
+_PLAIN_NUMBERS = (float, int)
+
+
+def _plain_pairs(v: Any) -> bool:
+    """Whether ``v`` is a list of two-element lists of plain floats and ints (the fast path of
+    :func:`_points`; anything else, numpy scalars included, takes the full check)."""
+    if type(v) is not list:
+        return False
+    for p in v:
+        if type(p) is not list or len(p) != 2 or type(p[0]) not in _PLAIN_NUMBERS:
+            return False
+        if type(p[1]) not in _PLAIN_NUMBERS:
+            return False
+    return True
+
+
 def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) -> np.ndarray:
     if isinstance(v, list) and len(v) > MAX_PIECES + 1:
         raise f.error(key, f"{len(v)} points, more than the limit of {MAX_PIECES + 1}")
+    if _plain_pairs(v):
+        arr = np.array(v, dtype=np.float64).reshape(-1, 2)
+        if np.isfinite(arr).all() and (len(arr) == 0 or np.abs(arr).max() <= MAX_COORDINATE):
+            if (n is None or len(arr) == n) and len(arr) >= min_n:
+                return arr
     if not isinstance(v, list) or any(
         not isinstance(p, list | tuple)
         or len(p) != 2
@@ -417,15 +439,40 @@ def _build_shelf(f: _Fields, idx: int) -> list[Solid]:
 def _build_block(f: _Fields, idx: int) -> list[Solid]:
     """A solid ``polygon`` (pillar, cabinet, counter) from ``z_min`` to ``height`` [m]."""
     poly = f.get("polygon", kind=lambda ff, k, v: _points(ff, k, v, min_n=3))
-    geom = shapely.Polygon(poly)
-    if not geom.is_valid or geom.area <= 0:
-        raise f.error("polygon", f"not a simple polygon ({shapely.is_valid_reason(geom)}): {poly.tolist()}")
+    turn = _convex_turn(f.data["polygon"])
+    if turn == 0:  # not strictly convex: let GEOS decide
+        geom = shapely.Polygon(poly)
+        if not geom.is_valid or geom.area <= 0:
+            reason = shapely.is_valid_reason(geom)
+            raise f.error("polygon", f"not a simple polygon ({reason}): {_short(poly.tolist())}")
+        poly = _ccw(poly)
+    elif turn < 0:
+        poly = poly[::-1].copy()
     height = f.get("height", 1.0, _positive)
     z_min = f.get("z_min", 0.0, _number)
     material = f.get("material", "concrete", _material)
     if not 0 <= z_min < height:
         raise f.error("z_min", f"must be in [0, height={height}), got {z_min}")
-    return [Solid(_ccw(poly), material, z_min, height, idx, "block")]
+    return [Solid(poly, material, z_min, height, idx, "block")]
+
+
+def _convex_turn(points: list) -> int:
+    """+1 (-1) when the polygon ``points`` (a list of ``[x, y]``) is strictly convex and counter-clockwise
+    (clockwise), else 0: every turn strictly to one side and the edge directions winding exactly once (a star
+    turns one way too, but winds twice). A strictly convex polygon is simple, so GEOS need not be asked; the
+    fast path of map-derived worlds, whose blocks are rectangles (pure Python: faster than numpy for 4 points).
+    """
+    k = len(points)
+    sign, winding = 0.0, 0.0
+    for i in range(k):
+        (ax, ay), (bx, by), (cx, cy) = points[i - 2], points[i - 1], points[i]
+        ux, uy, vx, vy = bx - ax, by - ay, cx - bx, cy - by
+        cross = ux * vy - uy * vx
+        if cross == 0.0 or cross * sign < 0.0:
+            return 0
+        sign = cross
+        winding += math.atan2(cross, ux * vx + uy * vy)
+    return (1 if sign > 0 else -1) if abs(abs(winding) - 2.0 * math.pi) < 1e-6 else 0
 
 
 OBSTACLE_KINDS: dict[str, Callable[[_Fields, int], list[Solid]]] = {
@@ -500,7 +547,8 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
             raise f.error("kind", f"unknown kind {kind!r} (known: {', '.join(OBSTACLE_KINDS)})")
         built = OBSTACLE_KINDS[kind](f, i)
         f.finish()
-        _check_extent(built, source, f"obstacles[{i}]")
+        if kind != "block":  # a block is its polygon, whose points _points has checked
+            _check_extent(built, source, f"obstacles[{i}]")
         solids += built
         if len(solids) > MAX_SOLIDS:
             raise WorldFileError(
@@ -512,21 +560,8 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
     start_f.finish()
     goals = _goals(top)
     top.finish()
-    footprints = [shapely.Polygon(s.polygon) for s in solids]
-    tree = shapely.STRtree(footprints)
     checks = [(f"goals[{i}].xy", g.xy) for i, g in enumerate(goals)] + [("start.xy", tuple(start_xy))]
-    for where, xy in checks:
-        pt = shapely.Point(xy)
-        near = tree.query(pt, predicate="dwithin", distance=GOAL_CLEARANCE)
-        if len(near):
-            s = solids[int(near[0])]
-            inside = footprints[int(near[0])].contains(pt)
-            raise WorldFileError(
-                source,
-                where,
-                f"{list(xy)} is {'inside' if inside else f'within {GOAL_CLEARANCE} m of'} "
-                f"obstacles[{s.obstacle}] ({s.part})",
-            )
+    _check_clearance(solids, checks, source)
     return World(
         name=name,
         solids=tuple(solids),
@@ -536,6 +571,40 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
         spec=dict(data),
         source=source,
     )
+
+
+def _check_clearance(solids: list[Solid], checks: list[tuple[str, tuple]], source: str) -> None:
+    """Each ``(field, xy)`` of ``checks`` keeps :data:`GOAL_CLEARANCE` [m] from every solid. Only solids whose
+    bounding box comes that close are made shapely polygons (a map-derived world has tens of thousands)."""
+    boxes = solid_bounds(solids)
+    for where, xy in checks:
+        x, y = xy
+        gap = np.maximum(
+            np.maximum(boxes[:, 0] - x, x - boxes[:, 2]), np.maximum(boxes[:, 1] - y, y - boxes[:, 3])
+        )
+        for k in np.flatnonzero(gap <= GOAL_CLEARANCE).tolist():
+            footprint, pt = shapely.Polygon(solids[k].polygon), shapely.Point(xy)
+            if shapely.dwithin(footprint, pt, GOAL_CLEARANCE):
+                inside = footprint.contains(pt)
+                raise WorldFileError(
+                    source,
+                    where,
+                    f"{list(xy)} is {'inside' if inside else f'within {GOAL_CLEARANCE} m of'} "
+                    f"obstacles[{solids[k].obstacle}] ({solids[k].part})",
+                )
+
+
+def solid_bounds(solids: Iterable[Solid]) -> np.ndarray:
+    """Axis-aligned bounds ``(S, 4)`` rows ``x_min, y_min, x_max, y_max`` [m] of ``solids`` (one numpy pass over
+    all vertices, grouped by polygon size: fast for worlds of many solids)."""
+    polygons = [s.polygon for s in solids]
+    out = np.zeros((len(polygons), 4))
+    sizes = np.array([len(p) for p in polygons], dtype=np.int64)
+    for k in np.unique(sizes).tolist():
+        rows = np.flatnonzero(sizes == k)
+        pts = np.stack([polygons[i] for i in rows.tolist()])
+        out[rows] = np.hstack([pts.min(axis=1), pts.max(axis=1)])
+    return out
 
 
 def _check_extent(solids: list[Solid], source: str, where: str) -> None:
@@ -590,7 +659,9 @@ def _reachable(world: World, check: bool) -> World:
 def read_yaml_file(path: Any) -> Any:
     """Parse a YAML file (a path or an :mod:`importlib.resources` file) within the loader's limits.
 
-    Errors are :class:`WorldFileError` naming the file: not a readable file, larger than
+    A file whose text is a JSON document (what :func:`save_world` writes for big worlds) is read with the
+    :mod:`json` parser: JSON is a subset of YAML, has no aliases, and a 12k-solid world parses in 0.05 s instead
+    of seconds. Errors are :class:`WorldFileError` naming the file: not a readable file, larger than
     :data:`MAX_FILE_BYTES`, not UTF-8 text, not valid YAML, or aliases that expand to more than
     :data:`MAX_YAML_NODES` nodes."""
     source = str(path)
@@ -616,6 +687,13 @@ def read_yaml_file(path: Any) -> Any:
             "<file>",
             f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); YAML files must be UTF-8",
         ) from exc
+    if text.lstrip()[:1] == "{":  # a JSON document is YAML too; json reads it 50 times faster (big worlds)
+        try:
+            return json.loads(text)
+        except RecursionError as exc:
+            raise WorldFileError(source, "<yaml>", "nested too deeply") from exc
+        except ValueError:
+            pass  # a YAML flow mapping, not JSON: the YAML parser reads it (or names the error)
     loader = _YamlLoader(text)
     try:
         node = loader.get_single_node()
@@ -691,6 +769,36 @@ def _check_expansion(root: yaml.Node, source: str) -> None:
     )
 
 
+JSON_SAVE_OBSTACLES = 1_000
+""":func:`save_world` writes worlds of more obstacles than this as JSON (still YAML), one obstacle a line."""
+
+
+class _NoAliasDumper(yaml.SafeDumper):
+    """Writes a value shared by two fields (the start and the first goal) twice instead of as an alias: a file
+    with aliases pays the alias-expansion check on every load."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
 def save_world(world: World, path: str | os.PathLike[str]) -> None:
-    """Write ``world``'s validated mapping as a world file, atomically (a crash never leaves a partial file)."""
-    atomic_write_text(Path(path), yaml.safe_dump(dict(world.spec), sort_keys=False, default_flow_style=None))
+    """Write ``world``'s validated mapping as a world file, atomically (a crash never leaves a partial file):
+    YAML, or for more than :data:`JSON_SAVE_OBSTACLES` obstacles (map-derived worlds) a JSON document with one
+    obstacle a line, which :func:`read_yaml_file` parses 50 times faster."""
+    spec = dict(world.spec)
+    if len(spec.get("obstacles", ())) <= JSON_SAVE_OBSTACLES:
+        text = yaml.dump(spec, Dumper=_NoAliasDumper, sort_keys=False, default_flow_style=None)
+    else:
+        head = [
+            f"{json.dumps(k)}: {json.dumps(v, default=_plain)}," for k, v in spec.items() if k != "obstacles"
+        ]
+        body = ",\n".join(json.dumps(o, default=_plain) for o in spec["obstacles"])
+        text = "{\n" + "\n".join(head) + '\n"obstacles": [\n' + body + "\n]\n}\n"
+    atomic_write_text(Path(path), text)
+
+
+def _plain(value: Any) -> Any:
+    """JSON stand-in for numpy scalars and arrays in a world mapping built in code."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    raise TypeError(f"save_world: cannot write {type(value).__name__} {_short(value)}")

@@ -114,7 +114,8 @@ def _blocks(mask: np.ndarray, grid: GridSpec, material: str, z_min: float, heigh
     ox, oy, res = grid.origin[0], grid.origin[1], grid.resolution
     out = []
     for r0, c0, r1, c1 in rectangles(mask):
-        x0, y0, x1, y1 = ox + c0 * res, oy + r0 * res, ox + c1 * res, oy + r1 * res
+        # rounded to 1 nm: drops float noise such as 22.450000000000003 from the written file
+        x0, y0, x1, y1 = (round(v, 9) for v in (ox + c0 * res, oy + r0 * res, ox + c1 * res, oy + r1 * res))
         block = {"kind": "block", "polygon": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]], "height": height}
         block["material"] = material
         if z_min > 0:
