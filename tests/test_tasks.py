@@ -8,6 +8,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+import shapely
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.envs.tasks import Curriculum
@@ -98,3 +99,44 @@ def test_bad_preset_options_name_the_argument():
             UncertNavEnv("teaching_room", **kwargs)
     with pytest.raises(TypeError, match="unexpected keyword"):
         gym.make("UncertNavRoomTask-v0", magic=1)
+
+
+def test_geodesic_goal_distance_goes_around_what_blocks_the_straight_line():
+    base = UncertNavEnv("teaching_room", task="random", goal_distance=(1.0, 6.0))
+    free = base.free_space
+    reach = free._reach
+    rng = np.random.default_rng(0)
+    around = straight = 0
+    for _ in range(60):
+        start = free.sample_start(rng)[:2]
+        goal = free.sample_goal(rng, start, 1.0, 6.0)
+        geodesic, line = free.goal_field(goal, start)(start), math.dist(start, goal)
+        assert geodesic >= line - 0.1  # never shorter than the straight line (a cell of slack)
+        if reach.clear(shapely.LineString([start, goal]).buffer(0.1)):
+            assert geodesic <= 1.08 * line + 0.1  # nothing in the way: about the straight line
+            straight += 1
+        elif geodesic > 1.3 * line:
+            around += 1
+    assert straight >= 10 and around >= 3  # both kinds of task occur in the room
+
+
+def test_geodesic_progress_does_not_reward_driving_into_glass():
+    env = UncertNavEnv("teaching_room", task="random", goal_distance=(1.0, 6.0), progress="geodesic")
+    free = env.free_space
+    rng = np.random.default_rng(1)
+    for _ in range(500):  # a task whose straight line crosses glass and whose path goes around it
+        start = free.sample_start(rng)[:2]
+        goal = free.sample_goal(rng, start, 2.0, 6.0)
+        if free.goal_field(goal, start)(start) > 1.5 * math.dist(start, goal):
+            break
+    yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    env.reset(seed=0, options={"start": (*start, yaw), "goal": tuple(goal)})
+    euclidean = geodesic = 0.0
+    for _ in range(60):  # drive straight at the goal until something stops the robot
+        _, _, terminated, _, info = env.step(np.array([1.0, 0.0], np.float32))
+        geodesic += info["reward_terms"]["progress"]
+        euclidean = math.dist(start, goal) - info["goal_distance"]
+        if terminated:
+            break
+    assert info["collision"]
+    assert euclidean > 0.3 and geodesic < 0.5 * euclidean

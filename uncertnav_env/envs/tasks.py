@@ -1,5 +1,5 @@
-"""Random navigation tasks: start poses and goals drawn over the reachable free space of a world, and a
-curriculum on the start-goal distance.
+"""Random navigation tasks: start poses and goals drawn over the reachable free space of a world, a
+curriculum on the start-goal distance, and geodesic goal distances for reward shaping.
 
 Free space is the reached region of :func:`uncertnav_env.reachability.reachability` (every solid the robot can
 hit, glass and table tops included, grown by the robot radius plus :data:`CLEARANCE_MARGIN`, 4-connected to the
@@ -13,7 +13,10 @@ from collections import deque
 from functools import lru_cache
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
+from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE
+from uncertnav_env.planning.navfn import COST_NEUTRAL, potential
 from uncertnav_env.reachability import reachability
 from uncertnav_env.world import World
 
@@ -21,6 +24,9 @@ SAMPLE_RESOLUTION = 0.1
 """Cell size [m] of the free-space raster the tasks are drawn from."""
 CLEARANCE_MARGIN = 0.1
 """Extra clearance [m] beyond the robot radius around sampled starts and goals."""
+FIELD_MARGIN = 3.0
+"""Margin [m] around the start-goal box of the window a geodesic field is first computed in (the whole free
+space when the window does not connect them)."""
 
 
 class FreeSpace:
@@ -28,6 +34,8 @@ class FreeSpace:
 
     def __init__(self, world: World, robot_radius: float, robot_height: float):
         reach = reachability(world, robot_radius + CLEARANCE_MARGIN, SAMPLE_RESOLUTION, robot_height)
+        self._reach = reach
+        self._nearest: np.ndarray | None = None
         self.points = reach.points()
         """Centres ``(M, 2)`` [m] of the reachable free cells."""
         if len(self.points) == 0:
@@ -50,6 +58,69 @@ class FreeSpace:
         if band.size == 0:
             band = np.array([int(np.argmin(np.maximum(lo - d, d - hi)))])
         return self.points[band[rng.integers(band.size)]].copy()
+
+    def goal_field(self, goal_xy: np.ndarray, start_xy: np.ndarray) -> GoalField:
+        """The geodesic distance to ``goal_xy`` [m] over this free space (:class:`GoalField`), computed in a
+        window of :data:`FIELD_MARGIN` around the start-goal box, or everywhere when that window does not
+        connect ``start_xy`` to the goal."""
+        reach = self._reach
+        if self._nearest is None:  # every raster cell -> its nearest reached cell, (2, rows, cols)
+            self._nearest = distance_transform_edt(
+                ~reach.reached, return_distances=False, return_indices=True
+            )
+        cells = self._nearest_reached(np.stack([goal_xy, start_xy]))
+        shape = np.array(reach.reached.shape)
+        pad = int(math.ceil(FIELD_MARGIN / reach.resolution))
+        near = (np.maximum(cells.min(axis=0) - pad, 0), np.minimum(cells.max(axis=0) + pad + 1, shape))
+        for lo, hi in (near, (np.zeros(2, int), shape)):
+            window = reach.reached[lo[0] : hi[0], lo[1] : hi[1]]
+            costs = np.where(window, FREE_SPACE, LETHAL_OBSTACLE).astype(np.uint8)
+            pot = potential(costs, tuple(cells[0] - lo))
+            if np.isfinite(pot[tuple(cells[1] - lo)]):
+                break
+        field = np.full(reach.reached.shape, np.inf, np.float32)
+        field[lo[0] : hi[0], lo[1] : hi[1]] = pot * np.float32(reach.resolution / COST_NEUTRAL)
+        return GoalField(field, reach.origin, reach.resolution, self._nearest)
+
+    def _nearest_reached(self, xy: np.ndarray) -> np.ndarray:
+        rc = np.clip(self._reach.cell(xy), 0, np.array(self._reach.reached.shape) - 1)
+        return self._nearest[:, rc[..., 0], rc[..., 1]].T
+
+
+class GoalField:
+    """Geodesic distance [m] to one goal: a navfn wavefront (:func:`uncertnav_env.planning.navfn.potential`)
+    over the reachable free cells, read between cell centres by bilinear interpolation of the finite corners;
+    off the free space (a robot closer to a solid than the sampling clearance), the nearest free cell's value
+    plus the straight distance to it. A potential for reward shaping that, unlike the straight-line distance,
+    does not reward driving into a glass wall between the robot and its goal."""
+
+    def __init__(
+        self, field: np.ndarray, origin: tuple[float, float], resolution: float, nearest: np.ndarray
+    ):
+        self.field, self.origin, self.resolution, self._nearest = field, origin, resolution, nearest
+
+    def __call__(self, xy: np.ndarray) -> float:
+        f, res = self.field, self.resolution
+        u = (xy[0] - self.origin[0]) / res - 0.5
+        v = (xy[1] - self.origin[1]) / res - 0.5
+        c0, r0 = math.floor(u), math.floor(v)
+        total = weight = 0.0
+        for r, c, w in (
+            (r0, c0, (1 - (v - r0)) * (1 - (u - c0))),
+            (r0, c0 + 1, (1 - (v - r0)) * (u - c0)),
+            (r0 + 1, c0, (v - r0) * (1 - (u - c0))),
+            (r0 + 1, c0 + 1, (v - r0) * (u - c0)),
+        ):
+            if 0 <= r < f.shape[0] and 0 <= c < f.shape[1] and w > 0.0 and math.isfinite(f[r, c]):
+                total += w * float(f[r, c])
+                weight += w
+        if weight > 0.0:
+            return total / weight
+        r = min(max(round(v), 0), f.shape[0] - 1)
+        c = min(max(round(u), 0), f.shape[1] - 1)
+        nr, nc = int(self._nearest[0, r, c]), int(self._nearest[1, r, c])
+        cx, cy = self.origin[0] + (nc + 0.5) * res, self.origin[1] + (nr + 0.5) * res
+        return float(f[nr, nc]) + math.hypot(xy[0] - cx, xy[1] - cy)
 
 
 class Curriculum:

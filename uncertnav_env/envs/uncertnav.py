@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from uncertnav_env.envs.tasks import Curriculum, FreeSpace, floor_pool
+from uncertnav_env.envs.tasks import Curriculum, FreeSpace, GoalField, floor_pool
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.physics import Collision, Physics, RobotConfig
@@ -90,6 +90,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     in every step with a contact. ``reward="sparse"``: the same without the progress term. Defaults: 1.0 per
     metre, 0.01 per step, +10 and -10. ``info["reward_terms"]`` holds the four terms (they sum to the reward).
 
+    ``progress="euclidean"`` (default) measures d as the straight-line distance, which rewards driving
+    straight into a glass wall between robot and goal; ``"geodesic"`` (the task presets) as the length of the
+    shortest collision-free path on the true world (:class:`~uncertnav_env.envs.tasks.GoalField`, a navfn
+    wavefront over the free space, computed at reset: about 1 ms for room-level tasks, 30-60 ms across a
+    university floor). Both are potential-based shaping (Ng, Harada and Russell 1999: the optimal policy is
+    unchanged); the geodesic one uses privileged ground truth in the reward only, never in the observation.
+
     ## Starting State
 
     The robot starts at rest. ``task="goals"`` (default): at the world's start pose (or ``options["start"]``),
@@ -144,7 +151,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
     * ``observation``: ``"metres"`` or ``"unit"`` (see Observation Space); ``max_goal_distance`` [m]: D
       (default the floor's diagonal; the task presets fix it at 32 m so that one policy reads every world alike).
-    * ``reward``: ``"dense"`` or ``"sparse"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
+    * ``reward``: ``"dense"`` or ``"sparse"``; ``progress``: ``"euclidean"`` or ``"geodesic"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
       ``success_reward``, ``collision_penalty``, ``time_penalty`` (see Rewards).
     * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (pygame window; install the
       ``human`` extra).
@@ -178,6 +185,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         curriculum: bool = False,
         observation: Literal["metres", "unit"] = "metres",
         reward: Literal["dense", "sparse"] = "dense",
+        progress: Literal["euclidean", "geodesic"] = "euclidean",
         max_goal_distance: float | None = None,
         procedural_floors: int | None = None,
         floor_seed: int = 0,
@@ -201,6 +209,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         _choice("task", task, ("goals", "random"))
         _choice("observation", observation, ("metres", "unit"))
         _choice("reward", reward, ("dense", "sparse"))
+        _choice("progress", progress, ("euclidean", "geodesic"))
         _choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         if not isinstance(curriculum, bool):
             raise ValueError(f"UncertNavEnv: curriculum must be True or False, got {curriculum!r}")
@@ -213,6 +222,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.dt = float(dt)
         self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
+        self.progress_mode = progress
         self.render_mode = render_mode
         self.procedural = isinstance(world, str) and world == PROCEDURAL
         self._pool = None
@@ -281,6 +291,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._action_limits = (tuple(box.low.tolist()), tuple(box.high.tolist()), scale)
         self._goal = np.zeros(2)
         self._goal_distance = 0.0
+        self._goal_field: GoalField | None = None
+        self._potential = 0.0
         self._success = False
         self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
         self._last: dict[str, np.ndarray] = {}
@@ -385,6 +397,11 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.physics.reset(start)
         pose = self.physics.pose
         self._goal_distance = math.hypot(self._goal[0] - pose[0], self._goal[1] - pose[1])
+        if self.progress_mode == "geodesic":
+            self._goal_field = self.free_space.goal_field(self._goal, pose[:2])
+            self._potential = self._goal_field(pose)
+        else:
+            self._potential = self._goal_distance
         self._success = False
         self._step_result = None
 
@@ -429,8 +446,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         pose = self.physics.pose
         gx, gy = self._goal
         distance = math.hypot(gx - pose[0], gy - pose[1])
-        progress = self._goal_distance - distance
         self._goal_distance = distance
+        potential = self._goal_field(pose) if self._goal_field is not None else distance
+        progress, self._potential = self._potential - potential, potential
         self._success = distance <= self.goal_tolerance
         terms = {
             "progress": self.progress_weight * progress if self.reward_mode == "dense" else 0.0,
