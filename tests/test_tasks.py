@@ -120,6 +120,20 @@ def test_geodesic_goal_distance_goes_around_what_blocks_the_straight_line():
     assert straight >= 10 and around >= 3  # both kinds of task occur in the room
 
 
+def test_geodesic_field_is_finite_everywhere_on_a_floor():
+    free = UncertNavEnv("university_floor").free_space
+    rng = np.random.default_rng(2)
+    start = free.sample_start(rng)[:2]
+    field = free.goal_field(free.sample_goal(rng, start, 1.0, 2.0), start)
+    assert np.isinf(field.field).mean() > 0.5  # a window around start and goal, not the whole floor
+    points = free.points[rng.choice(len(free.points), 200)]
+    values = np.array([field(p) for p in points])
+    rc = free._reach.cell(points)
+    outside = np.isinf(field.field[rc[:, 0], rc[:, 1]])
+    assert np.all(np.isfinite(values)) and outside.sum() > 100
+    assert values[outside].min() >= field.ceiling  # outside the window: beyond every value inside
+
+
 def test_geodesic_progress_does_not_reward_driving_into_glass():
     env = UncertNavEnv("teaching_room", task="random", goal_distance=(1.0, 6.0), progress="geodesic")
     free = env.free_space

@@ -80,7 +80,7 @@ class FreeSpace:
                 break
         field = np.full(reach.reached.shape, np.inf, np.float32)
         field[lo[0] : hi[0], lo[1] : hi[1]] = pot * np.float32(reach.resolution / COST_NEUTRAL)
-        return GoalField(field, reach.origin, reach.resolution, self._nearest)
+        return GoalField(field, reach.origin, reach.resolution, self._nearest, goal_xy)
 
     def _nearest_reached(self, xy: np.ndarray) -> np.ndarray:
         rc = np.clip(self._reach.cell(xy), 0, np.array(self._reach.reached.shape) - 1)
@@ -91,13 +91,18 @@ class GoalField:
     """Geodesic distance [m] to one goal: a navfn wavefront (:func:`uncertnav_env.planning.navfn.potential`)
     over the reachable free cells, read between cell centres by bilinear interpolation of the finite corners;
     off the free space (a robot closer to a solid than the sampling clearance), the nearest free cell's value
-    plus the straight distance to it. A potential for reward shaping that, unlike the straight-line distance,
-    does not reward driving into a glass wall between the robot and its goal."""
+    plus the straight distance to it; where that cell lies outside the field's window (infinite), the largest
+    value of the window plus the straight-line distance to the goal. A potential for reward shaping that, unlike
+    the straight-line distance, does not reward driving into a glass wall between the robot and its goal."""
 
     def __init__(
-        self, field: np.ndarray, origin: tuple[float, float], resolution: float, nearest: np.ndarray
+        self, field: np.ndarray, origin: tuple[float, float], resolution: float, nearest: np.ndarray, goal_xy
     ):
         self.field, self.origin, self.resolution, self._nearest = field, origin, resolution, nearest
+        self.goal = (float(goal_xy[0]), float(goal_xy[1]))
+        finite = field[np.isfinite(field)]
+        self.ceiling = float(finite.max()) if finite.size else 0.0
+        """Largest finite value [m]: the base of the values outside the window."""
 
     def __call__(self, xy: np.ndarray) -> float:
         f, res = self.field, self.resolution
@@ -119,6 +124,8 @@ class GoalField:
         r = min(max(round(v), 0), f.shape[0] - 1)
         c = min(max(round(u), 0), f.shape[1] - 1)
         nr, nc = int(self._nearest[0, r, c]), int(self._nearest[1, r, c])
+        if not math.isfinite(f[nr, nc]):
+            return self.ceiling + math.hypot(xy[0] - self.goal[0], xy[1] - self.goal[1])
         cx, cy = self.origin[0] + (nc + 0.5) * res, self.origin[1] + (nr + 0.5) * res
         return float(f[nr, nc]) + math.hypot(xy[0] - cx, xy[1] - cy)
 

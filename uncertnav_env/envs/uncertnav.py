@@ -224,6 +224,26 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
         self.progress_mode = progress
         self.render_mode = render_mode
+        self._init_world(world, procedural_floors, floor_seed, max_goal_distance)
+        self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
+        self._build(*(self._pool.floor(0) if self._pool else (self.world,)))
+        self._estimator = None
+        if uncertainty not in (None, ORACLE):
+            from uncertnav_env.models import weights_path
+
+            weights_path(uncertainty)  # fail now on missing weights; load on first use (fork safety)
+        self._init_spaces()
+        self._goal = np.zeros(2)
+        self._goal_distance = 0.0
+        self._goal_field: GoalField | None = None
+        self._potential = 0.0
+        self._success = False
+        self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
+        self._last: dict[str, np.ndarray] = {}
+        self._window: Window | None = None
+
+    def _init_world(self, world, procedural_floors, floor_seed, max_goal_distance) -> None:
+        """The world (or the procedural floor pool) and the observed goal-distance bound D."""
         self.procedural = isinstance(world, str) and world == PROCEDURAL
         self._pool = None
         self._pool_physics: dict[int, Physics] = {}
@@ -234,12 +254,10 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             ):
                 if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
                     raise ValueError(f"UncertNavEnv: {name} must be an integer >= {low}, got {value!r}")
-        if (
-            procedural_floors is not None and self.procedural
-        ):  # other worlds: unused (a preset's held-out world)
-            self._pool = floor_pool(
-                int(procedural_floors), int(floor_seed), self.lidar_config, self.robot_config
-            )
+            if self.procedural:  # other worlds: unused (a preset's held-out world)
+                self._pool = floor_pool(
+                    int(procedural_floors), int(floor_seed), self.lidar_config, self.robot_config
+                )
         if self.procedural:
             from uncertnav_env.worldgen import OfficeGenConfig, generate_office
 
@@ -256,17 +274,12 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """Upper bound [m] of the observed goal distance (default: the floor's diagonal; farther reads as this)."""
         if self.max_goal_distance <= 0:
             raise ValueError(f"UncertNavEnv: max_goal_distance must be > 0 [m], got {max_goal_distance!r}")
-        self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
-        self._build(*(self._pool.floor(0) if self._pool else (self.world,)))
 
+    def _init_spaces(self) -> None:
+        """Observation and action spaces, and the scales between them and metres / physical speeds."""
         cfg, rob = self.lidar_config, self.robot_config
         n, r = cfg.n_beams, np.float32(cfg.max_range)
-        self._estimator = None
-        if uncertainty not in (None, ORACLE):
-            from uncertnav_env.models import weights_path
-
-            weights_path(uncertainty)  # fail now on missing weights; load on first use (fork safety)
-        unit = observation == "unit"
+        unit = self.observation_mode == "unit"
         self._range_scale = np.float32(1.0 / cfg.max_range) if unit else np.float32(1.0)
         self._goal_scale = (
             np.array([1.0 / self.max_goal_distance, 1.0 / math.pi], np.float32)
@@ -279,24 +292,17 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "laser": spaces.Box(0.0, top, (n,), np.float32),
             "goal": spaces.Box(np.array([0.0, -goal_box[1]], np.float32), goal_box, dtype=np.float32),
         }
-        if uncertainty is not None:
+        if self.uncertainty is not None:
             obs_spaces["hallucinated"] = spaces.Box(0.0, top, (n,), np.float32)
             obs_spaces["uncertainty"] = spaces.Box(0.0, top, (n,), np.float32)
         self.observation_space = spaces.Dict(obs_spaces)
         self._speed = np.array([rob.max_linear_speed, rob.max_angular_speed])
-        bound = np.ones(2, np.float32) if action == "normalized" else self._speed.astype(np.float32)
+        velocity = self.action_mode == "velocity"
+        bound = self._speed.astype(np.float32) if velocity else np.ones(2, np.float32)
         self.action_space = spaces.Box(-bound, bound, dtype=np.float32)
-        scale = (1.0, 1.0) if action == "velocity" else tuple(self._speed.tolist())
+        scale = (1.0, 1.0) if velocity else tuple(self._speed.tolist())
         box = self.action_space
         self._action_limits = (tuple(box.low.tolist()), tuple(box.high.tolist()), scale)
-        self._goal = np.zeros(2)
-        self._goal_distance = 0.0
-        self._goal_field: GoalField | None = None
-        self._potential = 0.0
-        self._success = False
-        self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
-        self._last: dict[str, np.ndarray] = {}
-        self._window: Window | None = None
 
     def _build(self, world: World, lidar: Lidar | None = None, free_space: FreeSpace | None = None) -> None:
         """(Re)build the simulation of ``world`` (its read-only lidar and free space may be given: a pool)."""
