@@ -171,15 +171,16 @@ def test_collect_datasets_writes_three_splits(tmp_path):
     assert sorted(paths) == ["train", "val2f", "val3f"]
     train, v2, v3 = (load_dataset(paths[k]) for k in ("train", "val2f", "val3f"))
     assert len(train) == 60 and len(v2) == 20 and len(v3) == 20
-    assert [w["source"] for w in train.metadata["worlds"]] == ["generate_office[0]", *data_mod.TRAIN_FLOORS]
+    assert [w["source"] for w in train.metadata["worlds"]] == ["training_floor(3, 0)", *data_mod.TRAIN_FLOORS]
     assert train.metadata["worlds"][0]["name"].startswith("office_")
     assert v2.metadata["worlds"][0]["source"] == "university_floor"
     assert v3.metadata["worlds"][0]["source"] == "office_floor3"
     for split in (train, v2, v3):
         for index, info in enumerate(split.metadata["worlds"]):
-            if info["source"].startswith("generate_office"):
-                continue
-            floor = load_world(info["source"])
+            if info["source"].startswith("training_floor"):
+                floor = data_mod.training_floor(3, 0)
+            else:
+                floor = load_world(info["source"])
             assert info["name"] == floor.name
             rows = split.world == index
             assert rows.sum() == info["scans"] > 0
@@ -187,3 +188,21 @@ def test_collect_datasets_writes_three_splits(tmp_path):
             np.testing.assert_allclose(split.y[rows], y, atol=1e-4)  # poses are stored as float32
     assert train.metadata["seed"] == v2.metadata["seed"] == 3
     assert len({train.metadata["split_seed"], v2.metadata["split_seed"], v3.metadata["split_seed"]}) == 3
+
+
+def test_training_floors_are_diverse_and_disjoint_from_held_out_floor_seeds():
+    """The collector's floors are floor seed TRAIN_FLOOR_SEED_BASE + seed of the env's numbering, built with
+    the diverse configuration; floor seeds below the base (the env's, the generalisation benchmark's) give
+    other floors."""
+    from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office
+
+    base = data_mod.TRAIN_FLOOR_SEED_BASE
+    floor = data_mod.training_floor(0, 1)
+    expected = generate_office(np.random.default_rng([base, 1]), DIVERSE_OFFICE)
+    assert floor.spec == expected.spec
+    held_out = {generate_office(np.random.default_rng([s, 1]), DIVERSE_OFFICE).name for s in (0, 1, base - 1)}
+    assert floor.name not in held_out
+    with pytest.raises(ValueError, match="seed"):
+        data_mod.training_floor(base, 0)
+    with pytest.raises(ValueError, match="seed"):
+        data_mod.training_floor(-1, 0)

@@ -8,7 +8,7 @@ import torch
 
 from uncertnav_env.data import DriveConfig, collect_split, load_dataset, save_dataset
 from uncertnav_env.models import load_estimator
-from uncertnav_env.training import TrainConfig, rmsle, split_segments, train_model
+from uncertnav_env.training import MODEL_DEFAULTS, TrainConfig, rmsle, split_segments, train_model
 from uncertnav_env.world import load_world
 
 CONFIG = TrainConfig(epochs=3, batch_size=16, patience=10)
@@ -30,7 +30,7 @@ def weights(data_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("weights")
     meta = {
         name: train_model(name, data_dir, out / f"{name}.pt", seed=0, config=CONFIG, show_progress=False)
-        for name in ("hallucination", "laplace", "mc_dropout")
+        for name in ("hallucination", "laplace", "mc_dropout", "hallucination+", "laplace+")
     }
     return out, meta
 
@@ -51,7 +51,7 @@ def test_split_is_by_whole_segments_and_disjoint(data_dir):
     assert all(np.array_equal(parts[k], again[k]) for k in parts)
 
 
-@pytest.mark.parametrize("name", ["hallucination", "laplace", "mc_dropout"])
+@pytest.mark.parametrize("name", ["hallucination", "laplace", "mc_dropout", "hallucination+", "laplace+"])
 def test_loss_decreases_and_file_loads(weights, name):
     out, meta = weights
     history = meta[name]["training"]["history"]
@@ -63,7 +63,7 @@ def test_loss_decreases_and_file_loads(weights, name):
     assert est.metadata["data"]["scans"] == 160
     y_hat, u_hat = est.predict(np.full((2, 128), 4.0))
     assert y_hat.shape == (2, 128) and np.all(np.isfinite(y_hat))
-    if name != "hallucination":
+    if not name.startswith("hallucination"):
         assert np.all(u_hat > 0)
 
 
@@ -74,6 +74,53 @@ def test_uncertainty_model_bundles_the_trained_h(weights):
     x = np.random.default_rng(0).uniform(0.3, 10.0, (3, 128))
     np.testing.assert_array_equal(lap.predict(x)[0], h.predict(x)[0])
     assert lap.metadata["hallucination"]["path"].endswith("hallucination.pt")
+
+
+def test_h_plus_u_bundles_h_plus(weights):
+    out, meta = weights
+    hp = load_estimator("hallucination+", weights_dir=out)
+    lap = load_estimator("laplace+", weights_dir=out)
+    x = np.random.default_rng(0).uniform(0.3, 10.0, (3, 128))
+    np.testing.assert_array_equal(lap.predict(x)[0], hp.predict(x)[0])
+    assert meta["laplace+"]["hallucination"]["path"].endswith("hallucination+.pt")
+    assert meta["hallucination+"]["holdout_figures"]["mae_y_hat_visible_m"] >= 0
+
+
+def test_learning_rate_is_cut_on_a_plateau_and_early_stopping_is_recorded(data_dir, tmp_path):
+    """With a plateau of 1 epoch allowed, every epoch that does not improve cuts the rate by lr_decay."""
+    config = TrainConfig(epochs=6, batch_size=16, patience=2, lr=5.0, lr_decay=0.5, decay_patience=1)
+    meta = train_model("hallucination+", data_dir, tmp_path / "h.pt", config=config, show_progress=False)
+    t = meta["training"]
+    lrs = [h["lr"] for h in t["history"]]
+    best = t["best_epoch"]
+    assert lrs[0] == 5.0 and all(b <= a for a, b in zip(lrs, lrs[1:], strict=False))
+    assert len(lrs) == min(6, best + 2)  # patience 2 after the best epoch
+    if len(lrs) > best + 1:
+        assert lrs[best + 1] == lrs[best] * 0.5
+        assert t["stopped_by"] == "patience"
+
+
+def test_u_fits_on_a_capped_number_of_whole_segments(data_dir, tmp_path, weights):
+    out, _ = weights
+    config = TrainConfig(epochs=1, batch_size=16, max_fit_scans=60)
+    meta = train_model(
+        "laplace",
+        data_dir,
+        tmp_path / "laplace.pt",
+        config=config,
+        h_path=out / "hallucination.pt",
+        show_progress=False,
+    )
+    fitted = meta["training"]["fit_scans"]
+    assert 0 < fitted <= 60 and fitted % 20 == 0  # whole 20-scan segments
+    assert meta["config"]["max_fit_scans"] == 60
+
+
+def test_model_defaults_cover_every_estimator_and_fit_the_budget():
+    from uncertnav_env.models import ESTIMATOR_NAMES
+
+    assert set(MODEL_DEFAULTS) == set(ESTIMATOR_NAMES)
+    assert all(c.max_minutes <= 30 for c in MODEL_DEFAULTS.values())
 
 
 def test_training_is_seeded(data_dir, weights, tmp_path):
@@ -89,5 +136,11 @@ def test_bad_arguments(data_dir, tmp_path):
         train_model("bogus", data_dir, tmp_path / "x.pt")
     with pytest.raises(ValueError, match="holdout"):
         TrainConfig(holdout=0.7)
+    with pytest.raises(ValueError, match="TrainConfig.lr_decay"):
+        TrainConfig(lr_decay=0.0)
+    with pytest.raises(ValueError, match="TrainConfig.max_fit_scans"):
+        TrainConfig(max_fit_scans=0)
+    with pytest.raises(ValueError, match="TrainConfig.decay_patience"):
+        TrainConfig(decay_patience=1.5)
     with pytest.raises(ValueError, match="train.npz: dataset file not found"):
         train_model("hallucination", tmp_path, tmp_path / "x.pt")

@@ -53,13 +53,18 @@ from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.world import World, load_world
-from uncertnav_env.worldgen import generate_office, reachability
+from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office, reachability
 
 DATASET_FORMAT = "uncertnav-scans"
 DATASET_VERSION = 1
 TRAIN_FLOORS = ("university_floor", "office_floor3")
 VALIDATION_FLOORS = {"val2f": "university_floor", "val3f": "office_floor3"}
 """The paper's Val2F / Val3F: new trajectories in the two training floors."""
+TRAIN_FLOOR_SEED_BASE = 1_000_000
+"""The collector's generated floors are procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed`` (floors 0 to
+``n_generated - 1``, ``default_rng([floor seed, index])`` as in the env's ``floor_seed``), so floor seeds
+``0 <= floor_seed < TRAIN_FLOOR_SEED_BASE`` (the env's and the generalisation benchmark's) are never trained
+on."""
 
 
 class DatasetError(ValueError):
@@ -115,22 +120,32 @@ class DriveConfig:
             raise ValueError(
                 f"DriveConfig.cruise_speed: expected 0 < low <= high [m/s], got {self.cruise_speed}"
             )
-        for name in (
-            "dt",
-            "max_turn_rate",
-            "clearance",
-            "resolution",
-            "lookahead",
-            "trip_timeout",
-            "stuck_time",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(
-                    f"DriveConfig.{name}: expected a positive number, got {getattr(self, name)!r}"
-                )
-        for name in ("record_every", "segment_scans"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-                raise ValueError(f"DriveConfig.{name}: expected an integer >= 1, got {getattr(self, name)!r}")
+        check_fields(
+            self,
+            positive=(
+                "dt",
+                "max_turn_rate",
+                "clearance",
+                "resolution",
+                "lookahead",
+                "trip_timeout",
+                "stuck_time",
+            ),
+            counts=("record_every", "segment_scans"),
+        )
+
+
+def check_fields(config: Any, positive: Iterable[str] = (), counts: Iterable[str] = ()) -> None:
+    """Raise a ``ValueError`` naming ``<Class>.<field>`` unless each ``positive`` field is a number > 0 and
+    each ``counts`` field an integer >= 1 (the check of the collector's and the trainer's configs)."""
+    cls = type(config).__name__
+    for name in positive:
+        if not getattr(config, name) > 0:
+            raise ValueError(f"{cls}.{name}: expected a positive number, got {getattr(config, name)!r}")
+    for name in counts:
+        value = getattr(config, name)
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{cls}.{name}: expected an integer >= 1, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -473,17 +488,23 @@ def load_dataset(path: os.PathLike[str] | str) -> ScanDataset:
     return ScanDataset(**{k: raw[k] for k in _ARRAYS}, metadata=metadata)
 
 
-def _generated(seed_seq: np.random.SeedSequence) -> Callable[[], World]:
-    return lambda: generate_office(np.random.default_rng(seed_seq))
+def training_floor(seed: int, index: int) -> World:
+    """Generated training floor ``index`` of dataset ``seed``: :func:`~uncertnav_env.worldgen.generate_office`
+    with :data:`~uncertnav_env.worldgen.DIVERSE_OFFICE` on ``default_rng([TRAIN_FLOOR_SEED_BASE + seed,
+    index])``, i.e. floor ``index`` of procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed`` (see
+    :data:`TRAIN_FLOOR_SEED_BASE`)."""
+    if not 0 <= seed < TRAIN_FLOOR_SEED_BASE:
+        raise ValueError(f"seed: expected 0 <= seed < {TRAIN_FLOOR_SEED_BASE}, got {seed}")
+    return generate_office(np.random.default_rng([TRAIN_FLOOR_SEED_BASE + seed, index]), DIVERSE_OFFICE)
 
 
 def collect_datasets(
     out_dir: os.PathLike[str] | str,
     seed: int = 0,
-    n_train: int = 36_000,
+    n_train: int = 120_000,
     n_val: int = 10_000,
-    n_generated: int = 12,
-    generated_share: float = 0.6,
+    n_generated: int = 100,
+    generated_share: float = 0.7,
     lidar_config: LidarConfig | None = None,
     robot: RobotConfig | None = None,
     drive: DriveConfig | None = None,
@@ -491,18 +512,21 @@ def collect_datasets(
 ) -> dict[str, Path]:
     """Collect and write ``train.npz``, ``val2f.npz`` and ``val3f.npz`` into ``out_dir``; returns the paths.
 
-    ``train``: ``generated_share`` of ``n_train`` scans from ``n_generated`` procedural offices, the rest
-    split evenly over :data:`TRAIN_FLOORS`. ``val2f`` / ``val3f``: ``n_val`` scans each in
-    :data:`VALIDATION_FLOORS`, from seeds independent of the training ones.
+    ``train``: ``generated_share`` of ``n_train`` scans from ``n_generated`` procedural offices
+    (:func:`training_floor`), the rest split evenly over :data:`TRAIN_FLOORS`. ``val2f`` / ``val3f``: ``n_val``
+    scans each in :data:`VALIDATION_FLOORS`, from seeds independent of the training ones (the same for a
+    ``seed`` whatever the other arguments).
     """
     from tqdm import tqdm
 
     root = np.random.SeedSequence(seed)
-    train_seq, val_seq, world_seq = root.spawn(3)
-    world_seeds = world_seq.spawn(n_generated)
+    train_seq, val_seq, _ = root.spawn(3)  # the third child seeded the generated floors of format 1 datasets
     n_gen = round(n_train * generated_share) // max(1, n_generated) if n_generated else 0
     n_floor = (n_train - n_gen * n_generated) // len(TRAIN_FLOORS)
-    train_worlds = [(f"generate_office[{i}]", _generated(s), n_gen) for i, s in enumerate(world_seeds)]
+    train_worlds = [
+        (f"training_floor({seed}, {i})", lambda i=i: training_floor(seed, i), n_gen)
+        for i in range(n_generated)
+    ]
     train_worlds += [(f, lambda f=f: load_world(f), n_floor) for f in TRAIN_FLOORS]
     splits = {"train": (train_worlds, int(train_seq.generate_state(1)[0]))}
     for (split, floor), child in zip(

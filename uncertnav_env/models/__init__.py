@@ -1,7 +1,8 @@
 """Learned distance and uncertainty estimators (paper sections III-A/B, IV-A/B).
 
 ``load_estimator(name)`` returns an :class:`Estimator` for ``"hallucination"`` (H), ``"gaussian"`` /
-``"laplace"`` (H + U) or ``"mc_dropout"`` (H_D, 50 passes) with the shipped weights; ``predict(x)`` maps laser
+``"laplace"`` (H + U), ``"mc_dropout"`` (H_D, 50 passes), or ``"hallucination+"``, ``"gaussian+"``,
+``"laplace+"`` (the same on H+, beyond the paper) with the shipped weights; ``predict(x)`` maps laser
 ranges [m] to ``(y_hat, u_hat)`` [m]. Networks: :mod:`.networks`; error distributions: :mod:`.distributions`;
 the names: :mod:`.registry`. The torch-backed names load on first access, so importing the registry (as the env
 does) does not import torch.
@@ -26,6 +27,7 @@ _LAZY = {
     "load_estimator_file": "estimators",
     "weights_path": "estimators",
     "HallucinationNet": "networks",
+    "HallucinationPlusNet": "networks",
     "UncertaintyNet": "networks",
     "inference_network": "networks",
 }

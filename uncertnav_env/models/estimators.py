@@ -3,14 +3,17 @@
 An estimator wraps the trained networks with the scaling to [0, 1] by the lidar's max range, and returns
 ``(y_hat, u_hat)`` float32 metres for one scan ``(N,)`` or a batch ``(B, N)``:
 
-=================  ==================================================  ==============  =============
-name               networks                                            u-hat           distribution
-=================  ==================================================  ==============  =============
-``hallucination``  H                                                   ``None``        --
-``gaussian``       H + U trained with eq. 3                            sigma           gaussian
-``laplace``        H + U trained with eq. 4                            scale b         laplace
-``mc_dropout``     H_D, ``passes`` = 50 stochastic passes (batched)    sample std      gaussian
-=================  ==================================================  ==============  =============
+==================  ==================================================  ==============  =============
+name                networks                                            u-hat           distribution
+==================  ==================================================  ==============  =============
+``hallucination``   H                                                   ``None``        --
+``gaussian``        H + U trained with eq. 3                            sigma           gaussian
+``laplace``         H + U trained with eq. 4                            scale b         laplace
+``mc_dropout``      H_D, ``passes`` = 50 stochastic passes (batched)    sample std      gaussian
+``hallucination+``  H+ (beyond the paper)                               ``None``        --
+``gaussian+``       H+ + U trained with eq. 3                           sigma           gaussian
+``laplace+``        H+ + U trained with eq. 4                           scale b         laplace
+==================  ==================================================  ==============  =============
 
 Weights file (``.pt``, read with ``torch.load(weights_only=True)``): a dict with ``format`` =
 ``"uncertnav-estimator"``, ``version`` = 1, ``estimator`` (name above), ``max_range`` [m], ``n_beams``,
@@ -42,7 +45,12 @@ from torch import nn
 
 from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.models.distributions import get_distribution
-from uncertnav_env.models.networks import HallucinationNet, UncertaintyNet, inference_network
+from uncertnav_env.models.networks import (
+    HallucinationNet,
+    HallucinationPlusNet,
+    UncertaintyNet,
+    inference_network,
+)
 from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS
 
 WEIGHTS_FORMAT = "uncertnav-estimator"
@@ -51,6 +59,7 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 """Where the shipped weights live: ``<name>.pt`` for every name in :data:`ESTIMATOR_NAMES`."""
 NETWORK_CLASSES: dict[str, type[nn.Module]] = {
     "HallucinationNet": HallucinationNet,
+    "HallucinationPlusNet": HallucinationPlusNet,
     "UncertaintyNet": UncertaintyNet,
 }
 MC_CHUNK_PASSES = 4096
@@ -158,24 +167,32 @@ class Estimator:
 
 
 class HallucinationEstimator(Estimator):
-    """H alone: y-hat, no uncertainty (Lundell et al. 2018)."""
+    """A distance network alone: y-hat, no uncertainty (H of Lundell et al. 2018, or ``name`` =
+    ``"hallucination+"``: H+)."""
 
     name = "hallucination"
+
+    def __init__(self, networks, max_range, metadata=None, threads=1, name: str = "hallucination"):
+        super().__init__(networks, max_range, metadata, threads)
+        self.name = name
 
     def _forward(self, x, rng):
         return self._fast["h"](x), None
 
 
 class UncertaintyEstimator(Estimator):
-    """H + U (paper section III): y-hat = H(x), u-hat = U([x, y-hat]) under ``distribution``."""
+    """H + U (paper section III): y-hat = H(x), u-hat = U([x, y-hat]) under ``distribution``; ``name``
+    defaults to the distribution (the paper's H), e.g. ``"laplace+"`` for H+ + U."""
 
     name = "uncertainty"
 
-    def __init__(self, networks, max_range, distribution: str, metadata=None, threads=1):
+    def __init__(
+        self, networks, max_range, distribution: str, metadata=None, threads=1, name: str | None = None
+    ):
         super().__init__(networks, max_range, metadata, threads)
         get_distribution(distribution)
         self.distribution = distribution
-        self.name = distribution
+        self.name = name or distribution
 
     def _forward(self, x, rng):
         y = self._fast["h"](x)
@@ -260,26 +277,33 @@ def load_estimator_file(path: os.PathLike[str] | str, threads: int | None = 1) -
         metadata = data["metadata"]
     except (KeyError, TypeError, ValueError) as exc:
         raise WeightsFileError(path, f"missing or invalid field {exc}") from exc
-    roles = {n: set(kind.roles) for n, kind in ESTIMATORS.items()}
-    if name not in roles:
+    kind = ESTIMATORS.get(name) if isinstance(name, str) else None
+    if kind is None:
         raise WeightsFileError(path, f"estimator: unknown {name!r} (known: {', '.join(ESTIMATOR_NAMES)})")
-    if not isinstance(raw, Mapping) or set(raw) != roles[name]:
-        raise WeightsFileError(path, f"networks: expected roles {sorted(roles[name])}, got {sorted(raw)}")
+    if not isinstance(raw, Mapping) or set(raw) != kind.roles:
+        raise WeightsFileError(path, f"networks: expected roles {sorted(kind.roles)}, got {sorted(raw)}")
     nets = {role: _build_network(path, role, entry) for role, entry in raw.items()}
+    if type(nets["h"]).__name__ != kind.h_class:
+        raise WeightsFileError(
+            path, f"networks.h: {name} needs a {kind.h_class}, got {type(nets['h']).__name__}"
+        )
     if nets["h"].n_beams != data.get("n_beams"):
         raise WeightsFileError(
             path, f"n_beams {data.get('n_beams')!r} does not match the network's {nets['h'].n_beams}"
         )
     try:
-        if name == "hallucination":
-            return HallucinationEstimator(nets, max_range, metadata, threads)
-        if name == "mc_dropout":
+        if kind.family == "hallucination":
+            return HallucinationEstimator(nets, max_range, metadata, threads, name=name)
+        if kind.family == "mc_dropout":
             return MCDropoutEstimator(
                 nets, max_range, int(data["passes"]), metadata=metadata, threads=threads
             )
-        if data.get("distribution") != name:
-            raise ValueError(f"distribution {data.get('distribution')!r} does not match estimator {name!r}")
-        return UncertaintyEstimator(nets, max_range, name, metadata, threads)
+        if data.get("distribution") != kind.distribution:
+            raise ValueError(
+                f"distribution {data.get('distribution')!r} does not match estimator {name!r} "
+                f"({kind.distribution!r})"
+            )
+        return UncertaintyEstimator(nets, max_range, kind.distribution, metadata, threads, name=name)
     except (KeyError, ValueError) as exc:
         raise WeightsFileError(path, str(exc)) from exc
 

@@ -110,6 +110,53 @@ def _dropout(h: torch.Tensor, p: float, generator: torch.Generator | None) -> to
     return h * keep * (65536 / keep_count)
 
 
+class HallucinationPlusNet(nn.Module):
+    """H+ (beyond the paper): a 1-D U-Net with a residual path from x, estimating the true distance y.
+
+    A stride-1 stem (``stem`` channels, full resolution), four stride-2 ``Conv1d`` (``channels``, kernel 5),
+    four ``ConvTranspose1d`` back to full resolution with additive skips from the encoder output of the same
+    size (all conv -> BN -> ReLU), and a stride-1 head over ``[features, x]`` that gives a correction
+    ``d``. The output is ``y-hat = clamp(x - relu(d), 0, 1)``: the true distance is never beyond the laser's
+    return (what the laser sees is there; it only misses glass and what lies off the scan plane), so where
+    the laser is right the network passes x through exactly (``d <= 0``) and it only has to learn where, and
+    by how much, to pull a beam in. Values scaled to [0, 1]; input and output ``(B, 1, n_beams)``.
+    """
+
+    def __init__(self, n_beams: int = 128, channels: tuple[int, ...] = (32, 64, 96, 128), stem: int = 16):
+        super().__init__()
+        _check_length(n_beams, len(channels))
+        if stem < 1:
+            raise ValueError(f"stem must be >= 1 channel, got {stem}")
+        self.n_beams, self.channels, self.stem_channels = n_beams, tuple(channels), int(stem)
+        self.stem = nn.Sequential(nn.Conv1d(1, stem, KERNEL, 1, PADDING), nn.BatchNorm1d(stem))
+        widths = (stem, *channels)
+        self.encoder = nn.ModuleList(
+            nn.Sequential(_conv(a, b), nn.BatchNorm1d(b))
+            for a, b in zip(widths[:-1], widths[1:], strict=True)
+        )
+        rev = widths[::-1]
+        self.decoder = nn.ModuleList(
+            nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(rev[:-1], rev[1:], strict=True)
+        )
+        self.head = nn.Conv1d(stem + 1, 1, KERNEL, 1, PADDING)
+
+    def config(self) -> dict:
+        """Constructor arguments (JSON/``weights_only`` safe)."""
+        return {"n_beams": self.n_beams, "channels": list(self.channels), "stem": self.stem_channels}
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        _check_input(x, 1, self.n_beams)
+        h = F.relu(self.stem(x))
+        skips = [h]
+        for layer in self.encoder:
+            h = F.relu(layer(h))
+            skips.append(h)
+        for layer, skip in zip(self.decoder, skips[-2::-1], strict=True):
+            h = F.relu(layer(h)) + skip
+        d = self.head(torch.cat([h, x], dim=1))
+        return (x - F.relu(d)).clamp(0.0, 1.0)
+
+
 class UncertaintyNet(nn.Module):
     """U of paper section III-B: ``[x, y-hat]`` ``(B, 2, n_beams)`` -> u-hat ``(B, 1, n_beams)`` > 0, scaled.
 
