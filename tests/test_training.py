@@ -67,23 +67,15 @@ def test_loss_decreases_and_file_loads(weights, name):
         assert np.all(u_hat > 0)
 
 
-def test_uncertainty_model_bundles_the_trained_h(weights):
-    out, _ = weights
-    h = load_estimator("hallucination", weights_dir=out)
-    lap = load_estimator("laplace", weights_dir=out)
+@pytest.mark.parametrize(("h_name", "u_name"), [("hallucination", "laplace"), ("hallucination+", "laplace+")])
+def test_uncertainty_model_bundles_its_trained_h(weights, h_name, u_name):
+    out, meta = weights
+    h = load_estimator(h_name, weights_dir=out)
+    lap = load_estimator(u_name, weights_dir=out)
     x = np.random.default_rng(0).uniform(0.3, 10.0, (3, 128))
     np.testing.assert_array_equal(lap.predict(x)[0], h.predict(x)[0])
-    assert lap.metadata["hallucination"]["path"].endswith("hallucination.pt")
-
-
-def test_h_plus_u_bundles_h_plus(weights):
-    out, meta = weights
-    hp = load_estimator("hallucination+", weights_dir=out)
-    lap = load_estimator("laplace+", weights_dir=out)
-    x = np.random.default_rng(0).uniform(0.3, 10.0, (3, 128))
-    np.testing.assert_array_equal(lap.predict(x)[0], hp.predict(x)[0])
-    assert meta["laplace+"]["hallucination"]["path"].endswith("hallucination+.pt")
-    assert meta["hallucination+"]["holdout_figures"]["mae_y_hat_visible_m"] >= 0
+    assert lap.metadata["hallucination"]["path"].endswith(f"{h_name}.pt")
+    assert meta[h_name]["holdout_figures"]["mae_y_hat_visible_m"] >= 0
 
 
 def test_learning_rate_is_cut_on_a_plateau_and_early_stopping_is_recorded(data_dir, tmp_path):

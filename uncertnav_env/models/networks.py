@@ -35,6 +35,20 @@ def _deconv(c_in: int, c_out: int) -> nn.ConvTranspose1d:
     return nn.ConvTranspose1d(c_in, c_out, KERNEL, STRIDE, PADDING, OUTPUT_PADDING)
 
 
+def _encoder(widths: tuple[int, ...]) -> nn.ModuleList:
+    """Stride-2 ``Conv1d`` + BN from ``widths[i]`` to ``widths[i + 1]`` channels, each halving the length."""
+    return nn.ModuleList(
+        nn.Sequential(_conv(a, b), nn.BatchNorm1d(b)) for a, b in zip(widths[:-1], widths[1:], strict=True)
+    )
+
+
+def _decoder(widths: tuple[int, ...]) -> nn.ModuleList:
+    """Stride-2 ``ConvTranspose1d`` + BN from ``widths[i]`` to ``widths[i + 1]`` channels, each doubling it."""
+    return nn.ModuleList(
+        nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(widths[:-1], widths[1:], strict=True)
+    )
+
+
 def _check_length(n_beams: int, depth: int) -> None:
     if n_beams <= 0 or n_beams % (2**depth):
         raise ValueError(
@@ -69,14 +83,8 @@ class HallucinationNet(nn.Module):
             raise ValueError(f"dropout must be in [0, 1), got {dropout}")
         self.n_beams, self.channels, self.dropout = n_beams, tuple(channels), float(dropout)
         widths = (1, *channels)
-        self.encoder = nn.ModuleList(
-            nn.Sequential(_conv(a, b), nn.BatchNorm1d(b))
-            for a, b in zip(widths[:-1], widths[1:], strict=True)
-        )
-        rev = widths[::-1]
-        self.decoder = nn.ModuleList(
-            nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(rev[:-1], rev[1:], strict=True)
-        )
+        self.encoder = _encoder(widths)
+        self.decoder = _decoder(widths[::-1])
 
     def config(self) -> dict:
         """Constructor arguments (JSON/``weights_only`` safe)."""
@@ -130,14 +138,8 @@ class HallucinationPlusNet(nn.Module):
         self.n_beams, self.channels, self.stem_channels = n_beams, tuple(channels), int(stem)
         self.stem = nn.Sequential(nn.Conv1d(1, stem, KERNEL, 1, PADDING), nn.BatchNorm1d(stem))
         widths = (stem, *channels)
-        self.encoder = nn.ModuleList(
-            nn.Sequential(_conv(a, b), nn.BatchNorm1d(b))
-            for a, b in zip(widths[:-1], widths[1:], strict=True)
-        )
-        rev = widths[::-1]
-        self.decoder = nn.ModuleList(
-            nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(rev[:-1], rev[1:], strict=True)
-        )
+        self.encoder = _encoder(widths)
+        self.decoder = _decoder(widths[::-1])
         self.head = nn.Conv1d(stem + 1, 1, KERNEL, 1, PADDING)
 
     def config(self) -> dict:
@@ -175,14 +177,8 @@ class UncertaintyNet(nn.Module):
             raise ValueError(f"min_scale must be positive, got {min_scale}")
         self.n_beams, self.channels, self.min_scale = n_beams, tuple(channels), float(min_scale)
         widths = (2, *channels)
-        self.encoder = nn.ModuleList(
-            nn.Sequential(_conv(a, b), nn.BatchNorm1d(b))
-            for a, b in zip(widths[:-1], widths[1:], strict=True)
-        )
-        rev = channels[::-1]
-        self.decoder = nn.ModuleList(
-            nn.Sequential(_deconv(a, b), nn.BatchNorm1d(b)) for a, b in zip(rev[:-1], rev[1:], strict=True)
-        )
+        self.encoder = _encoder(widths)
+        self.decoder = _decoder(channels[::-1])
         self.head = _deconv(channels[0], 1)
 
     def config(self) -> dict:
