@@ -129,6 +129,8 @@ class Physics:
         self.space = pymunk.Space()
         obstacle_filter = pymunk.ShapeFilter(categories=_OBSTACLE, mask=_ROBOT)
         seen: set[tuple] = set()
+        shapes = []
+        identity = pymunk.Transform.identity()  # given once: Poly() builds a new one per shape otherwise
         for solid in world.collidable_solids(robot.height):
             key = (solid.obstacle, solid.part, solid.material, solid.polygon.tobytes())
             if key in seen:  # stacked shelf boards share one footprint
@@ -136,10 +138,11 @@ class Physics:
             seen.add(key)
             collision = Collision(solid.obstacle, solid.part, solid.material)
             for piece in _convex_pieces(solid.polygon):
-                shape = pymunk.Poly(self.space.static_body, piece)
+                shape = pymunk.Poly(self.space.static_body, piece, identity)
                 shape.collision_type, shape.filter, shape.friction = _OBSTACLE, obstacle_filter, 0.0
                 shape.collision = collision
-                self.space.add(shape)
+                shapes.append(shape)
+        self.space.add(*shapes)  # one call: a map-derived world has >10k static shapes
         self.body = pymunk.Body(1.0, math.inf)
         self.shape = pymunk.Circle(self.body, robot.radius)
         self.shape.collision_type, self.shape.friction = _ROBOT, 0.0

@@ -26,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.mapping.rosmap import read_ros_map
+from uncertnav_env.mapping.rosmap import RosMap, read_ros_map
 from uncertnav_env.reachability import check_reachable
 from uncertnav_env.world import MATERIALS, World, WorldFileError, load_goals, world_from_dict
 
@@ -146,3 +146,90 @@ def _spread_goals(blocked: np.ndarray, grid: GridSpec, source: Any) -> list[dict
         {"name": f"g{i}", "xy": [round(float(x), 3), round(float(y), 3)]}
         for i, (x, y) in enumerate(points[chosen])
     ]
+
+
+SYNTHETIC_ROOM = (3.5, 8.5)
+"""Range [m] of the spacing between the wall lines of :func:`synthetic_slam_maps` (room sizes)."""
+SYNTHETIC_DOOR = (0.9, 1.2)
+"""Range [m] of the door width in each wall stretch."""
+SYNTHETIC_GLASS = 0.15
+"""Probability that an inner wall stretch is glass."""
+SYNTHETIC_LEGS = 0.28
+"""Furniture legs (1-3 cells square) per square metre."""
+SYNTHETIC_EDGE_NOISE = (0.1, 0.05)
+"""Probabilities that a free cell beside a wall reads occupied, and that a wall-edge cell reads free."""
+SYNTHETIC_SPECKLE = 5e-4
+"""Probability that any free cell reads occupied (laser speckle)."""
+SYNTHETIC_MARGIN = 2.0
+"""Width [m] of the unknown band around the building."""
+
+
+def synthetic_slam_maps(
+    rng: np.random.Generator, shape: tuple[int, int] = (1216, 1760), resolution: float = 0.05
+) -> tuple[RosMap, RosMap]:
+    """A seeded stand-in for a real SLAM map of an office floor and its invisible obstacles, for tests and
+    benchmarks of :func:`from_ros_map` without external files: ``(slam, invisible)`` map_server maps of
+    ``shape`` cells (the default, 1,216 x 1,760 cells of 0.05 m, is the size of a real map of about 12k solids).
+
+    A grid of rooms (:data:`SYNTHETIC_ROOM`) behind walls 2-4 cells thick, each wall stretch between two
+    crossings with a door; a share :data:`SYNTHETIC_GLASS` of the inner stretches is glass (occupied in
+    ``invisible``; ``slam`` shows only its mullions, every 1.5 m); noisy wall edges, furniture legs and speckle
+    as a laser SLAM leaves them; unknown space around the building."""
+    from scipy import ndimage
+
+    rows, cols = shape
+
+    def cells(metres: float) -> int:
+        return max(1, round(metres / resolution))
+
+    margin = cells(SYNTHETIC_MARGIN)
+    occupied, glass = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
+    lines = [_room_lines(rng, margin, n - margin - 4, cells) for n in shape]
+    for axis in (0, 1):
+        for at in lines[axis]:
+            inner = lines[axis][0] < at < lines[axis][-1]
+            _wall_line(rng, occupied, glass, axis, at, lines[1 - axis], inner, cells)
+    beside = ndimage.binary_dilation(occupied) & ~occupied
+    edge = occupied & ~ndimage.binary_erosion(occupied)
+    add, remove = SYNTHETIC_EDGE_NOISE
+    occupied |= beside & (rng.random(shape) < add)
+    occupied &= ~(edge & (rng.random(shape) < remove))
+    n_legs = rng.poisson(SYNTHETIC_LEGS * (rows - 2 * margin) * (cols - 2 * margin) * resolution**2)
+    r, c = rng.integers(margin, rows - margin, n_legs), rng.integers(margin, cols - margin, n_legs)
+    for r0, c0, h, w in zip(r, c, rng.integers(1, 4, n_legs), rng.integers(1, 4, n_legs), strict=True):
+        occupied[r0 : r0 + h, c0 : c0 + w] = True
+    occupied |= rng.random(shape) < SYNTHETIC_SPECKLE
+    unknown = np.ones(shape, dtype=bool)
+    unknown[margin:-margin, margin:-margin] = False
+    grid = GridSpec((0.0, 0.0), resolution, shape)
+    slam = np.where(unknown, -1, np.where(occupied, 100, 0)).astype(np.int8)
+    invisible = np.where(glass & ~occupied & ~unknown, 100, 0).astype(np.int8)
+    return RosMap.from_ros_values(slam, grid), RosMap.from_ros_values(invisible, grid)
+
+
+def _room_lines(rng: np.random.Generator, lo: int, hi: int, cells: Any) -> list[int]:
+    """Wall-line positions (cells) from ``lo`` to ``hi``, spaced by :data:`SYNTHETIC_ROOM`."""
+    out = [lo]
+    while out[-1] < hi - cells(SYNTHETIC_ROOM[0]):
+        out.append(out[-1] + int(rng.integers(cells(SYNTHETIC_ROOM[0]), cells(SYNTHETIC_ROOM[1]) + 1)))
+    out[-1] = hi
+    return out
+
+
+def _wall_line(rng, occupied, glass, axis: int, at: int, crossings: list[int], inner: bool, cells) -> None:
+    """Draw the wall along row (``axis`` 0) or column ``at``: one stretch between each pair of crossings, with
+    a door when it is long enough, glass with probability :data:`SYNTHETIC_GLASS` when ``inner``."""
+    width = int(rng.integers(2, 5))
+    door_lo, door_hi = cells(SYNTHETIC_DOOR[0]), cells(SYNTHETIC_DOOR[1])
+    for a, b in zip(crossings[:-1], crossings[1:], strict=True):
+        along = np.arange(a, b + width)
+        if inner and b - a > door_hi + 2 * width + 10:
+            door = int(rng.integers(a + width + 4, b - door_hi - 4))
+            along = along[(along < door) | (along >= door + int(rng.integers(door_lo, door_hi + 1)))]
+        is_glass = inner and rng.random() < SYNTHETIC_GLASS
+        across = np.arange(at, at + width)
+        index = np.ix_(across, along) if axis == 0 else np.ix_(along, across)
+        (glass if is_glass else occupied)[index] = True
+        if is_glass:  # the laser sees only the mullions
+            mullions = along[:: cells(1.5)]
+            occupied[np.ix_(across, mullions) if axis == 0 else np.ix_(mullions, across)] = True
