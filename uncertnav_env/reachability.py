@@ -6,8 +6,9 @@ goals on request (:func:`without_unreachable_goals`), the procedural generator v
 (:mod:`uncertnav_env.worldgen`), and tasks can be sampled over reachable free space
 (:meth:`Reachability.points`, :meth:`Reachability.sample`).
 
-Raster: every collidable solid is grown by the robot radius (its exact Minkowski sum with the disc, a polygon
-buffer) and a cell is blocked when its centre lies in a grown solid, so even a 2 cm glass pane blocks a band of
+Raster (the world rasteriser :func:`~uncertnav_env.mapping.ground_truth.rasterize_solids`, ``cells="centres"``):
+every collidable solid is grown by the robot radius (its exact Minkowski sum with the disc, a polygon buffer) and
+a cell is blocked when its centre lies in a grown solid, so even a 2 cm glass pane blocks a band of
 cells. The reached region is the 4-connected component of the start cell; between two adjacent free centres the
 robot deviates from free space by at most ``resolution**2 / (8 robot_radius)`` (1.7 mm at 0.05 m and 0.18 m).
 A point (the start, a goal) is reachable when it clears every solid by the radius (exactly, on the polygons) and
@@ -24,23 +25,18 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
 
+from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.mapping.ground_truth import rasterize_solids
 from uncertnav_env.physics import RobotConfig
 from uncertnav_env.world import World, WorldFileError
-
-if TYPE_CHECKING:
-    from uncertnav_env.mapping.grid import GridSpec
 
 _ROBOT = RobotConfig()
 _SNAP_CELLS = 2
 """How many cells away a point whose own cell is blocked may join a reached cell by a straight segment."""
-_BUFFER_SEGMENTS = 4
-"""Segments per quarter circle of the grown solids' rounded corners (inscribed: the grown solid is slightly
-smaller than the exact one, by at most ``radius (1 - cos(pi / 16))`` = 3.5 mm at 0.18 m)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,8 +64,6 @@ class Reachability:
     @property
     def grid(self) -> GridSpec:
         """The raster as a :class:`~uncertnav_env.mapping.grid.GridSpec` (same cell convention)."""
-        from uncertnav_env.mapping.grid import GridSpec
-
         return GridSpec(self.origin, self.resolution, self.free.shape)
 
     def cell(self, xy: np.ndarray) -> np.ndarray:
@@ -108,31 +102,6 @@ class Reachability:
             )
         pick = rng.choice(cells, size=n)
         return self.centre(np.column_stack(np.unravel_index(pick, self.reached.shape)))
-
-
-def _blocked_raster(
-    world: World,
-    origin: tuple[float, float],
-    resolution: float,
-    shape: tuple[int, int],
-    robot_radius: float,
-    robot_height: float,
-) -> np.ndarray:
-    """Cells whose centre lies in a collidable solid grown by ``robot_radius`` [m]."""
-    rows, cols = shape
-    (ox, oy), res = origin, resolution
-    blocked = np.zeros(shape, dtype=bool)
-    footprints = shapely.polygons([s.polygon for s in world.collidable_solids(robot_height)])
-    for geom in shapely.buffer(footprints, robot_radius, quad_segs=_BUFFER_SEGMENTS):
-        gx0, gy0, gx1, gy1 = geom.bounds
-        c0 = max(0, int(np.floor((gx0 - ox) / res - 0.5)))
-        c1 = min(cols, int(np.ceil((gx1 - ox) / res + 0.5)))
-        r0 = max(0, int(np.floor((gy0 - oy) / res - 0.5)))
-        r1 = min(rows, int(np.ceil((gy1 - oy) / res + 0.5)))
-        cx = ox + (np.arange(c0, c1) + 0.5) * res
-        cy = oy + (np.arange(r0, r1) + 0.5) * res
-        blocked[r0:r1, c0:c1] |= shapely.contains_xy(geom, cx[None, :], cy[:, None])
-    return blocked
 
 
 def flood_fill(free: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
@@ -207,7 +176,8 @@ def reachability(
     cols = int(np.ceil((x1 - x0 + 2 * margin) / resolution))
     rows = int(np.ceil((y1 - y0 + 2 * margin) / resolution))
     origin = (x0 - margin, y0 - margin)
-    free = ~_blocked_raster(world, origin, resolution, (rows, cols), robot_radius, robot_height)
+    grid = GridSpec(origin, resolution, (rows, cols))
+    free = ~rasterize_solids(world.collidable_solids(robot_height), grid, grow=robot_radius, cells="centres")
     tree = shapely.STRtree(shapely.polygons([s.polygon for s in world.collidable_solids(robot_height)]))
     probe = Reachability(
         origin, resolution, free, free, np.zeros(0, dtype=bool), False, False, robot_radius, tree

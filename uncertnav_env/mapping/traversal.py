@@ -58,6 +58,17 @@ def buffer_size(length: float, resolution: float) -> int:
 
 
 @njit(cache=True)
+def _axis_start(g: float, i: int, d: float) -> tuple[int, float, float]:
+    """Amanatides-Woo set-up along one axis, in cells: the step (-1, 0, 1), the ray length to the first cell
+    border from position ``g`` in cell ``i`` along direction component ``d``, and the length between borders."""
+    if d > 0.0:
+        return 1, (i + 1 - g) / d, 1.0 / d
+    if d < 0.0:
+        return -1, (g - i) / -d, -1.0 / d
+    return 0, math.inf, math.inf
+
+
+@njit(cache=True)
 def traverse(
     px: float,
     py: float,
@@ -84,19 +95,8 @@ def traverse(
     end = length / res
     ix = int(math.floor(gx))
     iy = int(math.floor(gy))
-    inf = math.inf
-    if dx > 0.0:
-        sx, tmx, tdx = 1, (ix + 1 - gx) / dx, 1.0 / dx
-    elif dx < 0.0:
-        sx, tmx, tdx = -1, (gx - ix) / -dx, -1.0 / dx
-    else:
-        sx, tmx, tdx = 0, inf, inf
-    if dy > 0.0:
-        sy, tmy, tdy = 1, (iy + 1 - gy) / dy, 1.0 / dy
-    elif dy < 0.0:
-        sy, tmy, tdy = -1, (gy - iy) / -dy, -1.0 / dy
-    else:
-        sy, tmy, tdy = 0, inf, inf
+    sx, tmx, tdx = _axis_start(gx, ix, dx)
+    sy, tmy, tdy = _axis_start(gy, iy, dy)
     cap = out_r.shape[0]
     n = 0
     while n < cap:
