@@ -10,9 +10,21 @@ import shapely
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from uncertnav_env.lidar import Lidar, LidarConfig
-from uncertnav_env.raycast import COLLIDABLE, OPAQUE, SPECULAR, build_segment_grid, cast_scan, stack_grids
+from uncertnav_env.lidar import GRID_CELL_SIZE, Lidar, LidarConfig
+from uncertnav_env.mapping.rosmap import write_ros_map
+from uncertnav_env.raycast import (
+    COLLIDABLE,
+    MIN_CELL_SIZE,
+    OPAQUE,
+    SPECULAR,
+    adaptive_cell_size,
+    build_segment_grid,
+    cast_scan,
+    merge_collinear,
+    stack_grids,
+)
 from uncertnav_env.world import World, available_worlds, load_world, world_from_dict
+from uncertnav_env.world_from_map import from_ros_map, synthetic_slam_maps
 
 ROBOT_HEIGHT = 1.2
 ATOL = 2e-5  # float32 outputs of distances up to 10 m
@@ -457,3 +469,110 @@ def test_bad_robot_height_and_poses():
         lidar.scan(np.zeros((2, 3, 1)))
     with pytest.raises(ValueError, match=r"poses\[1\]: expected finite"):
         lidar.scan(np.array([[1.0, 1.0, 0.0], [np.nan, 1.0, 0.0]]))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Big worlds: merged collinear edges and density-sized grid cells
+
+
+def _union(segments: np.ndarray):
+    return shapely.unary_union(shapely.linestrings(np.asarray(segments).reshape(-1, 2, 2)))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 2), st.integers(-3, 3), st.integers(-6, 6), st.integers(1, 4), st.integers(1, 2)
+        ),
+        min_size=1,
+        max_size=25,
+    )
+)
+def test_merged_edges_cover_the_same_points_with_original_endpoints(pieces):
+    """Axis-aligned and diagonal pieces on a few lines, touching, overlapping or apart, of two flag values:
+    per flag, the merged segments are the same point set, no more of them, each spanning original vertices."""
+    rows, flags = [], []
+    for kind, offset, start, length, flag in pieces:
+        a, b = 0.25 * start, 0.25 * (start + length)
+        rows.append([[a, offset, b, offset], [offset, a, offset, b], [a, a + offset, b, b + offset]][kind])
+        flags.append(flag)
+    segments, flags = np.array(rows, dtype=float), np.array(flags)
+    merged, merged_flags = merge_collinear(segments, flags)
+    assert len(merged) <= len(segments)
+    vertices = {tuple(p) for p in segments.reshape(-1, 2).tolist()}
+    assert {tuple(p) for p in merged.reshape(-1, 2).tolist()} <= vertices
+    for f in np.unique(flags):
+        before, after = _union(segments[flags == f]), _union(merged[merged_flags == f])
+        assert before.symmetric_difference(after).length < 1e-9
+
+
+def test_merge_joins_only_touching_collinear_segments_of_equal_flags():
+    segments = np.array(
+        [
+            [0.0, 0.0, 1.0, 0.0],
+            [2.0, 0.0, 1.0, 0.0],  # continues the first (reversed)
+            [2.5, 0.0, 3.0, 0.0],  # a gap: stays apart
+            [0.0, 1.0, 2.0, 1.0],  # parallel, offset
+            [0.0, 1.0, 1.0, 1.0],  # inside the previous one, other flags
+            [4.0, 4.0, 4.0, 4.0],  # a point: kept as it is
+        ]
+    )
+    flags = np.array([OPAQUE, OPAQUE, OPAQUE, OPAQUE, SPECULAR, OPAQUE])
+    merged, merged_flags = merge_collinear(segments, flags)
+    got = sorted(zip(merged.tolist(), merged_flags.tolist(), strict=True))
+    assert got == [
+        ([0.0, 0.0, 2.0, 0.0], OPAQUE),
+        ([0.0, 1.0, 1.0, 1.0], SPECULAR),
+        ([0.0, 1.0, 2.0, 1.0], OPAQUE),
+        ([2.5, 0.0, 3.0, 0.0], OPAQUE),
+        ([4.0, 4.0, 4.0, 4.0], OPAQUE),
+    ]
+
+
+def test_cell_size_follows_segment_density(builtin):
+    assert builtin.lidar.grid.geometry[2] == GRID_CELL_SIZE  # sparse floors keep 1 m cells
+    ticks = np.arange(0.0, 20.0, 0.05)  # a comb of 5 cm segments: dozens per metre cell
+    comb = np.column_stack([ticks, np.zeros_like(ticks), ticks, np.full_like(ticks, 20.0)])
+    cell = adaptive_cell_size(comb, np.ones(len(comb), int))
+    assert MIN_CELL_SIZE <= cell < GRID_CELL_SIZE
+    assert adaptive_cell_size(comb[:1], np.ones(1, int)) == GRID_CELL_SIZE
+
+
+@pytest.fixture(scope="module")
+def map_world(tmp_path_factory):
+    """A 24 x 16 m map-derived world: noisy walls, legs, speckle and glass, as the big benchmark worlds."""
+    folder = tmp_path_factory.mktemp("map")
+    slam, invisible = synthetic_slam_maps(np.random.default_rng(0), (320, 480))
+    write_ros_map(folder / "slam.yaml", slam)
+    write_ros_map(folder / "glass.yaml", invisible)
+    loaded = Loaded.__new__(Loaded)  # short repr in hypothesis reports
+    loaded.world = from_ros_map(folder / "slam.yaml", folder / "glass.yaml")
+    loaded.lidar = Lidar(loaded.world)
+    loaded.few_rays = Lidar(loaded.world, LidarConfig(n_beams=32, native_beams=64, fov=2 * math.pi))
+    return loaded
+
+
+def test_map_world_gets_finer_merged_cells_and_the_scans_of_the_plain_grid(map_world):
+    world, lidar = map_world.world, map_world.lidar
+    assert lidar.grid.geometry[2] < GRID_CELL_SIZE and any(s.specular for s in world.solids)
+    assert len(merge_collinear(lidar.segments, lidar.flags)[0]) < 0.8 * len(lidar.segments)
+    rng = np.random.default_rng(0)
+    poses = np.column_stack(
+        [rng.uniform(world.bounds[:2], world.bounds[2:], (40, 2)), rng.uniform(-3, 3, 40)]
+    )
+    x, y = lidar.native_scan(poses)
+    cos_glass = math.cos(lidar.config.glass_return_angle)
+    # the unmerged edges in 1 m cells, as the lidar had them before
+    x_plain, y_plain = kernel_scan(
+        lidar.segments, lidar.flags, poses, lidar.native_angles, cos_glass=cos_glass
+    )
+    np.testing.assert_allclose(x, x_plain, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(y, y_plain, atol=1e-6, rtol=0)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_matches_shapely_reference_in_a_map_derived_world(map_world, data):
+    world = map_world.world
+    check_against_reference(map_world.few_rays, world, data.draw(pose_in(world, margin=0.5)))

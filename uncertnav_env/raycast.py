@@ -45,9 +45,10 @@ _PAD = 1e-6
 
 MERGE_TOLERANCE = 1e-9
 """Direction [rad] and offset [m] within which two segments count as collinear for :func:`merge_collinear`."""
-DENSE_CELL_ENTRIES = 6.0
-"""Mean segments per non-empty cell above which :func:`adaptive_cell_size` shrinks the cells (docs/design.md:
-the built-in floors hold 3-4 at 1 m, a map-derived world 12, where testing segments dominates a ray's cost)."""
+DENSE_CELL_ENTRIES = 7.0
+"""Mean segments per non-empty cell above which :func:`adaptive_cell_size` shrinks the cells. Measured
+(docs/design.md): the built-in floors hold 3-4 at 1 m and scan fastest there; map-derived worlds hold 11-12 at
+1 m and scan fastest at 0.5 m (6-6.5), 15-20% faster than at 1 m, with finer cells slower again."""
 MIN_CELL_SIZE = 0.25
 """Smallest cell [m] :func:`adaptive_cell_size` picks: below it the cells a ray steps through cost more than
 the segments they save (a 0.05 m map cell is the smallest segment of a map-derived world)."""
@@ -111,17 +112,17 @@ def adaptive_cell_size(segments: np.ndarray, flags: np.ndarray, base: float = 1.
     """The cell size [m] for :func:`build_segment_grid`: ``base``, divided by sqrt(2) (half the cell area)
     while the non-empty cells hold more than :data:`DENSE_CELL_ENTRIES` segments on average, down to
     :data:`MIN_CELL_SIZE` and at most :data:`MAX_CELLS` cells. Sparse floors keep ``base``; map-derived
-    worlds, whose 1 m cells hold a dozen short segments, get cells of about 0.35 m."""
-    cell = float(base)
-    while cell / math.sqrt(2.0) >= MIN_CELL_SIZE - 1e-12:
-        grid = build_segment_grid(segments, flags, cell)
+    worlds, whose 1 m cells hold a dozen short segments, get cells of 0.5 m."""
+    halvings = 0
+    while base / 2 ** ((halvings + 1) / 2) >= MIN_CELL_SIZE - 1e-12:
+        grid = build_segment_grid(segments, flags, base / 2 ** (halvings / 2))
         counts = np.diff(grid.cell_start)
         if not counts.any() or counts.sum() <= DENSE_CELL_ENTRIES * np.count_nonzero(counts):
             break
         if grid.n_cells * 2 > MAX_CELLS:
             break
-        cell /= math.sqrt(2.0)
-    return cell
+        halvings += 1
+    return base / 2 ** (halvings / 2)
 
 
 @dataclass(frozen=True, eq=False)
