@@ -1,6 +1,7 @@
 """World model and world files: built-in worlds, solid semantics, errors, save/load, reachability."""
 
 import copy
+import json
 import math
 from collections import Counter
 
@@ -8,6 +9,8 @@ import numpy as np
 import pytest
 import shapely
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import uncertnav_env.world as world_module
 from uncertnav_env.world import (
@@ -434,3 +437,92 @@ def test_builtin_worlds_are_read_through_importlib_resources():
     names = {p.name for p in importlib.resources.files("uncertnav_env.worlds").iterdir()}
     assert {f"{n}.yaml" for n in available_worlds()} <= names
     assert load_world("teaching_room").name == "teaching_room"
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Big worlds: JSON world files, the convex fast path of blocks
+
+
+def blocks_room(n: int) -> dict:
+    """The test room with ``n`` small square blocks along y = 4 m (a map-derived world in miniature)."""
+    squares = [
+        [[2.0 + 0.5 * i, 4.0], [2.3 + 0.5 * i, 4.0], [2.3 + 0.5 * i, 4.3], [2.0 + 0.5 * i, 4.3]]
+        for i in range(n)
+    ]
+    return room([{"kind": "block", "polygon": sq, "height": 2.5} for sq in squares])
+
+
+def test_a_big_world_saves_as_json_that_is_also_yaml_and_loads_the_same(tmp_path, monkeypatch):
+    monkeypatch.setattr(world_module, "JSON_SAVE_OBSTACLES", 5)
+    world = world_from_dict(blocks_room(8), "mem")
+    save_world(world, tmp_path / "big.yaml")
+    text = (tmp_path / "big.yaml").read_text()
+    assert text.startswith("{") and yaml.safe_load(text) == json.loads(text) == dict(world.spec)
+    assert len(text.splitlines()) > len(world.spec["obstacles"])  # one obstacle a line, not one long line
+    assert_same_world(world, load_world(tmp_path / "big.yaml"))
+    small = world_from_dict(blocks_room(2), "mem")
+    save_world(small, tmp_path / "small.yaml")
+    assert not (tmp_path / "small.yaml").read_text().startswith("{")
+
+
+def test_saved_worlds_carry_no_yaml_aliases(tmp_path):
+    data = blocks_room(1)
+    data["goals"].append({"name": "back", "xy": data["start"]["xy"]})  # one list object in two fields
+    save_world(world_from_dict(data), tmp_path / "w.yaml")
+    text = (tmp_path / "w.yaml").read_text()
+    assert "*" not in text and "&" not in text
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "words"),
+    [
+        (
+            lambda d: json.dumps(d).replace('"thickness"', '"thickness_cm"'),
+            "obstacles[0].thickness_cm",
+            "unknown",
+        ),
+        (lambda d: json.dumps(d).replace('"version": 1', '"version": NaN'), "version", "unsupported"),
+        (lambda d: '{"a": ' + "[" * 100_000 + "]" * 100_000 + "}", "<yaml>", "nested too deeply"),
+        (lambda d: json.dumps(d)[:-1], "<yaml>", "not valid YAML"),  # cut off: neither JSON nor YAML
+    ],
+)
+def test_json_world_files_fail_as_clearly_as_yaml(tmp_path, text, field, words):
+    data = room([])
+    data["obstacles"][0]["thickness"] = 0.1
+    error = write_and_load(tmp_path, text(data))
+    assert error.field_path == field and words in str(error)
+
+
+def test_json_files_keep_the_size_limit_and_yaml_flow_mappings_still_load(tmp_path, monkeypatch):
+    path = tmp_path / "w.yaml"
+    path.write_text("{format: uncertnav-world, version: 1, name: flow, start: {xy: [1, 1]}, "
+                    "goals: [{name: g, xy: [9, 7]}], obstacles: [{kind: wall, points: [[0, 0], [10, 0]]}]}")  # fmt: skip
+    assert load_world(path, check_reachable=False).name == "flow"  # starts with "{" but is no JSON
+    monkeypatch.setattr(world_module, "MAX_FILE_BYTES", 100)
+    error = write_and_load(tmp_path, json.dumps(blocks_room(3)))
+    assert error.field_path == "<file>" and "limit of 100 bytes" in str(error)
+
+
+STAR = [[0.0, 1.0], [0.59, -0.81], [-0.95, 0.31], [0.95, 0.31], [-0.59, -0.81]]  # turns one way, winds twice
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(-4, 4), st.integers(-4, 4)), min_size=3, max_size=7))
+def test_convex_fast_path_agrees_with_geos(points):
+    polygon = [[float(x), float(y)] for x, y in points]
+    turn = world_module._convex_turn(polygon)
+    geom = shapely.Polygon(polygon)
+    if turn:  # claims a strictly convex, simple polygon of that orientation
+        assert geom.is_valid and geom.area > 0
+        assert turn == (1 if shapely.is_ccw(geom.exterior) else -1)
+    assert world_module._convex_turn(STAR) == 0
+
+
+def test_blocks_load_counter_clockwise_and_a_star_is_refused():
+    square = [[3.0, 4.0], [3.0, 5.0], [4.0, 5.0], [4.0, 4.0]]  # clockwise
+    world = world_from_dict(room([{"kind": "block", "polygon": square}]))
+    block = world.solids[-1].polygon
+    assert shapely.is_ccw(shapely.LinearRing(block)) and sorted(block.tolist()) == sorted(square)
+    star = [[5 + x, 4 + y] for x, y in STAR]
+    with pytest.raises(WorldFileError, match=r"obstacles\[1\]\.polygon: not a simple polygon"):
+        world_from_dict(room([{"kind": "block", "polygon": star}]))
