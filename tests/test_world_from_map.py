@@ -16,8 +16,9 @@ from uncertnav_env.cli import world_main
 from uncertnav_env.lidar import Lidar
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, write_ros_map
+from uncertnav_env.reachability import reachability
 from uncertnav_env.world import load_world
-from uncertnav_env.world_from_map import from_ros_map, rectangles
+from uncertnav_env.world_from_map import from_ros_map, rectangles, synthetic_slam_maps
 
 GRID = GridSpec((0.0, 0.0), 0.05, (160, 200))  # 10 x 8 m
 
@@ -92,3 +93,17 @@ def test_cli_writes_a_world_file_and_bad_input_names_the_file(tmp_path, capsys):
     write_ros_map(tmp_path / "small.yaml", RosMap.from_occupancy(np.ones((10, 10)), other, mode="trinary"))
     with pytest.raises(ValueError, match="small.yaml: grid"):
         from_ros_map(slam, tmp_path / "small.yaml")
+
+
+def test_synthetic_slam_maps_are_seeded_and_convert_into_an_enclosed_world(tmp_path):
+    slam, invisible = synthetic_slam_maps(np.random.default_rng(5), (160, 240))
+    again, _ = synthetic_slam_maps(np.random.default_rng(5), (160, 240))
+    other, _ = synthetic_slam_maps(np.random.default_rng(6), (160, 240))
+    np.testing.assert_array_equal(slam.image, again.image)
+    assert not np.array_equal(slam.image, other.image)
+    values = slam.ros_values()
+    assert (values[:40] == -1).all() and (values[80, 40:-40] >= 0).all()  # 2 m of unknown around the building
+    assert not np.any((invisible.ros_values() == 100) & (values != 0))  # glass only where the laser saw free
+    write_ros_map(tmp_path / "slam.yaml", slam)
+    world = from_ros_map(tmp_path / "slam.yaml")
+    assert len(world.solids) > 100 and reachability(world).enclosed
