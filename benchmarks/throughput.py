@@ -1,13 +1,17 @@
 """Throughput benchmark (targets: docs/design.md section 6): lidar rays/s against a naive per-beam Pymunk loop, side by side on the
 same world and poses; how the lidar's cost grows with the number of segments; ``UncertNav-v0`` reset time and
-env steps/s; and a physics step with our lidar against one with the naive Pymunk lidar.
+env steps/s; a physics step with our lidar against one with the naive Pymunk lidar; and big map-derived worlds
+(seeded synthetic SLAM maps of about 12k and 50k solids, converted by ``from_ros_map``): ``load_world`` time and
+memory, scan time and env steps/s, also as rows of the scaling table.
 
     python benchmarks/throughput.py [--world university_floor] [--seed 0] [--out results.json]
 
 Seeded (poses, actions, noise); prints one JSON document and also writes it to ``--out``. Rates are the median
 over ``--repeats`` timed runs after a warm-up (the first numba call compiles or loads its cache); the machine
 may be shared, so the best run is reported too. Targets (docs/design.md section 6): >= 2 M native rays/s; >= 5x the naive
-Pymunk loop; >= 10,000 env steps/s; reset <= 20 ms.
+Pymunk loop; >= 10,000 env steps/s; reset <= 20 ms; on the big worlds (best run): ``load_world`` <= 2 s (12k
+solids) and <= 10 s (50k), a 256-ray scan <= 60 us, >= 12,000 env steps/s. The load averages at start and end
+are recorded with the results.
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ import math
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -30,11 +36,19 @@ import shapely
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.lidar import Lidar, LidarConfig
+from uncertnav_env.mapping.rosmap import write_ros_map
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.raycast import OPAQUE, SPECULAR
-from uncertnav_env.world import World, available_worlds, load_world
+from uncertnav_env.world import World, available_worlds, load_world, save_world
+from uncertnav_env.world_from_map import from_ros_map, synthetic_slam_maps
 
 TARGETS = {"lidar_rays_per_s": 2e6, "speedup_vs_naive_pymunk": 5.0, "env_steps_per_s": 1e4, "reset_ms": 20.0}
+BIG_WORLDS = {"map_12k": (1216, 1760), "map_50k": (2432, 3520)}
+"""Big worlds: synthetic SLAM maps of these many cells (0.05 m) converted by ``from_ros_map`` (about 12k and
+50k block obstacles, one solid each)."""
+BIG_TARGETS = {"load_s": {"map_12k": 2.0, "map_50k": 10.0}, "scan_us": 60.0, "env_steps_per_s": 12000.0}
+"""Targets on the big worlds (best of the timed runs: the machine is shared): ``load_world`` [s], a 256-ray
+scan [us] and env steps/s."""
 
 
 class NaivePymunkLidar:
@@ -151,29 +165,96 @@ def bench_lidar(world: World, lidar: Lidar, poses: np.ndarray, args: argparse.Na
     }
 
 
-def bench_scaling(world: World, config: LidarConfig, args: argparse.Namespace) -> list[dict]:
+def scaling_row(world: World, lidar: Lidar, poses: np.ndarray, args: argparse.Namespace) -> dict:
+    """One row of the scaling table: the world's size, its grid and the lidar's cost per ray (batched)."""
+    rate = timed_rate(lambda: lidar.native_scan(poses)[0].size, args.repeats, 0.3)
+    return {
+        "world": world.name,
+        "solids": len(world.solids),
+        "segments": int(len(lidar.segments)),
+        "grid_cell_m": float(lidar.grid.geometry[2]),
+        "grid_entries": int(len(lidar.grid.entries)),
+        "ns_per_ray": 1e9 / rate["median"],
+        "ns_per_ray_best": 1e9 / rate["best"],
+        "native_rays_per_s": rate,
+    }
+
+
+def bench_scaling(
+    world: World, config: LidarConfig, args: argparse.Namespace, extra: list[dict]
+) -> list[dict]:
+    """Tiled copies of ``world`` (k x k), then the ``extra`` rows (the big worlds); ratios to the first row."""
     rows = []
     rng = np.random.default_rng(args.seed + 1)
     for k in args.tiles:
         big = tiled(world, k)
         lidar = Lidar(big, config)
-        poses = free_poses(big, args.poses, rng, 0.25)
-        rate = timed_rate(
-            lambda lidar=lidar, poses=poses: lidar.native_scan(poses)[0].size, args.repeats, 0.3
-        )
-        rows.append(
-            {
-                "tiles": k * k,
-                "segments": int(len(lidar.segments)),
-                "grid_entries": int(len(lidar.grid.entries)),
-                "ns_per_ray": 1e9 / rate["median"],
-                "native_rays_per_s": rate,
-            }
-        )
+        rows.append({"tiles": k * k, **scaling_row(big, lidar, free_poses(big, args.poses, rng, 0.25), args)})
+    rows += extra
     for row in rows:
         row["segments_ratio"] = row["segments"] / rows[0]["segments"]
         row["cost_ratio"] = row["ns_per_ray"] / rows[0]["ns_per_ray"]
     return rows
+
+
+def make_big_world(name: str, shape: tuple[int, int], seed: int, folder: Path) -> tuple[Path, float]:
+    """Write the seeded synthetic SLAM and glass maps of ``shape`` cells, convert them with ``from_ros_map`` and
+    save the world file; returns its path and the conversion time [s]."""
+    slam, invisible = synthetic_slam_maps(np.random.default_rng(seed), shape)
+    write_ros_map(folder / f"{name}_slam.yaml", slam)
+    write_ros_map(folder / f"{name}_invisible.yaml", invisible)
+    start = time.perf_counter()
+    world = from_ros_map(folder / f"{name}_slam.yaml", folder / f"{name}_invisible.yaml", name=name)
+    convert_s = time.perf_counter() - start
+    save_world(world, folder / f"{name}.yaml")
+    return folder / f"{name}.yaml", convert_s
+
+
+def peak_rss_mb(code: str, *argv: str) -> float:
+    """Peak resident memory [MB] of a fresh Python process running ``code`` (``sys.argv[1:]`` = ``argv``): its
+    VmHWM (Linux; ``ru_maxrss`` would carry over the forking parent's peak)."""
+    probe = f"{code}\nprint(open('/proc/self/status').read().split('VmHWM:')[1].split()[0])"  # kB
+    out = subprocess.run([sys.executable, "-c", probe, *argv], check=True, capture_output=True, text=True)
+    return int(out.stdout.split()[-1]) / 1024.0
+
+
+def bench_big_world(
+    name: str, shape: tuple[int, int], config: LidarConfig, args: argparse.Namespace, folder: Path
+) -> tuple[dict, dict]:
+    """A map-derived world: conversion, ``load_world`` (reachability check included) time and peak memory,
+    lidar set-up, 256-ray scans from free poses (one call per pose), env steps/s; and its scaling row."""
+    path, convert_s = make_big_world(name, shape, args.seed, folder)
+    load_s = []
+    for _ in range(args.load_repeats):
+        start = time.perf_counter()
+        world = load_world(path)
+        load_s.append(time.perf_counter() - start)
+    imports = "import sys; from uncertnav_env.world import load_world"
+    start = time.perf_counter()
+    lidar = Lidar(world, config)
+    lidar_s = time.perf_counter() - start
+    poses = free_poses(world, args.poses, np.random.default_rng(args.seed + 2), 0.25)
+    native = config.native_beams
+    scans = timed_rate(per_pose(lidar.scan, poses, 1), args.repeats, 0.5)
+    row = {
+        "world": name,
+        "map_cells": list(shape),
+        "solids": len(world.solids),
+        "file_mb": path.stat().st_size / 2**20,
+        "convert_s": convert_s,
+        "load_world_s": {"median": statistics.median(load_s), "best": min(load_s)},
+        "load_world_peak_rss_mb": peak_rss_mb(f"{imports}\nload_world(sys.argv[1])", str(path)),
+        "imports_only_peak_rss_mb": peak_rss_mb(imports),
+        "lidar_setup_s": lidar_s,
+        "segments": int(len(lidar.segments)),
+        "grid_cell_m": float(lidar.grid.geometry[2]),
+        "grid_entries": int(len(lidar.grid.entries)),
+        "scan_us_per_pose": {"median": 1e6 / scans["median"], "best": 1e6 / scans["best"]},
+        "scan_note": f"{native} native rays pooled to {config.n_beams} bins, one call per pose, {len(poses)} poses",
+    }
+    if not args.skip_env:
+        row["env"] = bench_env(str(path), args)
+    return row, scaling_row(world, lidar, poses, args)
 
 
 def bench_env(world_name: str, args: argparse.Namespace) -> dict:
@@ -255,6 +336,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--resets", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--skip-env", action="store_true", help="lidar parts only")
+    parser.add_argument("--big-worlds", nargs="*", choices=list(BIG_WORLDS), default=list(BIG_WORLDS))
+    parser.add_argument("--load-repeats", type=int, default=3, help="timed load_world calls per big world")
     args = parser.parse_args(argv)
 
     world_name = args.world
@@ -270,12 +353,21 @@ def main(argv: list[str] | None = None) -> dict:
         "seed": args.seed,
         "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpus": _cpus()},
         "lidar_config": dataclasses.asdict(config),
+        "load_average_at_start": _loadavg(),
         "lidar": bench_lidar(world, lidar, poses, args),
-        "scaling": bench_scaling(world, config, args),
     }
+    big, big_rows = [], []
+    with tempfile.TemporaryDirectory() as folder:
+        for name in args.big_worlds:
+            row, scaling = bench_big_world(name, BIG_WORLDS[name], config, args, Path(folder))
+            big.append(row)
+            big_rows.append(scaling)
+    result["scaling"] = bench_scaling(world, config, args, big_rows)
+    result["big_worlds"] = big
     if not args.skip_env:
         result["env"] = bench_env(world_name, args)
         result["step_variants"] = bench_step_variants(world, lidar, args)
+    result["load_average_at_end"] = _loadavg()
     result["targets"] = _targets(result)
     text = json.dumps(result, indent=2)
     print(text)
@@ -286,6 +378,31 @@ def main(argv: list[str] | None = None) -> dict:
 
 def _cpus() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0
+
+
+def _loadavg() -> list[float]:
+    """The 1, 5 and 15 minute load averages (timings on a shared machine are only as good as these)."""
+    return (
+        [float(v) for v in Path("/proc/loadavg").read_text().split()[:3]]
+        if Path("/proc/loadavg").exists()
+        else []
+    )
+
+
+def _big_targets(big: list[dict]) -> dict:
+    out = {}
+    for row in big:
+        name = row["world"]
+        checks = [("load_s", row["load_world_s"]["best"], BIG_TARGETS["load_s"][name], False)]
+        checks.append(("scan_us", row["scan_us_per_pose"]["best"], BIG_TARGETS["scan_us"], False))
+        if "env" in row:
+            checks.append(
+                ("env_steps_per_s", row["env"]["steps_per_s"]["best"], BIG_TARGETS["env_steps_per_s"], True)
+            )
+        for key, value, target, at_least in checks:
+            met = value >= target if at_least else value <= target
+            out[f"{name}_{key}"] = {"measured_best": value, "target": target, "met": bool(met)}
+    return out
 
 
 def _targets(result: dict) -> dict:
@@ -302,7 +419,7 @@ def _targets(result: dict) -> dict:
         target = TARGETS[name]
         met = value <= target if name == "reset_ms" else value >= target
         out[name] = {"measured": value, "target": target, "met": bool(met)}
-    return out
+    return {**out, **_big_targets(result.get("big_worlds", []))}
 
 
 if __name__ == "__main__":
