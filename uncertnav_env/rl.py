@@ -163,6 +163,9 @@ class TrainConfig:
     tensorboard: bool = True
     torch_threads: int = 1
     """torch threads (small MLPs run fastest on one; the env is the bottleneck)."""
+    processes: int = 1
+    """Worker processes the training robots are split over (:class:`uncertnav_env.envs.sb3.SB3ProcessVecEnv`):
+    their physics and lidar run on that many cores while the learner waits; results equal one process's."""
     numba_threads: int = 1
     """Threads of the vector env's parallel lidar kernel. One by default: on a busy 2-core machine the
     parallel kernel ran 8 robots at 735 env-steps/s with two threads against 8,000 with one."""
@@ -177,6 +180,7 @@ class TrainConfig:
             "keep_checkpoints",
             "torch_threads",
             "numba_threads",
+            "processes",
         ):
             _int(name, getattr(self, name), 1)
         for name in ("eval_every", "checkpoint_every"):
@@ -221,25 +225,20 @@ def _int(name: str, value: Any, low: int) -> None:
 # Environments
 
 
-def make_training_env(env_id: str, n_envs: int, seed: int, map_wrapper: dict | None = None, **env_kwargs):
+def make_training_env(
+    env_id: str, n_envs: int, seed: int, map_wrapper: dict | None = None, processes: int = 1, **env_kwargs
+):
     """SB3 ``VecEnv`` of ``n_envs`` robots of ``env_id`` with ``env_kwargs``: the native batched vector env
-    (:mod:`uncertnav_env.envs.sb3`, one lidar call and one network forward for all robots), with the
-    uncertainty-map vector wrapper when ``map_wrapper`` (its arguments) is given, under SB3's ``VecMonitor``;
-    robot i is seeded with ``seed + i`` at the first reset. ValueError naming the option for an unknown id or
-    env option."""
-    import gymnasium as gym
+    (:func:`uncertnav_env.envs.sb3.sb3_vec_env`, one lidar call and one network forward for all robots of a
+    process, split over ``processes`` worker processes), with the uncertainty-map vector wrapper when
+    ``map_wrapper`` (its arguments) is given, under SB3's ``VecMonitor``; robot i is seeded with ``seed + i``
+    at the first reset. ValueError naming the option for an unknown id or env option."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from uncertnav_env.envs.sb3 import SB3VecEnv
-    from uncertnav_env.wrappers import UncertaintyMapVectorWrapper
+    from uncertnav_env.envs.sb3 import sb3_vec_env
 
     check_env_options(env_id, env_kwargs)
-    venv = gym.make_vec(
-        env_id, n_envs, vectorization_mode="vector_entry_point", autoreset_mode="SameStep", **env_kwargs
-    )
-    if map_wrapper is not None:
-        venv = UncertaintyMapVectorWrapper(venv, **map_wrapper)
-    venv = VecMonitor(SB3VecEnv(venv))
+    venv = VecMonitor(sb3_vec_env(env_id, n_envs, map_wrapper, processes, **env_kwargs))
     venv.seed(seed)
     return venv
 
@@ -549,7 +548,9 @@ def train(
     torch.set_num_threads(config.torch_threads)
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
     env_kwargs = _env_kwargs(config)
-    venv = make_training_env(config.env_id, config.n_envs, config.seed, config.map_wrapper, **env_kwargs)
+    venv = make_training_env(
+        config.env_id, config.n_envs, config.seed, config.map_wrapper, config.processes, **env_kwargs
+    )
     if folder is not None:
         model, vec_normalize, state = load_checkpoint(folder, venv)
         evaluations = [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
@@ -674,6 +675,7 @@ _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
     "--keep-checkpoints": ("keep_checkpoints", int, "checkpoints kept (default 2)"),
     "--torch-threads": ("torch_threads", int, "torch threads (default 1)"),
     "--numba-threads": ("numba_threads", int, "threads of the parallel lidar kernel (default 1)"),
+    "--processes": ("processes", int, "worker processes the training robots are split over (default 1)"),
 }
 
 
