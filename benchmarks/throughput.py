@@ -38,7 +38,7 @@ from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.mapping.rosmap import write_ros_map
 from uncertnav_env.physics import Physics, RobotConfig
-from uncertnav_env.raycast import OPAQUE, SPECULAR
+from uncertnav_env.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear, stack_grids
 from uncertnav_env.world import World, available_worlds, load_world, save_world
 from uncertnav_env.world_from_map import from_ros_map, synthetic_slam_maps
 
@@ -252,9 +252,57 @@ def bench_big_world(
         "scan_us_per_pose": {"median": 1e6 / scans["median"], "best": 1e6 / scans["best"]},
         "scan_note": f"{native} native rays pooled to {config.n_beams} bins, one call per pose, {len(poses)} poses",
     }
+    row["grid_choice"] = bench_grid_choice(lidar, poses, args)
+    row["physics_steps_per_s"] = bench_physics(world, args)
     if not args.skip_env:
         row["env"] = bench_env(str(path), args)
     return row, scaling_row(world, lidar, poses, args)
+
+
+def bench_physics(world: World, args: argparse.Namespace) -> dict:
+    """Physics steps/s alone (random commands, a reset after each contact) and the time to build the space."""
+    start = time.perf_counter()
+    physics = Physics(world, RobotConfig())
+    build_s = time.perf_counter() - start
+    speed = np.array([physics.robot.max_linear_speed, physics.robot.max_angular_speed])
+    commands = np.random.default_rng(args.seed).uniform(-speed, speed, (args.variant_steps, 2)).tolist()
+
+    def run() -> int:
+        physics.reset(world.start)
+        for v, w in commands:
+            if physics.step(v, w) is not None:
+                physics.reset(world.start)
+        return len(commands)
+
+    return {"build_s": build_s, **timed_rate(run, args.repeats, 0.5)}
+
+
+def bench_grid_choice(lidar: Lidar, poses: np.ndarray, args: argparse.Namespace) -> list[dict]:
+    """The same scans on other grids: the unmerged edges in 1 m cells (the grid before merging and sizing by
+    density), and the merged edges at each cell size ``adaptive_cell_size`` could pick; us per 256-ray scan
+    (one call per pose) and mean segments per non-empty cell."""
+    merged = merge_collinear(lidar.segments, lidar.flags)
+    grids = [("unmerged", 1.0, build_segment_grid(lidar.segments, lidar.flags, 1.0))]
+    grids += [("merged", c, build_segment_grid(*merged, c)) for c in (1.0, 0.5**0.5, 0.5, 0.5**1.5, 0.25)]
+    chosen = (lidar.grid, lidar._stack)
+    rows = []
+    try:
+        for edges, cell, grid in grids:
+            lidar.grid, lidar._stack = grid, stack_grids([grid])  # the kernel reads the stack
+            rate = timed_rate(per_pose(lidar.scan, poses, 1), args.repeats, 0.3)
+            counts = np.diff(grid.cell_start)
+            rows.append(
+                {
+                    "edges": edges,
+                    "cell_m": cell,
+                    "segments_per_nonempty_cell": float(counts.sum() / max(1, np.count_nonzero(counts))),
+                    "scan_us_per_pose": {"median": 1e6 / rate["median"], "best": 1e6 / rate["best"]},
+                    "chosen": edges == "merged" and math.isclose(cell, float(chosen[0].geometry[2])),
+                }
+            )
+    finally:
+        lidar.grid, lidar._stack = chosen
+    return rows
 
 
 def bench_env(world_name: str, args: argparse.Namespace) -> dict:
