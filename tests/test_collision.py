@@ -160,8 +160,9 @@ def test_benchmark_end_to_end_table_matches_csv_and_json(teaching_run, capsys):
     with open(teaching_run / "results.csv") as fh:
         csv_rows = list(csv.DictReader(fh))
     lines = (teaching_run / "table.md").read_text().splitlines()
-    table = [line for line in lines if line.startswith("| ")][1:]  # rows below the header
-    assert [r["key"] for r in rows] == [m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS]
+    first = lines[: lines.index("")]  # the results table; the coverage and per-obstacle tables follow
+    table = [line for line in first if line.startswith("| ")][1:]  # rows below the header
+    assert [r["key"] for r in rows] == [m.key for m in ex.ALL_METHODS]
     assert len(csv_rows) == len(rows) == len(table)
     for r, c, line in zip(rows, csv_rows, table, strict=True):
         cells = [x.strip() for x in line.strip("|").split("|")]
@@ -180,9 +181,20 @@ def test_benchmark_end_to_end_table_matches_csv_and_json(teaching_run, capsys):
 
 
 def test_oracle_map_avoids_every_invisible_obstacle(teaching_run):
-    rows = {r["key"]: r for r in json.loads((teaching_run / "results.json").read_text())["rows"]}
+    doc = json.loads((teaching_run / "results.json").read_text())
+    rows = {r["key"]: r for r in doc["rows"]}
     assert rows["oracle"]["collisions"] == 0
     assert rows["oracle"]["no_plan"] == 0
+    # the mapping run saw the invisible faces: the oracle map is lethal on them, the laser-only map mostly not
+    cov = doc["meta"]["coverage"]["seed 0"]
+    assert cov["viewpoints"] >= 1 and cov["mapping_scans"] == doc["meta"]["mapping_scans"]
+    assert cov["passing_pct"]["invisible"] >= 95.0 and cov["lethal_pct"]["oracle"]["invisible"] >= 95.0
+    assert cov["lethal_pct"]["slam"]["invisible"] < 50.0 < cov["lethal_pct"]["slam"]["all"]
+    # the per-obstacle breakdown names what the SLAM plans crossed, in results.json and obstacles.csv
+    slam_obstacles = {o["obstacle"] for o in doc["obstacles"] if o["slam_trips"] > 0}
+    assert bool(slam_obstacles) == (rows["slam"]["collisions"] > 0)
+    assert sum(o["oracle_trips"] for o in doc["obstacles"]) == 0
+    assert (teaching_run / "obstacles.csv").read_text().startswith("world,run,obstacle,")
 
 
 def external_args(maps, *more):
@@ -271,8 +283,9 @@ def test_config_rejects_methods_without_the_slam_map_or_with_duplicate_keys():
 def score_room():
     """A 6 x 4 m walled room: a glass pane across x = 3 (y 0..2), an opaque block whose top face lies at
     y = 3.001 (just inside raster row 60, so that row is its last marked row), and a table top."""
+    from uncertnav_env.collision.mapping_run import obstacle_labels
     from uncertnav_env.collision.scenario import Scenario, obstacle_costs
-    from uncertnav_env.mapping.ground_truth import rasterize_solids
+    from uncertnav_env.mapping.ground_truth import disc_cells, rasterize_solids
     from uncertnav_env.physics import Physics, RobotConfig
     from uncertnav_env.planning.costmap import CostmapParams
     from uncertnav_env.world import world_from_dict
@@ -299,10 +312,11 @@ def score_room():
     grid = GridSpec((-0.5, -0.5), 0.05, (100, 140))
     params = CostmapParams()
     obstacle = rasterize_solids(world.collidable_solids(robot.height), grid)
-    invisible = rasterize_solids(world.invisible_solids(robot.height, 0.3), grid)
+    labels, names = obstacle_labels(world, world.invisible_solids(robot.height, 0.3), grid)
     scenario = Scenario(
         name="scores", grid=grid, goals=world.goal_points, goal_names=["w", "e", "n"], maps={}, costs={},
-        invisible=invisible, obstacle=obstacle, safe_costs=obstacle_costs(obstacle, grid, params),
+        invisible=labels > 0, obstacle=obstacle, safe_costs=obstacle_costs(obstacle, grid, params),
+        disc=disc_cells(obstacle, grid, robot.radius), invisible_labels=labels, obstacle_names=names,
     )  # fmt: skip
     physics = Physics(world, robot, dt=0.1)
     return ex.trips.Referee(scenario, ex.BenchmarkConfig(), physics), world
@@ -330,6 +344,36 @@ def test_the_three_scores_disagree_where_they_should(score_room):
     # (a, b, c) on a table top: invisible to the lidar, hit by the robot
     table = referee.score(2, 1, _line([5.5, 3.5], [4.3, 1.0]))
     assert table.invisible_hit and table.disc_hit and table.driven_hit
+    # which obstacles each plan entered: the pane is obstacles[1], the table obstacles[3] (labels are index + 1);
+    # the straight line through the pane goes on through the table
+    assert (glass.hit_obstacles, table.hit_obstacles, graze.hit_obstacles, free.hit_obstacles) == (
+        (2, 4),
+        (4,),
+        (),
+        (),
+    )
+    names = referee.scenario.obstacle_names
+    assert names[2].startswith("obstacles[1] glass (glass pane)") and names[4].startswith(
+        "obstacles[3] table"
+    )
+
+
+def test_obstacle_breakdown_counts_trips_and_distinct_plans(score_room):
+    referee, _ = score_room
+    glass = referee.score(0, 1, _line([0.5, 1.0], [5.5, 1.0]))
+    table = referee.score(2, 1, _line([5.5, 3.5], [4.3, 1.0]))
+    free = referee.score(0, 2, np.array([[0.5, 1.0], [2.6, 2.4], [5.5, 2.4], [5.5, 3.5]]))
+    methods = [ex.MapMethod("a", "A", "a", None), ex.MapMethod("b", "B", "b", None)]
+    rows = ex.trips.obstacle_breakdown(
+        referee.scenario, methods, {"a": [glass, glass, table, free], "b": [free, table]}, "seed 0"
+    )
+    # a: the pane in 2 trips of one plan; the table in 3 trips of two plans. b: the table in one trip.
+    assert [(r["obstacle"][:12], r["a_trips"], r["a_plans"], r["b_trips"], r["b_plans"]) for r in rows] == [
+        ("obstacles[3]", 3, 2, 1, 1),
+        ("obstacles[1]", 2, 1, 0, 0),
+    ]
+    text = ex.format_breakdown(rows, methods)
+    assert "| seed 0 | obstacles[1] glass" in text and "2 (1) | 0 (0) |" in text
 
 
 def test_success_and_spl_values(score_room):

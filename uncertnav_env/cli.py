@@ -82,9 +82,19 @@ def _benchmark_parser() -> argparse.ArgumentParser:
         description="The paper's collision benchmark (Table II): mapping run, every map type, 400 goal-to-goal "
         "trips on each, scored three ways; writes results.json/.csv, table.md and Figs. 6-7.",
     )
+    p.add_argument("--world", default="university_floor",
+                   help="built-in world name, world file, or 'procedural' (--floors generated floors; simulator mode)")  # fmt: skip
     p.add_argument(
-        "--world", default="university_floor", help="built-in world name or world file (simulator mode)"
+        "--floors", type=int, default=10, help="with --world procedural: how many floors (default 10)"
     )
+    p.add_argument("--floor-seed", type=int, default=0,
+                   help="with --world procedural: floor k is generate_office(default_rng([SEED, k])) (default 0)")  # fmt: skip
+    p.add_argument("--methods", nargs="+", metavar="KEY",
+                   help="the maps to compare, by key (default: every built-in one; 'slam' is always included)")  # fmt: skip
+    p.add_argument("--viewpoint-rounds", type=int, default=2,
+                   help="mapping run: rounds of viewpoints planned after the goal tour (default 2; 0: goal tour only)")  # fmt: skip
+    p.add_argument("--viewpoint-faces", choices=["invisible", "all"], default="invisible",
+                   help="mapping run: plan viewpoints for the faces of the invisible solids (default) or of all")  # fmt: skip
     p.add_argument("--trips", type=int, default=400, help="trips per map (default 400)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="one full run per seed (default 0)")
     p.add_argument(
@@ -156,16 +166,18 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             config, args.slam_map, maps, args.ground_truth, args.goals, args.out
         )
     else:
-        world = load_world(args.world, check_reachable=False)  # the benchmark checks reachability itself
-        _check_goal_count(len(world.goals), f"--world {args.world} ({world.source})")
+        if args.world != collision.PROCEDURAL:
+            world = load_world(args.world, check_reachable=False)  # the benchmark checks reachability itself
+            _check_goal_count(len(world.goals), f"--world {args.world} ({world.source})")
         config = collision.BenchmarkConfig(
             world=args.world,
+            floors=args.floors,
+            floor_seed=args.floor_seed,
             trips=args.trips,
             seeds=tuple(args.seeds),
             drive=not args.no_drive,
-            methods=collision.PAPER_METHODS
-            if args.paper_only
-            else collision.PAPER_METHODS + collision.EXTRA_METHODS,
+            methods=_methods(args.methods, args.paper_only),
+            viewpoints=collision.ViewpointConfig(rounds=args.viewpoint_rounds, faces=args.viewpoint_faces),
             pose_noise_xy=args.pose_noise[0],
             pose_noise_yaw=args.pose_noise[1],
             tour_speed=args.tour_speed,
@@ -175,7 +187,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             allow_unreachable=args.allow_unreachable,
         )
         rows, paths = collision.run_benchmark(config, args.out)
-    table = collision.format_table(rows)
+    doc = json.loads(paths["json"].read_text())
+    table = collision.format_report(rows, doc["meta"], doc["obstacles"], _report_methods(rows))
     print(table)
     for kind, path in paths.items():
         print(f"{kind:>9}: {path}")
@@ -189,6 +202,28 @@ def benchmark_main(argv: list[str] | None = None) -> int:
               "(exit 3; --allow-no-plan accepts it)", file=sys.stderr)  # fmt: skip
         return 3
     return 0
+
+
+def _methods(keys: list[str] | None, paper_only: bool) -> tuple:
+    """The map methods of ``--methods KEY ...`` (every built-in one by default, the paper's with
+    ``--paper-only``); 'slam' is always included, first. An unknown key is an error that lists the known ones."""
+    from uncertnav_env import collision
+
+    known = {m.key: m for m in collision.ALL_METHODS}
+    if keys is None:
+        return collision.PAPER_METHODS if paper_only else collision.ALL_METHODS
+    bad = [k for k in keys if k not in known]
+    if bad:
+        raise ValueError(f"--methods: unknown {', '.join(map(repr, bad))}; known: {', '.join(known)}")
+    return tuple(known[k] for k in dict.fromkeys(["slam", *keys]))
+
+
+def _report_methods(rows: list[dict]) -> list:
+    """The methods of the table rows, in row order (for the coverage and breakdown tables)."""
+    from uncertnav_env.collision import MapMethod
+
+    seen = dict.fromkeys(r["key"] for r in rows)
+    return [MapMethod(k, k, k, None) for k in seen]
 
 
 def update_readme(readme: Path, table: str, paths: dict[str, Path]) -> None:

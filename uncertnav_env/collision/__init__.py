@@ -3,8 +3,10 @@
 Pipeline (docs/design.md section 5):
 
 1. **Mapping run** (simulator mode): a "teleoperator" who sees every obstacle drives the robot in Pymunk through
-   all goals (planned on the ground-truth map, followed by pure pursuit, a full turn at every goal) while the lidar
-   records poses and scans.
+   all goals (planned on the ground-truth map, followed by pure pursuit, a full turn at every goal), then through
+   viewpoints planned from the ground truth so that every exposed face of the invisible solids is seen from
+   near-normal by enough beams for Algorithm 1 (:mod:`~uncertnav_env.collision.viewpoints`), while the lidar
+   records poses and scans; the run reports its coverage.
 2. **Maps** from that run: the SLAM baseline (laser-only occupancy grid, trinary like a ROS SLAM map) and the
    uncertainty maps of Algorithm 1 for MC Dropout, Ours-Gaussian and Ours-Laplace, plus two maps beyond the
    paper: hallucinated distances without uncertainty, and the oracle map built from the true distance y.
@@ -23,14 +25,24 @@ The same evaluation runs on externally supplied ROS maps (:func:`run_external_be
 """
 
 from uncertnav_env.collision.config import (
+    ALL_METHODS,
     EXTRA_METHODS,
     PAPER_METHODS,
     PAPER_TABLE_II,
+    PLUS_METHODS,
+    PROCEDURAL,
     BenchmarkConfig,
     MapMethod,
 )
 from uncertnav_env.collision.outdir import ResultFolder, ResultFolderError, ResultFolderLocked
-from uncertnav_env.collision.report import format_table, no_plan_warnings, too_many_without_plan
+from uncertnav_env.collision.report import (
+    format_breakdown,
+    format_coverage,
+    format_report,
+    format_table,
+    no_plan_warnings,
+    too_many_without_plan,
+)
 from uncertnav_env.collision.run import run_benchmark, run_external_benchmark
 from uncertnav_env.collision.scenario import Scenario, external_scenario
 from uncertnav_env.collision.trips import (
@@ -43,9 +55,17 @@ from uncertnav_env.collision.trips import (
     trip_sequence,
     wilson_interval,
 )
+from uncertnav_env.collision.viewpoints import ViewpointConfig
 
 __all__ = [
+    "ALL_METHODS",
     "EXTRA_METHODS",
+    "PLUS_METHODS",
+    "PROCEDURAL",
+    "ViewpointConfig",
+    "format_breakdown",
+    "format_coverage",
+    "format_report",
     "TRIP_ORDERS",
     "GlibcRand",
     "PAPER_METHODS",

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
+from uncertnav_env.collision.viewpoints import ViewpointConfig
 from uncertnav_env.planning.costmap import CostmapParams
 
 
@@ -38,8 +40,28 @@ EXTRA_METHODS: tuple[MapMethod, ...] = (
     ),
     MapMethod("oracle", "Oracle", "true distance", "oracle", spline="laplace", fixed_scale=0.05),
 )
+PLUS_METHODS: tuple[MapMethod, ...] = (
+    MapMethod("gaussian+", "Ours H+", "Gaussian", "gaussian+", spline="gaussian"),
+    MapMethod("laplace+", "Ours H+", "Laplace", "laplace+", spline="laplace"),
+)
+"""Beyond the paper: U on the sharper distance network H+ (the estimators ``gaussian+`` and ``laplace+``)."""
+
+
+def _shipped(name: str) -> bool:
+    """Whether the package ships weights for estimator ``name`` (checked without importing torch)."""
+    return (Path(__file__).resolve().parent.parent / "models" / "weights" / f"{name}.pt").is_file()
+
+
+ALL_METHODS: tuple[MapMethod, ...] = (
+    PAPER_METHODS + EXTRA_METHODS + tuple(m for m in PLUS_METHODS if _shipped(m.estimator))
+)
+"""Every built-in map: the paper's four, hallucinated-only and oracle, and the H+ maps whose weights ship."""
 PAPER_TABLE_II = {"slam": (23, 5.75), "mc_dropout": (76, 19.0), "gaussian": (71, 17.75), "laplace": (0, 0.0)}
 """The paper's Table II: collisions of 400 trips and percentage, per map."""
+
+
+PROCEDURAL = "procedural"
+"""``BenchmarkConfig.world`` value: ``floors`` generated floors of ``floor_seed``, never seen in training."""
 
 
 @dataclass(frozen=True)
@@ -47,7 +69,11 @@ class BenchmarkConfig:
     """Settings of the collision benchmark (defaults: the paper's setup, docs/design.md section 5.1).
 
     Attributes:
-        world: built-in world name or world-file path.
+        world: built-in world name, world-file path, or ``"procedural"``: ``floors`` generated floors of
+            procedural floor seed ``floor_seed`` (floor ``k``: ``generate_office(default_rng([floor_seed, k]))``,
+            the env's convention; seeds below the data collector's ``TRAIN_FLOOR_SEED_BASE`` are never trained
+            on), each with its own mapping run, pooled.
+        floors / floor_seed: see ``world``.
         trips: goal-to-goal trips per map [count] (paper: 400).
         seeds: one full run (mapping run, maps, trips) per seed.
         resolution: map cell size [m] (paper: 0.05).
@@ -62,17 +88,21 @@ class BenchmarkConfig:
         weights_dir: folder of the networks' weights files (None: the shipped weights).
         drive: also drive every distinct plan in Pymunk (score (c)).
         drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
-        methods: the maps to compare (default: the paper's four and the two beyond it, hallucinated-only and
-            oracle).
+        methods: the maps to compare (default :data:`ALL_METHODS`: the paper's four, hallucinated-only, oracle,
+            and the H+ maps whose weights ship).
         trip_order: ``"uniform"`` (default: start and every next goal uniform, numpy-seeded) or ``"paper"``
             (the authors' sequence: glibc ``srand(seed)``, from goal 0, ``rand() % (n - 1)`` skipping the
             current goal), see :func:`uncertnav_env.collision.trips.paper_trip_sequence`.
         allow_unreachable: exclude goals the robot cannot reach (with a warning) instead of failing.
+        viewpoints: how the mapping run plans its viewpoints after the goal tour
+            (:class:`~uncertnav_env.collision.viewpoints.ViewpointConfig`; ``rounds=0``: the goal tour alone).
         max_no_plan_pct: share of trips without a plan [%] on any map above which the run counts as failed
             (the CLI exits 3 unless ``--allow-no-plan``).
     """
 
     world: str = "university_floor"
+    floors: int = 10
+    floor_seed: int = 0
     trips: int = 400
     seeds: tuple[int, ...] = (0,)
     resolution: float = 0.05
@@ -87,10 +117,11 @@ class BenchmarkConfig:
     weights_dir: str | None = None
     drive: bool = True
     drive_speed: float = 1.0
-    methods: tuple[MapMethod, ...] = PAPER_METHODS + EXTRA_METHODS
+    methods: tuple[MapMethod, ...] = ALL_METHODS
     trip_order: str = "uniform"
     allow_unreachable: bool = False
     max_no_plan_pct: float = 5.0
+    viewpoints: ViewpointConfig = field(default_factory=ViewpointConfig)
 
     def __post_init__(self) -> None:
         if self.trip_order not in ("uniform", "paper"):
@@ -100,6 +131,10 @@ class BenchmarkConfig:
         if not 0.0 <= self.max_no_plan_pct <= 100.0:
             raise ValueError(
                 f"BenchmarkConfig.max_no_plan_pct must be in [0, 100], got {self.max_no_plan_pct!r}"
+            )
+        if self.floors < 1 or self.floor_seed < 0:
+            raise ValueError(
+                f"BenchmarkConfig: floors must be >= 1 and floor_seed >= 0, got {self.floors}, {self.floor_seed}"
             )
         if self.trips < 1:
             raise ValueError(f"BenchmarkConfig.trips must be >= 1, got {self.trips}")

@@ -16,11 +16,18 @@ from uncertnav_env.collision.scenario import Scenario, write_scenario_maps
 from uncertnav_env.collision.trips import TripResult
 
 
+def _run_label(r: dict) -> str:
+    """`` (seed 3)``, `` (office_x seed 0)``, `` (all seeds)`` or `` (all runs)`` when the benchmark made several
+    runs (seeds or worlds), else ``""``."""
+    if r.get("n_seeds", 1) <= 1:
+        return ""
+    if r["seed"] == "all":
+        return " (all runs)" if r.get("n_worlds", 1) > 1 else " (all seeds)"
+    return f" ({r.get('run', 'seed ' + str(r['seed']))})"
+
+
 def _row_label(r: dict) -> str:
-    seed = ""
-    if r.get("n_seeds", 1) > 1:
-        seed = " (all seeds)" if r["seed"] == "all" else f" (seed {r['seed']})"
-    return f"{r['map']} ({r['model']}){seed}"
+    return f"{r['map']} ({r['model']}){_run_label(r)}"
 
 
 def no_plan_warnings(rows: Sequence[dict]) -> list[str]:
@@ -56,16 +63,75 @@ def format_table(rows: Sequence[dict]) -> str:
             else "n/a"
         )
         paper = f"{r['paper_collisions']} ({r['paper_pct']:.2f}%)" if "paper_collisions" in r else "-"
-        seed = ""
-        if r.get("n_seeds", 1) > 1:
-            seed = " (all seeds)" if r["seed"] == "all" else f" (seed {r['seed']})"
         lines.append(
-            f"| {r['map']}{seed} | {r['model']} | {r['collisions']} | {r['collisions_pct']:.2f}% | "
+            f"| {r['map']}{_run_label(r)} | {r['model']} | {r['collisions']} | {r['collisions_pct']:.2f}% | "
             f"{ci[0]:.1f}-{ci[1]:.1f}% | {r['disc_collisions']} ({r['disc_collisions_pct']:.2f}%) | {driven} | "
             f"{r['no_plan']} | {r['success_pct']:.1f}% | {r['spl']:.3f} | {r['plan_ms_per_trip']:.2f} | {paper} |"
         )
     warnings = "".join(f"\n**Warning:** {line}.\n" for line in no_plan_warnings(rows))
     return head + "\n".join(lines) + "\n" + warnings
+
+
+def format_coverage(coverage: dict[str, dict | None], methods: Sequence[MapMethod]) -> str:
+    """Markdown table of each run's mapping coverage (:func:`~uncertnav_env.collision.viewpoints.face_coverage`):
+    scans, viewpoints, and the % of exposed face points (all / invisible solids) viewable, viewed from
+    near-normal, viewed by enough beams, passing the occupied threshold in the oracle map, and lethal in each
+    method's costmap."""
+    runs = {k: c for k, c in coverage.items() if c}
+    if not runs:
+        return ""
+    keys = [m.key for m in methods]
+    head = ("| run | scans | viewpoints | face points | viewable | viewed | enough beams | oracle passes 0.75 | "
+            + " | ".join(f"lethal: {k}" for k in keys) + " |\n|---|" + "---:|" * (7 + len(keys)) + "\n")  # fmt: skip
+
+    def two(d: dict) -> str:
+        return f"{d['all']:.1f} / {d['invisible']:.1f}%"
+
+    lines = []
+    for label, c in runs.items():
+        cells = [str(c["mapping_scans"]), str(c["viewpoints"]),
+                 f"{c['face_points']['all']} / {c['face_points']['invisible']}"]  # fmt: skip
+        cells += [two(c[f"{n}_pct"]) for n in ("viewable", "viewed", "enough", "passing")]
+        cells += [two(c["lethal_pct"][k]) if k in c["lethal_pct"] else "-" for k in keys]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return (
+        "Mapping coverage (% of exposed face points: all / of invisible solids; 'enough': at least "
+        f"{next(iter(runs.values()))['required_beams_per_cell']} near-normal beams per cell):\n\n"
+        + head
+        + "\n".join(lines)
+        + "\n"
+    )
+
+
+def format_breakdown(breakdown: Sequence[dict], methods: Sequence[MapMethod], most: int | None = None) -> str:
+    """Markdown table of the invisible obstacles the plans enter (:func:`~uncertnav_env.collision.trips.obstacle_breakdown`):
+    per method, trips (distinct plans); the ``most`` obstacles with the most trips, or all."""
+    if not breakdown:
+        return "No plan of any method enters an invisible obstacle.\n"
+    keys = [m.key for m in methods]
+    head = "| run | obstacle | " + " | ".join(keys) + " |\n|---|---|" + "---:|" * len(keys) + "\n"
+    rows = sorted(breakdown, key=lambda r: -sum(r[f"{k}_trips"] for k in keys))[:most]
+    lines = [
+        f"| {r['run']} | {r['obstacle']} | "
+        + " | ".join(f"{r[f'{k}_trips']} ({r[f'{k}_plans']})" for k in keys)
+        + " |"
+        for r in rows
+    ]
+    left = f"\n({len(breakdown) - len(rows)} more in obstacles.csv)\n" if len(rows) < len(breakdown) else ""
+    return ("Invisible obstacles the plans enter (trips of the sequence, distinct plans in brackets):\n\n"
+            + head + "\n".join(lines) + "\n" + left)  # fmt: skip
+
+
+def format_report(
+    rows: Sequence[dict], meta: dict, breakdown: Sequence[dict], methods: Sequence[MapMethod]
+) -> str:
+    """The whole printed report: the table, the mapping coverage and the per-obstacle breakdown (top 15)."""
+    parts = [
+        format_table(rows),
+        format_coverage(meta.get("coverage", {}), methods),
+        format_breakdown(breakdown, methods, 15),
+    ]
+    return "\n".join(p for p in parts if p)
 
 
 def rows_to_csv(rows: Sequence[dict]) -> str:
@@ -88,10 +154,11 @@ def write_outputs(
     methods: Sequence[MapMethod],
     plans: dict[str, dict[tuple[int, int], np.ndarray]],
     trips: dict[str, list[TripResult]],
+    breakdown: Sequence[dict] = (),
     write_maps: bool = True,
 ) -> dict[str, Path]:
-    """Write results.json, results.csv, table.md, the two figures and (``write_maps``) the maps as ROS files;
-    returns their paths."""
+    """Write results.json (rows, meta, per-obstacle breakdown), results.csv, obstacles.csv, table.md
+    (:func:`format_report`), the two figures and (``write_maps``) the maps as ROS files; returns their paths."""
     from uncertnav_env.collision import figures  # matplotlib only when writing figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -99,12 +166,15 @@ def write_outputs(
         "json": out_dir / "results.json",
         "csv": out_dir / "results.csv",
         "table": out_dir / "table.md",
+        "obstacles": out_dir / "obstacles.csv",
         "fig_maps": out_dir / "fig6_maps.png",
         "fig_paths": out_dir / "fig7_paths.png",
     }
-    atomic_write_text(paths["json"], json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    doc = {"meta": meta, "rows": rows, "obstacles": list(breakdown)}
+    atomic_write_text(paths["json"], json.dumps(doc, indent=2) + "\n")
     atomic_write_text(paths["csv"], rows_to_csv(rows))
-    atomic_write_text(paths["table"], format_table(rows))
+    atomic_write_text(paths["obstacles"], rows_to_csv(breakdown) if breakdown else "run,obstacle\n")
+    atomic_write_text(paths["table"], format_report(rows, meta, breakdown, methods))
     atomic_write_bytes(paths["fig_maps"], figures.maps_figure(scenario, methods))
     atomic_write_bytes(paths["fig_paths"], figures.paths_figure(scenario, methods, plans, trips))
     if write_maps:

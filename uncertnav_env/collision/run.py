@@ -6,14 +6,15 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
-from uncertnav_env.collision.config import BenchmarkConfig
+from uncertnav_env.collision.config import PROCEDURAL, BenchmarkConfig
 from uncertnav_env.collision.mapping_run import simulator_scenario
 from uncertnav_env.collision.outdir import ResultFolder
 from uncertnav_env.collision.report import write_outputs
 from uncertnav_env.collision.scenario import external_scenario
-from uncertnav_env.collision.trips import evaluate, pool_seeds
+from uncertnav_env.collision.trips import evaluate, obstacle_breakdown, pool_seeds
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.reachability import (
     check_reachable,
@@ -43,52 +44,92 @@ class StageTimer:
 def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], dict[str, Path]]:
     """The whole simulator-mode benchmark; returns the table rows and the written files.
 
+    One run (mapping run, maps, trips) per world and seed: ``config.world``, or ``config.floors`` generated floors
+    (:func:`benchmark_worlds`); with several runs, rows pooled over all of them follow (``seed: "all"``).
     ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`)."""
     with ResultFolder(out_dir) as folder:
         t_start = time.perf_counter()
-        rows: list[dict] = []
-        stage_bar = tqdm(total=len(config.seeds), desc="seeds", unit="seed", leave=False)
+        worlds = benchmark_worlds(config)
+        runs = [(w, excluded, seed) for w, excluded in worlds for seed in config.seeds]
+        stage_bar = tqdm(total=len(runs), desc="runs", unit="run", leave=False)
         timer = StageTimer(stage_bar)
-        per_seed = []
-        world, excluded = _reachable_world(config)
-        physics = (
-            Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1) if config.drive else None
-        )
-        for seed in config.seeds:
+        rows: list[dict] = []
+        per_run, breakdown, coverage = [], [], {}
+        for world, _, seed in runs:
+            physics = (
+                Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1)
+                if config.drive
+                else None
+            )
             scenario = simulator_scenario(world, config, seed, timer)
             timer("trips")
             seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
-            rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
-            per_seed.append(trips)
+            label = f"{world.name} seed {seed}" if len(worlds) > 1 else f"seed {seed}"
+            rows += [{**r, "world": world.name, "run": label, "n_seeds": len(runs), "n_worlds": len(worlds)}
+                     for r in seed_rows]  # fmt: skip
+            per_run.append(trips)
+            breakdown += obstacle_breakdown(scenario, config.methods, trips, label)
+            coverage[label] = scenario.coverage
             stage_bar.update(1)
-        if len(config.seeds) > 1:
-            rows += pool_seeds(config.methods, per_seed, rows)
+            if len(per_run) == 1:
+                first = (scenario, plans, trips)  # the figures show the first run
+        if len(runs) > 1:
+            pooled = pool_seeds(config.methods, per_run, rows)
+            rows += [{**r, "world": "all", "run": "all", "n_worlds": len(worlds)} for r in pooled]
         timer(None)
         stage_bar.close()
+        scenario, plans, trips = first
         meta = {
             "mode": "simulator",
             "config": _jsonable(asdict(config)),
-            "world": scenario.name,
+            "world": scenario.name if len(worlds) == 1 else f"{len(worlds)} generated floors",
+            "worlds": [w.name for w, _ in worlds],
             "grid": {
                 "origin": scenario.grid.origin,
                 "resolution": scenario.grid.resolution,
                 "shape": scenario.grid.shape,
             },
             "goals": dict(zip(scenario.goal_names, scenario.goals.tolist(), strict=True)),
-            "excluded_goals": excluded,
+            "excluded_goals": [e for _, excluded in worlds for e in excluded],
             "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
+            "coverage": coverage,
             "stage_seconds": timer.seconds,
             "wall_time_s": time.perf_counter() - t_start,
         }
-        staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips)
+        staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips,
+                               breakdown=breakdown, write_maps=len(runs) == 1)  # fmt: skip
         return rows, folder.publish(staged)
 
 
-def _reachable_world(config: BenchmarkConfig) -> tuple[World, list[str]]:
-    """The benchmark's world, with every goal reachable by the robot's disc: unreachable goals are an error
-    (:class:`~uncertnav_env.reachability.UnreachableError`), or with ``config.allow_unreachable`` excluded with
-    a warning; returns the world and the excluded places."""
-    world = load_world(config.world, check_reachable=False)
+def benchmark_worlds(config: BenchmarkConfig) -> list[tuple[World, list[str]]]:
+    """The worlds of the benchmark, each with its excluded goals: ``config.world``, or for
+    ``config.world == "procedural"`` the ``config.floors`` generated floors of ``config.floor_seed``
+    (:func:`held_out_floor`)."""
+    if config.world != PROCEDURAL:
+        return [_reachable_world(config)]
+    return [_reachable_world(config, held_out_floor(config.floor_seed, k)) for k in range(config.floors)]
+
+
+def held_out_floor(floor_seed: int, index: int) -> World:
+    """Generated floor ``index`` of procedural floor seed ``floor_seed``: :func:`~uncertnav_env.worldgen.generate_office`
+    on ``default_rng([floor_seed, index])`` (the env's ``floor_seed`` convention). Floor seeds below the data
+    collector's :data:`~uncertnav_env.data.TRAIN_FLOOR_SEED_BASE` are never trained on."""
+    from uncertnav_env.data import TRAIN_FLOOR_SEED_BASE
+    from uncertnav_env.worldgen import generate_office
+
+    if not 0 <= floor_seed < TRAIN_FLOOR_SEED_BASE:
+        raise ValueError(
+            f"floor_seed {floor_seed}: held-out floors need 0 <= floor_seed < {TRAIN_FLOOR_SEED_BASE} "
+            "(higher floor seeds are the training data's)"
+        )
+    return generate_office(np.random.default_rng([floor_seed, index]))
+
+
+def _reachable_world(config: BenchmarkConfig, world: World | None = None) -> tuple[World, list[str]]:
+    """The benchmark's world (``config.world`` unless ``world`` is given), with every goal reachable by the
+    robot's disc: unreachable goals are an error (:class:`~uncertnav_env.reachability.UnreachableError`), or
+    with ``config.allow_unreachable`` excluded with a warning; returns the world and the excluded places."""
+    world = world or load_world(config.world, check_reachable=False)
     robot = RobotConfig(radius=config.costmap.robot_radius)
     if not config.allow_unreachable:
         check_reachable(world, robot.radius, robot.height)
@@ -119,13 +160,15 @@ def run_external_benchmark(
         t_start = time.perf_counter()
         scenario, methods = external_scenario(slam_map, uncertainty_maps, ground_truth, goals_file, config)
         rows: list[dict] = []
-        per_seed = []
+        per_seed, breakdown = [], []
         for seed in config.seeds:
             seed_rows, plans, trips = evaluate(scenario, methods, config, seed, physics=None)
-            rows += [{**r, "n_seeds": len(config.seeds)} for r in seed_rows]
+            rows += [{**r, "world": scenario.name, "run": f"seed {seed}", "n_seeds": len(config.seeds)}
+                     for r in seed_rows]  # fmt: skip
             per_seed.append(trips)
+            breakdown += obstacle_breakdown(scenario, methods, trips, f"seed {seed}")
         if len(config.seeds) > 1:
-            rows += pool_seeds(methods, per_seed, rows)
+            rows += [{**r, "world": "all", "run": "all"} for r in pool_seeds(methods, per_seed, rows)]
         meta = {
             "mode": "external maps",
             "slam_map": str(slam_map),
@@ -137,5 +180,6 @@ def run_external_benchmark(
             "world": scenario.name,
             "wall_time_s": time.perf_counter() - t_start,
         }
-        staged = write_outputs(folder.staging, rows, meta, scenario, methods, plans, trips, write_maps=False)
+        staged = write_outputs(folder.staging, rows, meta, scenario, methods, plans, trips, breakdown=breakdown,
+                               write_maps=False)  # fmt: skip
         return rows, folder.publish(staged)

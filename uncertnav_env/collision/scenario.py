@@ -9,10 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from scipy import ndimage
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.collision.config import PAPER_METHODS, BenchmarkConfig, MapMethod
 from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.mapping.ground_truth import disc_cells
 from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
 from uncertnav_env.planning.costmap import (
     INSCRIBED_INFLATED_OBSTACLE,
@@ -32,7 +34,11 @@ class Scenario:
     ``maps``: the ROS map of each method key (``"slam"``: the trinary SLAM map; others: the scale-mode
     uncertainty map that is the costmap's second static layer); ``invisible``: cells of obstacles the lidar cannot
     see (metric (a)); ``obstacle``: cells of every obstacle the robot can hit (metric (b), after dilation by the
-    robot radius); ``safe_costs``: the costmap of the shortest safe path (every obstacle known) for SPL.
+    robot radius); ``safe_costs``: the costmap of the shortest safe path (every obstacle known) for SPL;
+    ``disc``: cells where the robot's disc centred there touches an obstacle (metric (b),
+    :func:`~uncertnav_env.mapping.ground_truth.disc_cells`); ``invisible_labels``: the invisible obstacle of each
+    cell (0: none), named in ``obstacle_names`` (the per-obstacle breakdown); ``coverage``: what the mapping
+    run observed (:func:`~uncertnav_env.collision.viewpoints.face_coverage`; None on external maps).
     """
 
     name: str
@@ -44,9 +50,13 @@ class Scenario:
     invisible: np.ndarray
     obstacle: np.ndarray
     safe_costs: np.ndarray
+    disc: np.ndarray
+    invisible_labels: np.ndarray
+    obstacle_names: dict[int, str]
     mapping_poses: np.ndarray | None = None
     excluded_goals: list[str] = field(default_factory=list)
     """Goals left out because the robot cannot use them (``allow_unreachable``), with the reason."""
+    coverage: dict | None = None
 
 
 def method_costs(maps: dict[str, RosMap], params: CostmapParams) -> dict[str, np.ndarray]:
@@ -101,6 +111,8 @@ def external_scenario(
     excluded = [
         f"goals[{k}] {g.name!r}: {p}" for k, (g, p) in enumerate(zip(goals, problems, strict=True)) if p
     ]
+    labels, n_labels = ndimage.label(invisible, structure=np.ones((3, 3)))
+    centres = ndimage.center_of_mass(invisible, labels, range(1, n_labels + 1))
     scenario = Scenario(
         name=Path(slam_map).stem,
         grid=grid,
@@ -111,6 +123,12 @@ def external_scenario(
         invisible=invisible,
         obstacle=obstacle,
         safe_costs=obstacle_costs(obstacle, grid, config.costmap),
+        disc=disc_cells(obstacle, grid, config.costmap.robot_radius),
+        invisible_labels=labels.astype(np.int32),
+        obstacle_names={
+            k + 1: "ground-truth component at ({:.1f}, {:.1f})".format(*grid.cell_center(np.array(c)))
+            for k, c in enumerate(centres)
+        },
         excluded_goals=excluded,
     )
     return scenario, methods

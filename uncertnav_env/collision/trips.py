@@ -8,7 +8,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 from tqdm import tqdm
 
 from uncertnav_env.collision.config import PAPER_TABLE_II, BenchmarkConfig, MapMethod
@@ -125,6 +124,8 @@ class TripResult:
     reached: bool | None
     length: float
     safe_length: float
+    hit_obstacles: tuple[int, ...] = ()
+    """Labels (``Scenario.invisible_labels``) of the invisible obstacles the plan's waypoints enter."""
 
     @property
     def success(self) -> bool:
@@ -141,6 +142,14 @@ def path_hits(path: np.ndarray, mask: np.ndarray, grid: GridSpec) -> bool:
     rc = grid.world_to_cell(path)
     inside = grid.contains(rc)
     return bool(np.any(mask[rc[inside, 0], rc[inside, 1]]))
+
+
+def path_labels(path: np.ndarray, labels: np.ndarray, grid: GridSpec) -> tuple[int, ...]:
+    """The nonzero labels of ``labels`` ``(rows, cols)`` in the cells of the waypoints of ``path`` (K, 2) [m]."""
+    rc = grid.world_to_cell(path)
+    rc = rc[grid.contains(rc)]
+    found = np.unique(labels[rc[:, 0], rc[:, 1]])
+    return tuple(int(k) for k in found if k != 0)
 
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:
@@ -178,9 +187,6 @@ class Referee:
     def __init__(self, scenario: Scenario, config: BenchmarkConfig, physics: Physics | None):
         self.scenario, self.physics = scenario, physics
         grid = scenario.grid
-        clearance = ndimage.distance_transform_edt(~scenario.obstacle) * grid.resolution
-        self.disc = clearance <= config.costmap.robot_radius
-        """Cells where the robot's disc centred there would touch an obstacle (metric (b))."""
         self.follower = FollowerConfig(
             max_linear_speed=config.drive_speed, lookahead=0.4, goal_tolerance=0.15
         )
@@ -202,16 +208,18 @@ class Referee:
         grid = self.scenario.grid
         dense = densify(path, grid.resolution / 2)
         driven = drive_trip(self.physics, path, self.follower) if self.physics is not None else (None, None)
+        hit_obstacles = path_labels(dense, self.scenario.invisible_labels, grid)
         return TripResult(
             a,
             b,
             planned=True,
-            invisible_hit=path_hits(dense, self.scenario.invisible, grid),
-            disc_hit=path_hits(dense, self.disc, grid),
+            invisible_hit=bool(hit_obstacles),
+            disc_hit=path_hits(dense, self.scenario.disc, grid),
             driven_hit=driven[0],
             reached=driven[1],
             length=path_length(path),
             safe_length=self.safe_length(a, b),
+            hit_obstacles=hit_obstacles,
         )
 
 
@@ -273,6 +281,28 @@ def summarize(method: MapMethod, results: Sequence[TripResult], plan_time: float
     if method.key in PAPER_TABLE_II:
         row["paper_collisions"], row["paper_pct"] = PAPER_TABLE_II[method.key]
     return row
+
+
+def obstacle_breakdown(
+    scenario: Scenario, methods: Sequence[MapMethod], trips: dict[str, list[TripResult]], run: str = ""
+) -> list[dict]:
+    """One row per invisible obstacle that some method's plans enter: ``world``, ``run`` (e.g. the seed), its
+    ``obstacle`` name and, per method key, ``<key>_trips`` (trips of the sequence whose plan enters it) and
+    ``<key>_plans`` (distinct start-goal plans), in order of the most trips over all methods."""
+    rows: dict[int, dict] = {}
+    for m in methods:
+        pairs: dict[int, set] = {}
+        for r in trips[m.key]:
+            for k in r.hit_obstacles:
+                row = rows.setdefault(k, {"world": scenario.name, "run": run,
+                                          "obstacle": scenario.obstacle_names.get(k, f"label {k}")})  # fmt: skip
+                row[f"{m.key}_trips"] = row.get(f"{m.key}_trips", 0) + 1
+                pairs.setdefault(k, set()).add((r.start, r.goal))
+        for k, p in pairs.items():
+            rows[k][f"{m.key}_plans"] = len(p)
+    out = [{**r, **{f"{m.key}_{w}": r.get(f"{m.key}_{w}", 0) for m in methods for w in ("trips", "plans")}}
+           for r in rows.values()]  # fmt: skip
+    return sorted(out, key=lambda r: -sum(r[f"{m.key}_trips"] for m in methods))
 
 
 def pool_seeds(
