@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 
 RESULT_ENTRIES = frozenset(
-    {"results.json", "results.csv", "table.md", "fig6_maps.png", "fig7_paths.png", "maps"}
+    {"results.json", "results.csv", "obstacles.csv", "table.md", "fig6_maps.png", "fig7_paths.png", "maps"}
 )
 """What a result folder holds; a folder with anything else is not replaced."""
 _AT_FDCWD, _RENAME_EXCHANGE = -100, 2
