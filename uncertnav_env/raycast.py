@@ -214,19 +214,18 @@ def _clip_to_grid(ox, oy, dx, dy, max_range, geometry):
     """The part ``[t0, t1]`` of the ray ``o + t d``, ``t`` in ``[0, max_range]``, inside the grid box (slab
     method); ``t0 > t1`` when it misses the box."""
     x0, y0, cell = geometry[0], geometry[1], geometry[2]
-    x1, y1 = x0 + geometry[3] * cell, y0 + geometry[4] * cell
-    t0, t1 = 0.0, max_range
-    if dx != 0.0:
-        inv = 1.0 / dx
-        ta, tb = (x0 - ox) * inv, (x1 - ox) * inv
-        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
-    elif ox < x0 or ox > x1:
-        return 1.0, 0.0
-    if dy != 0.0:
-        inv = 1.0 / dy
-        ta, tb = (y0 - oy) * inv, (y1 - oy) * inv
-        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
-    elif oy < y0 or oy > y1:
+    t0, t1 = _slab(ox, dx, x0, x0 + geometry[3] * cell, 0.0, max_range)
+    return _slab(oy, dy, y0, y0 + geometry[4] * cell, t0, t1)
+
+
+@njit(cache=True, inline="always")
+def _slab(o, d, lo, hi, t0, t1):
+    """``[t0, t1]`` narrowed to where the ray's coordinate ``o + t d`` lies in ``[lo, hi]`` (``t0 > t1``: none)."""
+    if d != 0.0:
+        inv = 1.0 / d
+        ta, tb = (lo - o) * inv, (hi - o) * inv
+        return max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    if o < lo or o > hi:
         return 1.0, 0.0
     return t0, t1
 
