@@ -80,6 +80,15 @@ def test_same_seed_same_evaluation(run, tmp_path):
     ).read_bytes()
 
 
+@pytest.mark.timeout(180)
+def test_robots_split_over_processes_train_the_same_run(run, tmp_path):
+    result = train(tiny(processes=2), tmp_path / "split", progress=False)
+    assert result["config"]["processes"] == 2
+    assert (tmp_path / "split" / "eval" / "final.json").read_bytes() == (
+        run / "eval" / "final.json"
+    ).read_bytes()
+
+
 def test_resume_continues_to_the_same_budget(run, tmp_path):
     out = tmp_path / "run"
     shutil.copytree(run, out)

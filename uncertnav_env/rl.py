@@ -501,6 +501,71 @@ def _next_multiple(done: int, every: int) -> int | float:
     return math.inf if every == 0 else (done // every + 1) * every
 
 
+def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[TrainConfig, Path | None]:
+    """The run's config and, for a resume, its checkpoint folder (checked against ``config``)."""
+    config_path = out / "config.json"
+    if resume:
+        saved = TrainConfig.from_dict(_read_json(config_path, "--resume"), str(config_path))
+        if config is not None and config != saved:
+            diff = [f.name for f in fields(TrainConfig) if getattr(config, f.name) != getattr(saved, f.name)]
+            raise ValueError(
+                f"--resume: {', '.join(diff)} differ(s) from the run's {config_path} (a resume continues the same "
+                "run; start a new one in another folder)"
+            )
+        return saved, checkpoint_dir(out)
+    if config is None:
+        raise ValueError("config: a new run needs a TrainConfig")
+    if (out / "checkpoints" / "latest.json").exists():
+        raise ValueError(
+            f"out: {out} already holds a run (resume it with --resume, or choose another folder)"
+        )
+    return config, None
+
+
+def _model(config: TrainConfig, venv, out: Path, folder: Path | None):
+    """``(model, evaluations so far)``: restored from checkpoint ``folder``, or new (``config.json`` written)
+    under reward (and, with ``normalize_obs``, observation) normalisation."""
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if folder is not None:
+        model, _, state = load_checkpoint(folder, venv)
+        set_random_seed(config.seed + model.num_timesteps)
+        model.get_env().seed(config.seed + model.num_timesteps)
+        return model, [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
+    atomic_write_text(out / "config.json", json.dumps(config.to_dict(), indent=1) + "\n")
+    if config.normalize:
+        keys = [k for k, space in venv.observation_space.spaces.items() if space.dtype != np.uint8]
+        venv = VecNormalize(  # images (the map) stay uint8 for the CNN
+            venv,
+            norm_obs=config.normalize_obs,
+            norm_obs_keys=keys,
+            norm_reward=config.algo == "ppo",
+            gamma=config.params().gamma,
+        )
+    model = _sb3_class(config.algo)(
+        "MultiInputPolicy", venv, seed=config.seed, device="cpu", verbose=0, **config.params().sb3_kwargs()
+    )
+    return model, []
+
+
+def _set_logger(model, config: TrainConfig, out: Path) -> None:
+    """SB3 logs of this session in ``logs/part_K`` (CSV, and TensorBoard where installed)."""
+    from stable_baselines3.common.logger import configure
+
+    formats = ["csv"]
+    if config.tensorboard:
+        if _tensorboard_available():
+            formats.append("tensorboard")
+        else:
+            warnings.warn(
+                "uncertnav-rl: tensorboard is not installed (pip install -e '.[rl]'): CSV logs only",
+                stacklevel=3,
+            )
+    parts = sorted((out / "logs").glob("part_*")) if (out / "logs").is_dir() else []
+    model.set_logger(configure(str(out / "logs" / f"part_{len(parts)}"), formats))
+
+
 def train(
     config: TrainConfig | None,
     out_dir: str | os.PathLike[str],
@@ -521,72 +586,17 @@ def train(
     says ``"stopped": "time_limit"``, and ``--resume`` continues to ``total_steps``)."""
     import numba
     import torch
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
 
     out = Path(out_dir)
-    config_path = out / "config.json"
-    if resume:
-        saved = TrainConfig.from_dict(_read_json(config_path, "--resume"), str(config_path))
-        if config is not None and config != saved:
-            diff = [f.name for f in fields(TrainConfig) if getattr(config, f.name) != getattr(saved, f.name)]
-            raise ValueError(
-                f"--resume: {', '.join(diff)} differ(s) from the run's {config_path} (a resume continues the same "
-                "run; start a new one in another folder)"
-            )
-        config = saved
-        folder = checkpoint_dir(out)
-    else:
-        if config is None:
-            raise ValueError("config: a new run needs a TrainConfig")
-        if (out / "checkpoints" / "latest.json").exists():
-            raise ValueError(
-                f"out: {out} already holds a run (resume it with --resume, or choose another folder)"
-            )
-        folder = None
+    config, folder = _run_config(config, out, resume)
     torch.set_num_threads(config.torch_threads)
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
     env_kwargs = _env_kwargs(config)
     venv = make_training_env(
         config.env_id, config.n_envs, config.seed, config.map_wrapper, config.processes, **env_kwargs
     )
-    if folder is not None:
-        model, vec_normalize, state = load_checkpoint(folder, venv)
-        evaluations = [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
-        set_random_seed(config.seed + model.num_timesteps)
-        model.get_env().seed(config.seed + model.num_timesteps)
-    else:
-        atomic_write_text(config_path, json.dumps(config.to_dict(), indent=1) + "\n")
-        if config.normalize:
-            keys = [k for k, space in venv.observation_space.spaces.items() if space.dtype != np.uint8]
-            venv = VecNormalize(  # images (the map) stay uint8 for the CNN
-                venv,
-                norm_obs=config.normalize_obs,
-                norm_obs_keys=keys,
-                norm_reward=config.algo == "ppo",
-                gamma=config.params().gamma,
-            )
-        model = _sb3_class(config.algo)(
-            "MultiInputPolicy",
-            venv,
-            seed=config.seed,
-            device="cpu",
-            verbose=0,
-            **config.params().sb3_kwargs(),
-        )
-        evaluations = []
-    formats = ["csv"]
-    if config.tensorboard:
-        if _tensorboard_available():
-            formats.append("tensorboard")
-        else:
-            warnings.warn(
-                "uncertnav-rl: tensorboard is not installed (pip install -e '.[rl]'): CSV logs only",
-                stacklevel=2,
-            )
-    parts = sorted((out / "logs").glob("part_*")) if (out / "logs").is_dir() else []
-    model.set_logger(configure(str(out / "logs" / f"part_{len(parts)}"), formats))
+    model, evaluations = _model(config, venv, out, folder)
+    _set_logger(model, config, out)
     run = _Run(out, config, evaluations)
     start_step, t0 = model.num_timesteps, time.perf_counter()
     try:
