@@ -720,26 +720,7 @@ def run_sweep(
         log(
             f"sweep: {len(cells)} cells, {len(skipped)} finished before (skipped), {len(todo)} to run ({executor.name})"
         )
-        failed, retried = {}, {}
-        try:
-            for cell in todo:
-                executor.submit(cell, 1, _fault(faults, cell.name, 1))
-            while executor.pending():
-                cell, attempt, res = executor.next_done()
-                if isinstance(res, Failure):
-                    if attempt == 1:
-                        log(f"sweep: cell {cell.name} failed: {res.reason}; retrying once")
-                        retried[cell.name] = res.reason
-                        executor.submit(cell, 2, _fault(faults, cell.name, 2))
-                    else:
-                        log(f"sweep: cell {cell.name} failed again: {res.reason}; giving up on it")
-                        failed[cell.name] = res.reason
-                    continue
-                results[cell.name] = _save_cell(out, cell, res)
-                n = len(results) - len(skipped)
-                log(f"sweep: [{n}/{len(todo)}] {cell.name} done in {res['timing']['cell_s']:.1f} s")
-        finally:
-            executor.close()
+        failed, retried = _run_cells(executor, todo, out, results, faults, log, len(skipped))
         ordered = {c.name: results[c.name] for c in cells if c.name in results}
         pooled = pool_cells(sweep, [(c, ordered[c.name]) for c in cells if c.name in ordered])
         wall = time.perf_counter() - t0
@@ -778,6 +759,33 @@ def run_sweep(
         executor.name,
         getattr(executor, "startup_s", 0.0),
     )
+
+
+def _run_cells(executor, todo: list, out: Path, results: dict, faults, log, skipped: int):
+    """Submit ``todo`` to ``executor`` and save each result into ``results`` as it finishes, retrying a failed
+    cell once; returns ``(failed, retried)``: cell name -> reason."""
+    failed, retried = {}, {}
+    try:
+        for cell in todo:
+            executor.submit(cell, 1, _fault(faults, cell.name, 1))
+        while executor.pending():
+            cell, attempt, res = executor.next_done()
+            if isinstance(res, Failure):
+                if attempt == 1:
+                    log(f"sweep: cell {cell.name} failed: {res.reason}; retrying once")
+                    retried[cell.name] = res.reason
+                    executor.submit(cell, 2, _fault(faults, cell.name, 2))
+                else:
+                    log(f"sweep: cell {cell.name} failed again: {res.reason}; giving up on it")
+                    failed[cell.name] = res.reason
+                continue
+            results[cell.name] = _save_cell(out, cell, res)
+            log(
+                f"sweep: [{len(results) - skipped}/{len(todo)}] {cell.name} done in {res['timing']['cell_s']:.1f} s"
+            )
+    finally:
+        executor.close()
+    return failed, retried
 
 
 def _fault(faults: Mapping[str, Sequence[Fault]], name: str, attempt: int) -> Fault:
