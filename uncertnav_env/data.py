@@ -46,14 +46,12 @@ from typing import Any
 
 import numpy as np
 import scipy.ndimage
-import scipy.sparse
-import scipy.sparse.csgraph
 
 from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.world import World, load_world
-from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office, reachability
+from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office
 
 DATASET_FORMAT = "uncertnav-scans"
 DATASET_VERSION = 1
@@ -184,29 +182,16 @@ class ScanDataset:
 
 
 class _Planner:
-    """Shortest paths on the world's free raster inflated by ``clearance`` (8-connected, scipy Dijkstra)."""
+    """Routes on the world's free raster inflated by ``clearance``: the one ground-truth planner
+    (:class:`~uncertnav_env.planning.expert.GroundTruthPlanner`), and the reachable cells trips go to."""
 
     def __init__(self, world: World, drive: DriveConfig, robot: RobotConfig):
-        reach = reachability(world, drive.clearance, drive.resolution, robot.height)
-        self.reach = reach
+        from uncertnav_env.planning.expert import GroundTruthPlanner
+
+        self.expert = GroundTruthPlanner(world, drive.clearance, robot.height, drive.resolution, max_fields=8)
+        reach = self.reach = self.expert.reach
         rows, cols = reach.reached.shape
         ok = reach.reached
-        r, c = np.nonzero(ok)
-        src, dst, cost = [], [], []
-        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            r2, c2 = r + dr, c + dc
-            inside = (r2 < rows) & (c2 >= 0) & (c2 < cols)
-            a, b = (r[inside], c[inside]), (r2[inside], c2[inside])
-            linked = ok[b]
-            if dr and dc:  # never cut a corner: both orthogonal neighbours must be free too
-                linked &= ok[a[0], b[1]] & ok[b[0], a[1]]
-            ia, ib = a[0][linked] * cols + a[1][linked], b[0][linked] * cols + b[1][linked]
-            src += [ia, ib]
-            dst += [ib, ia]
-            cost += [np.full(2 * len(ia), math.hypot(dr, dc))]
-        self.graph = scipy.sparse.csr_matrix(
-            (np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(rows * cols,) * 2
-        )
         # Nearest reachable cell of every cell: the robot may stand inside the inflated band.
         _, nearest = scipy.ndimage.distance_transform_edt(~ok, return_indices=True)
         self.nearest = nearest[0] * cols + nearest[1]
@@ -224,11 +209,6 @@ class _Planner:
     def centre(self, cell: int) -> np.ndarray:
         r, c = divmod(int(cell), self.shape[1])
         return np.asarray(self.reach.origin) + (np.array([c, r]) + 0.5) * self.reach.resolution
-
-    def paths_to(self, cell: int) -> np.ndarray:
-        """Predecessors toward ``cell``: ``pred[i]`` is the next cell from ``i`` on a shortest path."""
-        _, pred = scipy.sparse.csgraph.dijkstra(self.graph, indices=int(cell), return_predecessors=True)
-        return pred
 
 
 def _wrap(angle: float) -> float:
@@ -262,7 +242,6 @@ class _Driver:
             self.last_goal = self.target = goals[int(rng.integers(len(goals)))]
         else:
             self.target = int(p.cells[int(rng.integers(len(p.cells)))])
-        self.pred = p.paths_to(self.target)
         self.speed = float(rng.uniform(*d.cruise_speed))
         self.trip_time = 0.0
         self.best = math.inf
@@ -270,15 +249,11 @@ class _Driver:
         self.spin_left = 0.0
 
     def _waypoint(self, pose: np.ndarray) -> np.ndarray:
+        """The point ``lookahead`` along the route from the nearest reachable cell to the target."""
         p = self.planner
-        cell = int(p.flat(pose[:2])[0])
-        steps = max(1, round(self.drive.lookahead / p.reach.resolution))
-        for _ in range(steps):
-            nxt = self.pred[cell]
-            if nxt < 0:
-                break
-            cell = int(nxt)
-        return p.centre(cell)
+        target = p.centre(self.target)
+        ahead = p.expert.lookahead(p.centre(int(p.flat(pose[:2])[0])), target, self.drive.lookahead)
+        return target if ahead is None else ahead
 
     def free_ahead(self, y: np.ndarray) -> float:
         """Free travel [m] of the robot's front along its heading before the swept corridor meets a hit."""

@@ -374,9 +374,12 @@ class NavfnPlanner:
         costs: uint8 costmap ``(rows, cols)`` (:func:`uncertnav_env.planning.costmap.build_costmap`).
         grid: the costmap's grid.
         allow_unknown: whether unknown cells (255) may be traversed (navfn ``allow_unknown``; paper: False).
+        max_fields: most goal fields kept (the oldest is dropped first); None: every one.
     """
 
-    def __init__(self, costs: np.ndarray, grid: GridSpec, allow_unknown: bool = False):
+    def __init__(
+        self, costs: np.ndarray, grid: GridSpec, allow_unknown: bool = False, max_fields: int | None = None
+    ):
         costs = np.asarray(costs)
         if costs.shape != grid.shape:
             raise ValueError(f"NavfnPlanner: costs have shape {costs.shape}, the grid {grid.shape}")
@@ -386,6 +389,9 @@ class NavfnPlanner:
         self._h = traversal_costs(costs, allow_unknown)
         self._hp = _padded(self._h)
         self._fields: dict[tuple[int, int], np.ndarray] = {}
+        if max_fields is not None and max_fields < 1:
+            raise ValueError(f"NavfnPlanner: max_fields must be >= 1 or None, got {max_fields!r}")
+        self._max_fields = max_fields
         self._cleared: dict[tuple[tuple[int, int], tuple[int, int]], np.ndarray] = {}
         self._free_h = traversal_costs(np.array([[FREE_SPACE]], np.uint8))[0, 0]
 
@@ -393,6 +399,8 @@ class NavfnPlanner:
         """The (cached) :func:`potential` field of ``goal_cell``."""
         key = _check_cell(goal_cell, self._h.shape, "goal_cell")
         if key not in self._fields:
+            if self._max_fields is not None and len(self._fields) >= self._max_fields:
+                del self._fields[next(iter(self._fields))]
             self._fields[key] = _field(self._hp, key)
         return self._fields[key]
 
