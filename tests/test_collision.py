@@ -546,3 +546,148 @@ def test_result_folder_swap_without_renameat2(tmp_path, monkeypatch):
     _write_run(out, "new", maps=False)
     assert _contents(out) == {"results.json": "new", "table.md": "new", "fig6_maps.png": "new"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["collision"]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Viewpoints of the mapping run and its coverage
+
+
+def _view_world():
+    """A 6 x 4 m room with a glass pane across x = 3 (y 0..2), a table top 1 m off the south wall (room to view
+    its south face), and a block flush against the north wall (its back face is not exposed)."""
+    from uncertnav_env.world import world_from_dict
+
+    return world_from_dict(
+        {
+            "format": "uncertnav-world",
+            "version": 1,
+            "name": "views",
+            "obstacles": [
+                {"kind": "wall", "points": [[0, 0], [6, 0], [6, 4], [0, 4], [0, 0]], "thickness": 0.1},
+                {"kind": "glass", "points": [[3, 0.05], [3, 2]], "mullion_spacing": 0, "thickness": 0.02},
+                {"kind": "table", "center": [4.6, 1.5], "size": [0.8, 0.8]},
+                {
+                    "kind": "block",
+                    "polygon": [[1.0, 3.5], [2.0, 3.5], [2.0, 3.95], [1.0, 3.95]],
+                    "height": 1.0,
+                },
+            ],
+            "start": {"xy": [0.5, 0.5]},
+            "goals": [{"name": "w", "xy": [0.5, 1.0]}, {"name": "e", "xy": [5.5, 1.0]}],
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def view_world():
+    from uncertnav_env.collision import viewpoints as vp
+    from uncertnav_env.reachability import reachability
+
+    world = _view_world()
+    reach = reachability(world, 0.18, 0.05, 1.2)
+    return world, reach, vp.solid_faces(world, reach, 1.2, 0.3, 0.1)
+
+
+def test_exposed_faces_face_the_reachable_space(view_world):
+    from uncertnav_env.collision import viewpoints as vp
+
+    world, reach, faces = view_world
+    assert len(faces) > 100 and np.allclose(np.hypot(*faces.normals.T), 1.0)
+    # every exposed point has room for the robot in front of it and is on the outside of every solid
+    front = faces.points + 0.3 * faces.normals
+    assert reach.is_reachable(front).mean() > 0.95
+    # the room's outer wall faces and the block's back face (0.05 m from the wall) are not exposed
+    assert faces.points[:, 0].min() > 0.0 and faces.points[:, 1].max() < 3.96
+    block = faces.obstacle == 3
+    assert block.any() and not np.any(faces.normals[block, 1] > 0.5)
+    # both sides of the pane and all four sides of the table top are exposed; the glass is invisible
+    pane = (faces.obstacle == 1) & faces.invisible
+    assert set(np.sign(faces.normals[pane, 0]).astype(int)) >= {-1, 1} and pane.sum() >= 30
+    table_top = (faces.obstacle == 2) & faces.invisible
+    assert len({tuple(np.round(n).astype(int)) for n in faces.normals[table_top]}) == 4
+    assert vp.ViewpointConfig().faces == "invisible"
+
+
+def test_greedy_cover_fills_every_need_and_stops_when_nothing_helps():
+    from uncertnav_env.collision.viewpoints import greedy_cover
+
+    # candidate 0 sees points 0 and 1, candidate 1 sees point 1 only, candidate 2 sees point 2 a little
+    cand = np.array([0, 0, 1, 2])
+    face = np.array([0, 1, 1, 2])
+    gain = np.array([5.0, 5.0, 10.0, 1.0])
+    chosen, used = greedy_cover(cand, face, gain, np.array([5.0, 8.0, 0.0]), 3)
+    assert chosen == [0, 1]  # 10 from candidate 0, then the 3 point 1 still lacks from candidate 1
+    assert used.tolist() == [5.0, 5.0, 3.0, 0.0]
+    assert greedy_cover(cand, face, gain, np.zeros(3), 3)[0] == []
+
+
+def test_plan_viewpoints_covers_a_deficit_and_records_only_what_it_needs(view_world):
+    from uncertnav_env.collision import viewpoints as vp
+    from uncertnav_env.lidar import Lidar
+
+    world, reach, faces = view_world
+    cfg = vp.ViewpointConfig()
+    lidar = Lidar(world, robot_height=1.2)
+    cands = vp.candidate_viewpoints(reach, cfg)
+    pairs = vp.visibility(faces, cands, vp.SightLine(world, lidar), cfg)
+    near, far = cfg.view_range
+    assert np.all((pairs[2] >= near) & (pairs[2] <= far) & (pairs[3] >= math.cos(cfg.max_incidence) - 1e-9))
+    per_scan = vp.hits_per_scan(pairs[2], pairs[3], 128, lidar.config.fov, 0.05)
+    assert per_scan[0] == pytest.approx(128 * 0.05 * pairs[3][0] / (lidar.config.fov * pairs[2][0]))
+    need = np.where((faces.obstacle == 1) & faces.invisible, 20.0, 0.0)  # the pane lacks 20 beams per cell
+    views = vp.plan_viewpoints(faces, cands, pairs, per_scan, need, cfg)
+    assert 1 <= len(views) <= 6 and all(1 <= v.scans <= cfg.dwell_scans for v in views)
+    # every pane point gets its 20 beams from the chosen viewpoints' scans
+    got = np.zeros(len(faces))
+    for v in views:
+        mine = np.all(cands[pairs[0]] == v.xy, axis=1)
+        np.add.at(got, pairs[1][mine], per_scan[mine] * v.scans)
+    viewable = np.zeros(len(faces), dtype=bool)
+    viewable[pairs[1]] = True
+    assert np.all(got[(need > 0) & viewable] >= 20.0 - 1e-9)
+    # each viewpoint's sweep is centred on its points: the pane at x = 3 lies ahead of it
+    for v in views:
+        toward = np.array([3.0 - v.xy[0], 1.0 - v.xy[1]])
+        assert np.cos(v.heading - math.atan2(toward[1], toward[0])) > 0.5
+
+
+def test_required_hits_is_the_fewest_peak_votes_past_the_threshold():
+    from uncertnav_env.collision.viewpoints import peak_vote, required_hits
+
+    n, vote = required_hits(0.01, 0.75), peak_vote(0.01)
+    assert 0 < vote <= 0.01 * math.log(0.97 / 0.03)
+    assert n * vote >= math.log(3.0) > (n - 1) * vote
+    assert required_hits(0.02, 0.75) == math.ceil(n / 2) or required_hits(0.02, 0.75) == math.ceil(n / 2) + 1
+
+
+def test_viewpoint_rounds_make_the_invisible_faces_lethal_in_the_oracle_map():
+    """The goal tour alone sees the pane's far side only at grazing angles; planned viewpoints fix it."""
+    from uncertnav_env.collision import mapping_run as mr
+    from uncertnav_env.collision import viewpoints as vp
+    from uncertnav_env.lidar import Lidar
+    from uncertnav_env.physics import RobotConfig
+
+    world, robot = _view_world(), RobotConfig()
+    lidar = Lidar(world, robot_height=robot.height)
+    grid = GridSpec.around(world.bounds, 0.05, margin=0.5)
+    passing = {}
+    for rounds in (0, 2):
+        cfg = ex.BenchmarkConfig(viewpoints=vp.ViewpointConfig(rounds=rounds))
+        run = mr.record_mapping_run(world, lidar, robot, grid, cfg, np.random.default_rng(0))
+        lo = mr.oracle_log_odds(run.poses, lidar, run.y, grid, cfg)
+        ok = vp.face_peak(run.faces, lo, grid) >= math.log(3.0)
+        passing[rounds] = ok[run.faces.invisible].mean()
+        assert (len(run.viewpoints) > 0) == (rounds > 0 and passing.get(0, 1.0) < 1.0)
+    assert passing[2] >= 0.99 and passing[2] > passing[0]
+
+
+def test_procedural_floors_are_held_out_and_bad_methods_name_the_known_ones(capsys, tmp_path):
+    from uncertnav_env.collision.run import held_out_floor
+    from uncertnav_env.data import TRAIN_FLOOR_SEED_BASE
+
+    a, b = held_out_floor(3, 0), held_out_floor(3, 1)
+    assert a.name != b.name and held_out_floor(3, 0).name == a.name
+    with pytest.raises(ValueError, match="never trained on|training data"):
+        held_out_floor(TRAIN_FLOOR_SEED_BASE, 0)
+    assert benchmark_main(["--methods", "laplace", "nope", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown 'nope'; known: slam," in capsys.readouterr().err

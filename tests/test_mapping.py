@@ -331,3 +331,44 @@ def test_perturb_poses_drifts_with_distance_and_is_seeded():
     np.testing.assert_array_equal(perturb_poses(poses, np.random.default_rng(5), 0.0, 0.0), poses)
     still = np.zeros((10, 3))
     np.testing.assert_array_equal(perturb_poses(still, np.random.default_rng(5), 0.1, 0.1), still)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The one world rasteriser
+
+
+def _solid(polygon, obstacle=0):
+    from uncertnav_env.world import Solid
+
+    return Solid(np.asarray(polygon, dtype=np.float64), "wood", 0.0, 1.0, obstacle, "block")
+
+
+def test_rasteriser_touched_centres_and_grown_cells_agree_with_geometry():
+    import shapely
+
+    from uncertnav_env.mapping.ground_truth import disc_cells, label_solids, rasterize_solids
+
+    grid = GridSpec((0.0, 0.0), 0.1, (30, 40))
+    # a 2 cm pane between the centres of column 10 and a square over cells (10..14, 20..24)
+    pane = _solid([[1.01, 0.52], [1.03, 0.52], [1.03, 2.48], [1.01, 2.48]], 1)
+    square = _solid([[2.03, 1.03], [2.47, 1.03], [2.47, 1.47], [2.03, 1.47]], 2)
+    touched = rasterize_solids([pane, square], grid)
+    centres = rasterize_solids([pane, square], grid, cells="centres")
+    rc = np.argwhere(np.ones(grid.shape, dtype=bool))
+    boxes = shapely.box(*(grid.origin + rc[:, ::-1] * 0.1).T, *(grid.origin + (rc[:, ::-1] + 1) * 0.1).T)
+    union = shapely.union_all([shapely.Polygon(s.polygon) for s in (pane, square)])
+    assert np.array_equal(
+        touched.ravel(), shapely.intersects(boxes, union)
+    )  # touching a cell's square counts
+    assert not centres[:, 10].any() and touched[5:25, 10].all()  # the pane lies between column 10's centres
+    assert centres[10:15, 20:25].all() and centres.sum() == 25
+    grown = rasterize_solids([square], grid, grow=0.18, cells="centres")
+    centre_xy = grid.cell_center(rc)
+    near = shapely.distance(shapely.points(centre_xy), shapely.Polygon(square.polygon)) < 0.18 - 0.004
+    assert np.all(grown.ravel()[near])  # the polygon buffer may be inscribed by 3.5 mm, no more
+    labels = label_solids([pane, square], grid, [7, 9])
+    assert set(np.unique(labels)) == {0, 7, 9} and np.array_equal(labels > 0, touched)
+    disc = disc_cells(touched, grid, 0.15)
+    assert disc[touched].all() and disc[10, 19] and not disc[10, 18]  # 0.1 m from a touched centre, not 0.2 m
+    with pytest.raises(ValueError, match="cells must be"):
+        rasterize_solids([pane], grid, cells="corners")

@@ -482,3 +482,57 @@ def test_follower_rejects_bad_input():
         PathFollower(np.zeros((0, 2)))
     with pytest.raises(ValueError, match="lookahead"):
         FollowerConfig(lookahead=0.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The one ground-truth planner
+
+
+@pytest.fixture(scope="module")
+def walled_world():
+    """A 6 x 3 m room split by a wall at x = 3 with a 1 m door at y 2..3 (the far side of the wall)."""
+    from uncertnav_env.world import world_from_dict
+
+    return world_from_dict(
+        {
+            "format": "uncertnav-world",
+            "version": 1,
+            "name": "door",
+            "obstacles": [
+                {"kind": "wall", "points": [[0, 0], [6, 0], [6, 3], [0, 3], [0, 0]], "thickness": 0.1},
+                {"kind": "wall", "points": [[3, 0], [3, 2]], "thickness": 0.1},
+            ],
+            "start": {"xy": [1.0, 1.0]},
+            "goals": [{"name": "a", "xy": [1.0, 1.0]}, {"name": "b", "xy": [5.0, 1.0]}],
+        }
+    )
+
+
+def test_ground_truth_planner_keeps_its_clearance_and_looks_ahead_along_the_plan(walled_world):
+    import shapely
+
+    from uncertnav_env.planning.expert import GroundTruthPlanner, ground_truth_planner
+
+    planner = ground_truth_planner(walled_world, 0.18, 1.2)  # clearance 0.33 m
+    a, b = np.array([1.0, 1.0]), np.array([5.0, 1.0])
+    path = planner.plan(a, b)
+    assert path is not None and np.allclose(path[[0, -1]], [a, b])
+    solids = shapely.union_all([shapely.Polygon(s.polygon) for s in walled_world.solids])
+    assert shapely.distance(shapely.LineString(path), solids) > 0.33 - 0.05  # one cell of raster slack
+    assert path[:, 1].max() > 2.0  # through the door
+    ahead = planner.lookahead(a, b, 1.0)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    k = np.searchsorted(arc, 1.0)
+    assert shapely.distance(shapely.Point(ahead), shapely.LineString(path[: k + 1])) < 1e-9
+    kept = planner._route[1]
+    assert np.allclose(planner.lookahead(a, b, 100.0), b)
+    # the kept plan is reused from a point near it, and replaced when the start strays
+    assert planner.lookahead(path[5], b, 0.5) is not None and planner._route[1] is kept
+    far = planner.lookahead(np.array([1.0, 2.5]), b, 0.5)
+    assert far is not None and planner._route[1] is not kept
+    # a goal inside the clearance of the wall is refused; fields are bounded on request
+    assert planner.plan(a, np.array([2.8, 1.0])) is None
+    small = GroundTruthPlanner(walled_world, 0.3, 1.2, 0.1, max_fields=1)
+    for goal in (b, np.array([4.0, 2.0]), np.array([5.0, 2.0])):
+        assert small.plan(a, goal) is not None
+    assert len(small.navfn._fields) == 1
