@@ -295,8 +295,8 @@ def score_room():
         "version": 1,
         "name": "scores",
         "obstacles": [
-            {"kind": "wall", "points": [[0, 0], [6, 0], [6, 4], [0, 4], [0, 0]], "thickness": 0.1},
-            {"kind": "glass", "points": [[3, 0.05], [3, 2]], "mullion_spacing": 0, "thickness": 0.02},
+            _ROOM_WALL,
+            _ROOM_PANE,
             {"kind": "block", "polygon": [[1.5, 2.8], [4.5, 2.8], [4.5, 3.001], [1.5, 3.001]], "height": 1.0},
             {"kind": "table", "center": [4.3, 1.0], "size": [0.8, 0.8]},
         ],
@@ -552,30 +552,20 @@ def test_result_folder_swap_without_renameat2(tmp_path, monkeypatch):
 # Viewpoints of the mapping run and its coverage
 
 
+_ROOM_WALL = {"kind": "wall", "points": [[0, 0], [6, 0], [6, 4], [0, 4], [0, 0]], "thickness": 0.1}
+_ROOM_PANE = {"kind": "glass", "points": [[3, 0.05], [3, 2]], "mullion_spacing": 0, "thickness": 0.02}
+
+
 def _view_world():
-    """A 6 x 4 m room with a glass pane across x = 3 (y 0..2), a table top 1 m off the south wall (room to view
-    its south face), and a block flush against the north wall (its back face is not exposed)."""
+    """The score room's walls and pane, a table top 1 m off the south wall (room to view its south face), and a
+    block flush against the north wall (its back face is not exposed)."""
     from uncertnav_env.world import world_from_dict
 
-    return world_from_dict(
-        {
-            "format": "uncertnav-world",
-            "version": 1,
-            "name": "views",
-            "obstacles": [
-                {"kind": "wall", "points": [[0, 0], [6, 0], [6, 4], [0, 4], [0, 0]], "thickness": 0.1},
-                {"kind": "glass", "points": [[3, 0.05], [3, 2]], "mullion_spacing": 0, "thickness": 0.02},
-                {"kind": "table", "center": [4.6, 1.5], "size": [0.8, 0.8]},
-                {
-                    "kind": "block",
-                    "polygon": [[1.0, 3.5], [2.0, 3.5], [2.0, 3.95], [1.0, 3.95]],
-                    "height": 1.0,
-                },
-            ],
-            "start": {"xy": [0.5, 0.5]},
-            "goals": [{"name": "w", "xy": [0.5, 1.0]}, {"name": "e", "xy": [5.5, 1.0]}],
-        }
-    )
+    block = {"kind": "block", "polygon": [[1.0, 3.5], [2.0, 3.5], [2.0, 3.95], [1.0, 3.95]], "height": 1.0}
+    table = {"kind": "table", "center": [4.6, 1.5], "size": [0.8, 0.8]}
+    goals = [{"name": "w", "xy": [0.5, 1.0]}, {"name": "e", "xy": [5.5, 1.0]}]
+    data = {"format": "uncertnav-world", "version": 1, "name": "views", "start": {"xy": [0.5, 0.5]}}
+    return world_from_dict(data | {"obstacles": [_ROOM_WALL, _ROOM_PANE, table, block], "goals": goals})
 
 
 @pytest.fixture(scope="module")
