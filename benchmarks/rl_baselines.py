@@ -9,13 +9,15 @@ Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.train`` on the 
 * ``oracle``: the true distance y as the channels (an upper bound).
 
 Each configuration trains with ``--seeds`` seeds for the same wall-clock budget (``--minutes`` each, two runs
-at a time on the two cores) on ``UncertNavProceduralRoomTask-v0`` (room-level tasks, 1-4 m, a floor per reset
-from 100 generated ones), then is evaluated on room-level tasks of the built-in floors ``teaching_room``,
-``office_floor3`` and ``university_floor`` (never seen in training), the same seeded tasks for every policy.
-Writes ``--out``/results.json, table.md and learning_curves.png (success and collisions by material against
-env steps, on the training preset).
+at a time on the two cores) on ``--train-env`` (default ``UncertNavProceduralRoomTask-v0``: room-level tasks,
+1-4 m, a floor per reset from 100 generated ones), then is evaluated on the tasks of that preset on each of
+``--eval-worlds`` (default the built-in floors ``teaching_room``, ``office_floor3`` and ``university_floor``,
+never seen in training), the same seeded tasks for every policy. Writes ``--out``/results.json, table.md and
+learning_curves.png (success and collisions by material against env steps, on the training preset).
 
     python benchmarks/rl_baselines.py [--minutes 5] [--seeds 0 1 2] [--episodes 60]
+    python benchmarks/rl_baselines.py --train-env UncertNavRoomTask-v0 --eval-worlds teaching_room \
+        --minutes 15 --seeds 0 1 --episodes 200 --out benchmarks/results/rl/room
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ N_ENVS = 16
 EVAL_SEED = 50_000
 
 
-def run_one(name: str, seed: int, out: Path, minutes: float, episodes: int) -> dict:
+def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
     """Train one configuration (in this process) and evaluate it on the held-out floors."""
     import torch
 
@@ -53,9 +55,9 @@ def run_one(name: str, seed: int, out: Path, minutes: float, episodes: int) -> d
 
     torch.set_num_threads(1)
     env_kwargs, map_wrapper = CONFIGS[name]
-    run_dir = out / "runs" / f"{name}_seed{seed}"
+    run_dir = args.out / "runs" / f"{name}_seed{seed}"
     config = TrainConfig(
-        env_id=TRAIN_ID,
+        env_id=args.train_env,
         env_kwargs=env_kwargs,
         map_wrapper=map_wrapper,
         total_steps=20_000_000,
@@ -67,22 +69,24 @@ def run_one(name: str, seed: int, out: Path, minutes: float, episodes: int) -> d
         hyperparameters=HYPERPARAMETERS,
         tensorboard=False,
     )
-    trained = train(config, run_dir, progress=False, time_limit_s=60.0 * minutes)
+    trained = train(config, run_dir, progress=False, time_limit_s=60.0 * args.minutes)
     held_out = {}
-    for world in HELD_OUT:
-        result = evaluate_run(run_dir, world=world, episodes=episodes, seed=EVAL_SEED)
+    for world in args.eval_worlds:
+        result = evaluate_run(run_dir, world=world, episodes=args.episodes, seed=EVAL_SEED)
         result.write(run_dir / "held_out" / world)
         held_out[world] = result.summary()
     curve = json.loads((run_dir / "evaluations.json").read_text())
     return {"config": name, "seed": seed, "train": trained, "held_out": held_out, "curve": curve}
 
 
-def heuristic(episodes: int) -> dict:
+def heuristic(args: argparse.Namespace) -> dict:
     from uncertnav_env.evaluation import evaluate
 
     return {
-        world: evaluate("go_to_goal", TRAIN_ID, world=world, episodes=episodes, seed=EVAL_SEED).summary()
-        for world in HELD_OUT
+        world: evaluate(
+            "go_to_goal", args.train_env, world=world, episodes=args.episodes, seed=EVAL_SEED
+        ).summary()
+        for world in args.eval_worlds
     }
 
 
@@ -124,7 +128,7 @@ def table(rows: dict[str, dict], per_seed: dict[str, list[float]], steps: dict[s
     return "\n".join(lines) + "\n"
 
 
-def plot(runs: list[dict], path: Path) -> None:
+def plot(runs: list[dict], path: Path, train_env: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -159,7 +163,7 @@ def plot(runs: list[dict], path: Path) -> None:
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
     axes[0].legend()
-    fig.suptitle(f"PPO on {TRAIN_ID} (training preset, 40 seeded episodes per point; one line per seed)")
+    fig.suptitle(f"PPO on {train_env} (training preset, 40 seeded episodes per point; one line per seed)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -173,10 +177,12 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
     p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     p.add_argument("--parallel", type=int, default=2, help="runs at a time (one core each)")
+    p.add_argument("--train-env", default=TRAIN_ID, help=f"training preset (default {TRAIN_ID})")
+    p.add_argument("--eval-worlds", nargs="+", default=list(HELD_OUT), help="worlds of the evaluation")
     p.add_argument("--run", nargs=2, metavar=("CONFIG", "SEED"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.run:  # a worker: one run, its record as JSON on stdout's last line
-        record = run_one(args.run[0], int(args.run[1]), args.out, args.minutes, args.episodes)
+        record = run_one(args.run[0], int(args.run[1]), args)
         print(json.dumps(record))
         return
     t0 = time.perf_counter()
@@ -184,7 +190,8 @@ def main() -> None:
 
     def launch(job):
         cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
-               "--minutes", str(args.minutes), "--episodes", str(args.episodes)]  # fmt: skip
+               "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
+               "--eval-worlds", *args.eval_worlds]  # fmt: skip
         done = subprocess.run(
             cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
         )
@@ -195,7 +202,7 @@ def main() -> None:
 
     with ThreadPoolExecutor(args.parallel) as pool:
         runs = list(pool.map(launch, jobs))
-    g2g = heuristic(args.episodes)
+    g2g = heuristic(args)
     rows = {"go_to_goal heuristic": pooled(list(g2g.values()))}
     per_seed, steps = {}, {}
     for name in args.configs:
@@ -211,13 +218,13 @@ def main() -> None:
             )
             for n in args.configs
         }  # fmt: skip
-        for world in HELD_OUT
+        for world in args.eval_worlds
     }
     text = table(rows, per_seed, steps)
     out = {
         "benchmark": "rl_baselines",
-        "train_env": TRAIN_ID,
-        "held_out_floors": list(HELD_OUT),
+        "train_env": args.train_env,
+        "eval_worlds": list(args.eval_worlds),
         "minutes_per_run": args.minutes,
         "seeds": args.seeds,
         "episodes_per_floor": args.episodes,
@@ -234,7 +241,7 @@ def main() -> None:
 
     atomic_write_text(args.out / "results.json", json.dumps(to_jsonable(out), indent=1) + "\n")
     atomic_write_text(args.out / "table.md", text)
-    plot(runs, args.out / "learning_curves.png")
+    plot(runs, args.out / "learning_curves.png", args.train_env)
     print(text)
     print(json.dumps(per_floor, indent=1))
 
