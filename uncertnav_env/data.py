@@ -13,6 +13,12 @@ pose, the noisy laser ``x`` and the true distance ``y`` of :class:`~uncertnav_en
 ``office_floor3``) and the validation sets ``val2f`` (``university_floor``) and ``val3f``
 (``office_floor3``), recorded on separate trajectories from independent seeds and never used for training.
 
+Seed ranges: the generated training floors (:func:`training_floor`) use the diverse generator configuration
+:data:`~uncertnav_env.worldgen.DIVERSE_OFFICE` on procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed``
+(1,000,000 for the shipped data, dataset seed 0), floor ``i`` from ``default_rng([floor seed, i])`` as the
+env's ``floor_seed`` numbers them. Floor seeds ``0 <= floor_seed < 1,000,000`` are therefore held out from
+training: the env's procedural floors and the generalisation benchmark use them.
+
 Dataset file (``<split>.npz``, numpy ``savez_compressed``, written atomically; format
 ``"uncertnav-scans"`` version 1), M scans of N beams:
 
