@@ -47,8 +47,8 @@ BIG_WORLDS = {"map_12k": (1216, 1760), "map_50k": (2432, 3520)}
 """Big worlds: synthetic SLAM maps of these many cells (0.05 m) converted by ``from_ros_map`` (about 12k and
 50k block obstacles, one solid each)."""
 BIG_TARGETS = {"load_s": {"map_12k": 2.0, "map_50k": 10.0}, "scan_us": 60.0, "env_steps_per_s": 12000.0}
-"""Targets on the big worlds (best of the timed runs: the machine is shared): ``load_world`` [s], a 256-ray
-scan [us] and env steps/s."""
+"""Targets on the big worlds: ``load_world`` [s], a 256-ray scan [us] and env steps/s; ``met`` judges the best
+wall-clock run, the best run over CPU time is reported beside it (the machine may be shared)."""
 
 
 class NaivePymunkLidar:
@@ -99,15 +99,18 @@ def per_pose(scan: Callable[[np.ndarray], object], poses: np.ndarray, rays: int)
 
 
 def timed_rate(run: Callable[[], int], repeats: int, min_seconds: float) -> dict:
-    """Items per second of ``run`` (which returns how many items it processed): median and best of runs."""
+    """Items per second of ``run`` (which returns how many items it processed): median and best of runs over
+    wall-clock time, and the best over this process's CPU time (``best_cpu``: on a shared machine closer to what
+    an idle one gives, as time spent waiting for the CPU is left out)."""
     run()  # warm-up
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
-        items, start = 0, time.perf_counter()
+        items, start, cpu_start = 0, time.perf_counter(), time.process_time()
         while (elapsed := time.perf_counter() - start) < min_seconds or items == 0:
             items += run()
         rates.append(items / elapsed)
-    return {"median": statistics.median(rates), "best": max(rates)}
+        cpu_rates.append(items / max(time.process_time() - cpu_start, 1e-9))
+    return {"median": statistics.median(rates), "best": max(rates), "best_cpu": max(cpu_rates)}
 
 
 def free_poses(world: World, n: int, rng: np.random.Generator, clearance: float) -> np.ndarray:
@@ -224,11 +227,12 @@ def bench_big_world(
     """A map-derived world: conversion, ``load_world`` (reachability check included) time and peak memory,
     lidar set-up, 256-ray scans from free poses (one call per pose), env steps/s; and its scaling row."""
     path, convert_s = make_big_world(name, shape, args.seed, folder)
-    load_s = []
+    load_s, load_cpu_s = [], []
     for _ in range(args.load_repeats):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         world = load_world(path)
         load_s.append(time.perf_counter() - start)
+        load_cpu_s.append(time.process_time() - cpu_start)
     imports = "import sys; from uncertnav_env.world import load_world"
     start = time.perf_counter()
     lidar = Lidar(world, config)
@@ -242,14 +246,18 @@ def bench_big_world(
         "solids": len(world.solids),
         "file_mb": path.stat().st_size / 2**20,
         "convert_s": convert_s,
-        "load_world_s": {"median": statistics.median(load_s), "best": min(load_s)},
+        "load_world_s": {
+            "median": statistics.median(load_s),
+            "best": min(load_s),
+            "best_cpu": min(load_cpu_s),
+        },
         "load_world_peak_rss_mb": peak_rss_mb(f"{imports}\nload_world(sys.argv[1])", str(path)),
         "imports_only_peak_rss_mb": peak_rss_mb(imports),
         "lidar_setup_s": lidar_s,
         "segments": int(len(lidar.segments)),
         "grid_cell_m": float(lidar.grid.geometry[2]),
         "grid_entries": int(len(lidar.grid.entries)),
-        "scan_us_per_pose": {"median": 1e6 / scans["median"], "best": 1e6 / scans["best"]},
+        "scan_us_per_pose": _us(scans),
         "scan_note": f"{native} native rays pooled to {config.n_beams} bins, one call per pose, {len(poses)} poses",
     }
     row["grid_choice"] = bench_grid_choice(lidar, poses, args)
@@ -296,7 +304,7 @@ def bench_grid_choice(lidar: Lidar, poses: np.ndarray, args: argparse.Namespace)
                     "edges": edges,
                     "cell_m": cell,
                     "segments_per_nonempty_cell": float(counts.sum() / max(1, np.count_nonzero(counts))),
-                    "scan_us_per_pose": {"median": 1e6 / rate["median"], "best": 1e6 / rate["best"]},
+                    "scan_us_per_pose": _us(rate),
                     "chosen": edges == "merged" and math.isclose(cell, float(chosen[0].geometry[2])),
                 }
             )
@@ -321,23 +329,24 @@ def bench_env(world_name: str, args: argparse.Namespace) -> dict:
     actions = (
         np.random.default_rng(args.seed).uniform(box.low, box.high, (args.env_steps, 2)).astype(np.float32)
     )
-    rates, episodes = [], 0
+    rates, cpu_rates, episodes = [], [], 0
     for _ in range(args.repeats):
         env.reset(seed=args.seed)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
                 episodes += 1
         rates.append(len(actions) / (time.perf_counter() - start))
+        cpu_rates.append(len(actions) / max(time.process_time() - cpu_start, 1e-9))
     env.close()
     return {
         "id": "UncertNav-v0",
         "world": world_name,
         "wrappers": "as gymnasium.make returns it (TimeLimit, OrderEnforcing, PassiveEnvChecker)",
         "reset_ms": {"median": statistics.median(reset_ms), "max": max(reset_ms)},
-        "steps_per_s": {"median": statistics.median(rates), "best": max(rates)},
+        "steps_per_s": {"median": statistics.median(rates), "best": max(rates), "best_cpu": max(cpu_rates)},
         "steps_per_s_note": f"random uniform actions, resets on episode end included ({episodes} episodes)",
     }
 
@@ -428,6 +437,11 @@ def _cpus() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0
 
 
+def _us(rate: dict) -> dict:
+    """Microseconds per item of a :func:`timed_rate` result (same keys)."""
+    return {key: 1e6 / value for key, value in rate.items()}
+
+
 def _loadavg() -> list[float]:
     """The 1, 5 and 15 minute load averages (timings on a shared machine are only as good as these)."""
     return (
@@ -447,9 +461,12 @@ def _big_targets(big: list[dict]) -> dict:
             checks.append(
                 ("env_steps_per_s", row["env"]["steps_per_s"]["best"], BIG_TARGETS["env_steps_per_s"], True)
             )
-        for key, value, target, at_least in checks:
+        cpu = [row["load_world_s"]["best_cpu"], row["scan_us_per_pose"]["best_cpu"]]
+        cpu += [row["env"]["steps_per_s"]["best_cpu"]] if "env" in row else []
+        for (key, value, target, at_least), on_cpu in zip(checks, cpu, strict=True):
             met = value >= target if at_least else value <= target
-            out[f"{name}_{key}"] = {"measured_best": value, "target": target, "met": bool(met)}
+            out[f"{name}_{key}"] = {"measured_best": value, "measured_best_cpu_time": on_cpu, "target": target,
+                                    "met": bool(met)}  # fmt: skip
     return out
 
 
