@@ -12,7 +12,11 @@ id                                  world                  ``max_episode_steps``
 ==================================  =====================  ====================  ====================
 
 Task presets for reinforcement learning (``task="random"``: start and goal drawn over the reachable free
-space at a start-goal distance in ``goal_distance``; ``observation="unit"``: every channel scaled to [0, 1]):
+space at a start-goal distance in ``goal_distance``; ``observation="unit"``: every channel scaled to [0, 1];
+``progress="geodesic"``: the dense reward measures progress along the shortest free path, not the straight
+line into a glass wall; ``collision_penalty=1``: a collision still ends the episode, and so forgoes the +10 of
+the goal, but PPO trained with the -10 of the paper's ids learned to stand still: on the room preset, 400k
+steps gave 16% success with -10 and 62% with -1, ``benchmarks/results/rl/README.md``):
 
 ==================================  =====================  ==========  ==========  ====================
 id                                  world                  distance    steps       notes
@@ -43,7 +47,13 @@ from gymnasium.envs.registration import register, registry
 
 ENTRY_POINT = "uncertnav_env.envs.uncertnav:UncertNavEnv"
 VECTOR_ENTRY_POINT = "uncertnav_env.envs.vector:make_vector_env"
-_TASK = {"task": "random", "observation": "unit", "max_goal_distance": 32.0}
+_TASK = {
+    "task": "random",
+    "observation": "unit",
+    "max_goal_distance": 32.0,
+    "progress": "geodesic",
+    "collision_penalty": 1.0,
+}
 ENV_IDS: dict[str, dict] = {
     "UncertNav-v0": {"world": "university_floor", "max_episode_steps": 1000},
     "UncertNavFloor3-v0": {"world": "office_floor3", "max_episode_steps": 1000},
