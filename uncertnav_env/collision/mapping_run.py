@@ -65,6 +65,9 @@ def tour_order(world: World) -> list[int]:
     return nearest_first(world.goal_points, np.asarray(world.start[:2]))
 
 
+_MARGINS = (0.15, 0.03)
+"""Safety margins [m] beyond the robot radius of the mapping run's routes: the wide one wherever it leads, the
+narrow one into places only a passage barely wider than the robot leads to."""
 _GOAL_TURN_RATE = 1.0
 """Turn rate [rad/s] of the full turn at every goal of the goal tour."""
 _IN_VIEW = math.radians(120.0)
@@ -80,8 +83,13 @@ class _Drive:
         self, world: World, robot: RobotConfig, grid: GridSpec, lidar: Lidar, config: BenchmarkConfig
     ):
         self.physics = Physics(world, robot, dt=config.scan_period)
-        self.planner = ground_truth_planner(world, robot.radius, robot.height, grid)
+        self.planners = [
+            ground_truth_planner(world, robot.radius, robot.height, grid, margin=m) for m in _MARGINS
+        ]
         self.follower = FollowerConfig(max_linear_speed=config.tour_speed, lookahead=0.5, goal_tolerance=0.25)
+        self.travel = replace(
+            self.follower, max_linear_speed=max(config.tour_speed, config.viewpoints.travel_speed)
+        )
         self.robot, self.config = robot, config
         self.sweep_rate = lidar.config.fov / lidar.config.n_beams / 2 / config.scan_period
         """Turn rate [rad/s] of a viewpoint's sweep: half a beam bin per scan."""
@@ -91,13 +99,18 @@ class _Drive:
         self.collisions += self.physics.step(v, w) is not None
         self.poses.append(self.physics.pose)
 
-    def go(self, xy: np.ndarray) -> bool:
-        """Drive to ``xy`` [m]; False when the true map has no path there."""
-        path = self.planner.plan(self.physics.pose[:2], np.asarray(xy, dtype=np.float64))
+    def go(self, xy: np.ndarray, follower_cfg: FollowerConfig | None = None) -> bool:
+        """Drive to ``xy`` [m] (at the tour speed, or as ``follower_cfg`` says); False when the true map has no
+        path there."""
+        start, goal = self.physics.pose[:2], np.asarray(xy, dtype=np.float64)
+        path = next(
+            (p for p in (planner.plan(start, goal) for planner in self.planners) if p is not None), None
+        )
         if path is None:
             return False
-        follower = PathFollower(path, self.follower)
-        budget = int(3 * follower.length / (self.config.tour_speed * self.config.scan_period)) + 50
+        follower_cfg = follower_cfg or self.follower
+        follower = PathFollower(path, follower_cfg)
+        budget = int(3 * follower.length / (follower_cfg.max_linear_speed * self.config.scan_period)) + 50
         for _ in range(budget):
             if follower.done(self.physics.pose):
                 break
@@ -111,8 +124,9 @@ class _Drive:
             self._step(0.0, w)
 
     def scan_at(self, view: Viewpoint) -> None:
-        """Drive to a viewpoint, face its points if they are out of view, and sweep through its scans."""
-        if not self.go(np.array(view.xy)):
+        """Drive to a viewpoint (at the travel speed), face its points if they are out of view, and sweep through
+        its scans."""
+        if not self.go(np.array(view.xy), self.travel):
             return
         off = (view.heading - self.physics.pose[2] + math.pi) % (2 * math.pi) - math.pi
         if abs(off) > math.pi - _IN_VIEW:

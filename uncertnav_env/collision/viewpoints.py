@@ -62,6 +62,8 @@ class ViewpointConfig:
         hit_margin: planned beams per face point, in units of the beams its log-odds lacks.
         rounds: plan-and-drive rounds after the goal tour (0: the goal tour alone).
         dwell_scans: most scans recorded at one viewpoint, sweeping slowly (half a beam bin per scan).
+        travel_speed: top speed [m/s] between viewpoints (the goal tour keeps the tour speed; scans are recorded
+            all along).
         faces: which faces the viewpoints are planned for: ``"invisible"`` (default: those of the solids the
             lidar cannot see; the others are lethal in the SLAM layer of every costmap) or ``"all"``.
     """
@@ -74,6 +76,7 @@ class ViewpointConfig:
     hit_margin: float = 1.5
     rounds: int = 2
     dwell_scans: int = 60
+    travel_speed: float = 0.8
     faces: str = "invisible"
 
     def __post_init__(self) -> None:
@@ -86,7 +89,7 @@ class ViewpointConfig:
             raise ValueError(
                 f"ViewpointConfig.max_incidence must be in (0, pi/2) [rad], got {self.max_incidence!r}"
             )
-        for name in ("sample_spacing", "lattice", "hit_margin", "dwell_scans"):
+        for name in ("sample_spacing", "lattice", "hit_margin", "dwell_scans", "travel_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ViewpointConfig.{name} must be > 0, got {getattr(self, name)!r}")
         if self.faces not in ("invisible", "all"):
