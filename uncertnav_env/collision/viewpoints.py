@@ -3,7 +3,7 @@
 Algorithm 1 (alpha = 0.01) needs dozens of beams ending in a cell before its occupancy passes the 0.75 lethal
 threshold, and beams that graze a face pass through its cells and vote them free. A face seen only at grazing
 angles therefore never becomes lethal, even in the oracle map built from the true distance y. The mapping run
-plans for it, from the ground truth (docs/design.md section 5.2):
+plans for it, from the ground truth (docs/design.md section 5.6):
 
 1. **Faces** (:func:`solid_faces`): points every ``sample_spacing`` along every edge of every collidable solid,
    with the outward normal, kept where the face is *exposed*: outside every other solid and in front of a place
