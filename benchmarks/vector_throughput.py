@@ -129,22 +129,7 @@ def main() -> None:
     start = async_fork_start("laplace")
     print(f"AsyncVectorEnv(2, fork) with laplace channels: first observation after {start:.2f} s")
 
-    def best(channels, wrap=False, n=None):
-        rows = [
-            r
-            for r in results
-            if r["mode"].startswith("native") and r["channels"] == channels and r["map_wrapper"] == wrap
-        ]
-        rows = [r for r in rows if n is None or r["num_envs"] == n]
-        return max(r["env_steps_per_s"] for r in rows)
-
-    figures = {
-        "native_laser_best_steps_per_s": best("laser"),
-        "native_laplace_n64_steps_per_s": best("laplace", n=64),
-        "native_mc_dropout_n64_steps_per_s": best("mc_dropout", n=64),
-        "native_map_laplace_n64_steps_per_s": best("laplace", True, 64),
-        "async2_fork_laplace_start_s": round(start, 2),
-    }
+    figures = headline_figures(results, start)
     met = {k: (v <= TARGETS[k] if k.endswith("_s") and not k.endswith("per_s") else v >= TARGETS[k])
            for k, v in figures.items()}  # fmt: skip
     out = {
@@ -167,6 +152,27 @@ def main() -> None:
     plot(results, args.out.with_suffix(".png"))
     print(json.dumps({"figures": figures, "meets_targets": met}, indent=2))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+def headline_figures(results: list[dict], fork_start_s: float) -> dict[str, float]:
+    """The figures of :data:`TARGETS`: best native rates (over N, or at N = 64) and the fork start-up time."""
+
+    def best(channels, wrap=False, n=None):
+        rows = [
+            r
+            for r in results
+            if r["mode"].startswith("native") and r["channels"] == channels and r["map_wrapper"] == wrap
+        ]
+        rows = [r for r in rows if n is None or r["num_envs"] == n]
+        return max(r["env_steps_per_s"] for r in rows)
+
+    return {
+        "native_laser_best_steps_per_s": best("laser"),
+        "native_laplace_n64_steps_per_s": best("laplace", n=64),
+        "native_mc_dropout_n64_steps_per_s": best("mc_dropout", n=64),
+        "native_map_laplace_n64_steps_per_s": best("laplace", True, 64),
+        "async2_fork_laplace_start_s": round(fork_start_s, 2),
+    }
 
 
 def plot(results: list[dict], path: Path) -> None:
