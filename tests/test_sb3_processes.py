@@ -1,5 +1,6 @@
 """SB3ProcessVecEnv: robots split over worker processes step exactly like one native vector env of them all,
-through resets, seeds and attribute calls; a failing worker raises its error instead of hanging."""
+through resets, seeds and attribute calls; a failing worker raises its error instead of hanging. (Training
+with the default start method, forkserver, is tested through ``uncertnav-rl``: tests/test_rl.py.)"""
 
 from __future__ import annotations
 
@@ -56,15 +57,3 @@ def test_failing_worker_raises_its_error():
         sb3_vec_env(ENV_ID, 2, processes=2, start_method="fork", max_episode_steps=-3)
     with pytest.raises(ValueError, match="processes must be an integer"):
         sb3_vec_env(ENV_ID, 2, processes=3)
-
-
-@pytest.mark.timeout(120)
-def test_default_start_method_trains_ppo():
-    from stable_baselines3 import PPO
-
-    venv = sb3_vec_env(ENV_ID, 2, processes=2, max_episode_steps=10)  # forkserver: fresh worker interpreters
-    try:
-        PPO("MultiInputPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu").learn(32)
-    finally:
-        venv.close()
-    assert not any(p.is_alive() for p in venv._processes)
