@@ -287,15 +287,16 @@ def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entrie
     step_y, t_max_y, t_delta_y = _dda_axis(oy, dy, y0, cell, iy)
     while True:
         c = iy * nx + ix
-        for k in range(cell_start[c], cell_start[c + 1]):
+        k, end = np.uint64(cell_start[c]), np.uint64(cell_start[c + 1])  # unsigned: no negative-index checks
+        while k < end:
             t, cos_incidence = _hit(k, ox, oy, dx, dy, entries)
-            if t < 0.0:
-                continue
-            flags = int(entries[k, 5])
-            if t < best_y and flags & COLLIDABLE:
-                best_y = t
-            if t < best_x and (flags & OPAQUE or (flags & SPECULAR and cos_incidence >= cos_glass)):
-                best_x = t
+            if t >= 0.0:
+                flags = int(entries[k, 5])
+                if t < best_y and flags & COLLIDABLE:
+                    best_y = t
+                if t < best_x and (flags & OPAQUE or (flags & SPECULAR and cos_incidence >= cos_glass)):
+                    best_x = t
+            k += np.uint64(1)
         t_exit = min(t_max_x, t_max_y)
         if t_exit >= t1 or (best_x <= t_exit and best_y <= t_exit):
             break
