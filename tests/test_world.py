@@ -484,6 +484,16 @@ def test_saved_worlds_carry_no_yaml_aliases(tmp_path):
         (lambda d: json.dumps(d).replace('"version": 1', '"version": NaN'), "version", "unsupported"),
         (lambda d: '{"a": ' + "[" * 100_000 + "]" * 100_000 + "}", "<yaml>", "nested too deeply"),
         (lambda d: json.dumps(d)[:-1], "<yaml>", "not valid YAML"),  # cut off: neither JSON nor YAML
+        (
+            lambda d: json.dumps(d).replace("0.1", "1" + "0" * 400),
+            "obstacles[0].thickness",
+            "finite",
+        ),  # > float
+        (
+            lambda d: json.dumps(d).replace("[10, 0]", "[1" + "0" * 400 + ", 0]"),
+            "obstacles[0].points",
+            "pairs",
+        ),
     ],
 )
 def test_json_world_files_fail_as_clearly_as_yaml(tmp_path, text, field, words):

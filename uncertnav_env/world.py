@@ -201,8 +201,8 @@ class _Fields:
 
 
 def _number(f: _Fields, key: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise f.error(key, f"expected a finite number, got {v!r}")
+    if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
+        raise f.error(key, f"expected a finite number, got {_short(v)}")
     return float(v)
 
 
@@ -231,6 +231,14 @@ def _text(f: _Fields, key: str, v: Any) -> str:
     return v
 
 
+def _finite(value: int | float) -> bool:
+    """Whether a number is finite as a float (an int beyond the float range, as JSON can write, is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 _PLAIN_NUMBERS = (float, int)
 
 
@@ -250,15 +258,17 @@ def _plain_pairs(v: Any) -> bool:
 def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) -> np.ndarray:
     if isinstance(v, list) and len(v) > MAX_PIECES + 1:
         raise f.error(key, f"{len(v)} points, more than the limit of {MAX_PIECES + 1}")
-    if _plain_pairs(v):
-        arr = np.array(v, dtype=np.float64).reshape(-1, 2)
-        if np.isfinite(arr).all() and (len(arr) == 0 or np.abs(arr).max() <= MAX_COORDINATE):
-            if (n is None or len(arr) == n) and len(arr) >= min_n:
-                return arr
+    if _plain_pairs(v) and (n is None or len(v) == n) and len(v) >= min_n:
+        try:
+            arr = np.array(v, dtype=np.float64).reshape(-1, 2)
+        except OverflowError:  # an int beyond the float range: the full check names it
+            arr = np.full((1, 2), np.inf)
+        if np.isfinite(arr).all() and np.abs(arr).max() <= MAX_COORDINATE:
+            return arr
     if not isinstance(v, list) or any(
         not isinstance(p, list | tuple)
         or len(p) != 2
-        or any(isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c) for c in p)
+        or any(isinstance(c, bool) or not isinstance(c, int | float) or not _finite(c) for c in p)
         for p in v
     ):
         raise f.error(key, f"expected a list of [x, y] number pairs, got {_short(v)}")
