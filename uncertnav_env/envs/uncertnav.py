@@ -141,7 +141,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
       ``"procedural"``; ``procedural_floors``, ``floor_seed``: see Starting State.
     * ``lidar``: :class:`~uncertnav_env.lidar.LidarConfig` (default ``LidarConfig()``).
     * ``robot``: :class:`~uncertnav_env.physics.RobotConfig` (default ``RobotConfig()``).
-    * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``: adds ``hallucinated`` and
+    * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"``, ``"mc_dropout"`` or, on H+ (beyond the paper),
+      ``"laplace+"`` / ``"gaussian+"`` (:mod:`uncertnav_env.models.registry`): adds ``hallucinated`` and
       ``uncertainty`` from the shipped estimator (:func:`uncertnav_env.models.load_estimator`), loaded on first
       use in the process that steps the env and run on one torch thread (safe in forked workers); MC Dropout
       draws its masks from ``self.np_random``. ``"oracle"``: the true distance y with u-hat = 0.05 m (an upper
@@ -177,7 +178,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         *,
         lidar: LidarConfig | None = None,
         robot: RobotConfig | None = None,
-        uncertainty: Literal["laplace", "gaussian", "mc_dropout"] | None = None,
+        uncertainty: Literal["laplace", "gaussian", "mc_dropout", "laplace+", "gaussian+"] | None = None,
         collision: Literal["terminate", "continue"] = "terminate",
         action: Literal["normalized", "velocity"] = "normalized",
         task: Literal["goals", "random"] = "goals",
