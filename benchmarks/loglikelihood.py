@@ -8,17 +8,21 @@ Reads the validation sets ``val2f.npz`` / ``val3f.npz`` written by :func:`uncert
 
 * Table I: the average per-beam log-likelihood ln p(y-hat | mu = y, scale = u-hat) of eq. 3 / eq. 4 in metres
   (= that of the true y under the model centred on y-hat: both distributions are symmetric) for MC Dropout
-  (Gaussian), Ours (Gaussian) and Ours (Laplace), in the paper's layout, next to the paper's figures; also
+  (Gaussian), Ours (Gaussian) and Ours (Laplace), in the paper's layout, next to the paper's figures, and the
+  same two U models on H+ (``gaussian+``, ``laplace+``: beyond the paper); also
   split into beams where the laser sees the obstacle and "invisible" beams (x > y + 0.05 m: glass, table tops);
-* mean absolute error [m] of y-hat (H, and the MC-Dropout mean) and of the raw laser x against y, overall and
-  on invisible beams;
+* mean absolute error [m] of y-hat (the paper's H, H+ and the MC-Dropout mean) and of the raw laser x against
+  y: overall, on the beams the laser measures correctly ("visible": x <= y + 0.05 m) and on invisible beams;
+* the H+ targets (docs/design.md, "H+"): Laplace log-likelihood of H+ + U >= +1.0 nats per beam on Val2F, H+
+  error <= 0.05 m on visible beams, H+ overall error at most half the paper-H's; each with its measured value;
 * calibration: fraction of true distances inside each model's 50 % and 90 % central intervals;
 * Pearson correlation of u-hat with y-hat (Fig. 5: strong for MC Dropout in the paper, absent for ours);
 * inference timings: H + U at batch 1 [ms/scan] and batch 64 [scans/s], MC Dropout (50 passes) [ms/scan],
   against the targets of docs/design.md section 6 (median of repeated runs; the machine may be shared).
 
 Prints a table and one JSON document (also written to ``--out``) and draws Fig. 5 (u-hat against y-hat on
-Val2F, ours vs MC Dropout) to ``--figure``. MC Dropout is seeded by ``--seed``.
+Val2F: ours, ours with H+, MC Dropout) to ``--figure`` and the hold-out learning curves stored in the weights
+files to ``--curves``. MC Dropout is seeded by ``--seed``.
 """
 
 from __future__ import annotations
@@ -36,19 +40,28 @@ import torch
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.data import load_dataset
-from uncertnav_env.models import get_distribution, load_estimator
+from uncertnav_env.models import ESTIMATORS, get_distribution, load_estimator
 
 ROWS = [
     ("MC Dropout", "Gaussian", "mc_dropout"),
     ("Ours", "Gaussian", "gaussian"),
     ("Ours", "Laplace", "laplace"),
+    ("Ours H+", "Gaussian", "gaussian+"),
+    ("Ours H+", "Laplace", "laplace+"),
 ]
+DISTANCE = {"laser x": None, "H": "hallucination", "H+": "hallucination+"}
+"""The distance estimates whose errors are reported (the raw laser, the paper's H, H+)."""
 PAPER_TABLE_I = {"mc_dropout": (-2.55, -4.63), "gaussian": (-1.42, 1.48), "laplace": (1.65, 3.25)}
 """Paper Table I (Val2F, Val3F)."""
 SETS = ("val2f", "val3f")
 INVISIBLE_MARGIN = 0.05
 """A beam is 'invisible' when the laser overshoots the true distance by more than this [m]."""
 TARGETS = {"hu_batch1_ms": 0.5, "hu_batch64_scans_per_s": 2000.0, "mc_dropout_ms_per_scan": 5.0}
+H_PLUS_TARGETS = {
+    "laplace+_log_likelihood_val2f": ">= 1.0",
+    "hplus_mae_visible_m": "<= 0.05 (both sets)",
+    "hplus_mae_over_h_mae": "<= 0.5 (both sets)",
+}
 
 
 def predict_all(est, x: np.ndarray, rng: np.random.Generator, batch: int) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +86,7 @@ def explained_fraction(u: np.ndarray, y_hat: np.ndarray, max_range: float, bins:
 def model_figures(
     name: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray, invisible: np.ndarray, max_range: float
 ) -> dict:
-    dist = get_distribution("gaussian" if name == "mc_dropout" else name)
+    dist = get_distribution(ESTIMATORS[name].distribution)
     t = {
         k: torch.from_numpy(np.ascontiguousarray(v, dtype=np.float64))
         for k, v in (("y", y_hat), ("u", u_hat), ("t", y))
@@ -165,45 +178,154 @@ def draw_figure(
     tmp.replace(path)
 
 
+def error_figures(y_hat: np.ndarray, y: np.ndarray, visible: np.ndarray) -> dict:
+    """Mean absolute error [m] of a distance estimate: all beams, visible beams, invisible beams."""
+    err = np.abs(y_hat - y)
+    return {
+        "mae_m": float(err.mean()),
+        "mae_visible_m": float(err[visible].mean()),
+        "mae_invisible_m": float(err[~visible].mean()) if (~visible).any() else None,
+    }
+
+
+def evaluate_set(estimators: dict, x: np.ndarray, y: np.ndarray, max_range: float, rng) -> tuple[dict, dict]:
+    """Every figure of one validation set, and the ``(y_hat, u_hat)`` of each row."""
+    invisible = x > y + INVISIBLE_MARGIN
+    entry = {
+        "scans": len(x),
+        "beams": int(x.size),
+        "invisible_beam_fraction": float(invisible.mean()),
+        "errors": {},
+        "models": {},
+    }
+    for label, name in DISTANCE.items():
+        y_hat = x if name is None else predict_all(estimators[name], x, rng, 1024)[0]
+        entry["errors"][label] = error_figures(y_hat, y, ~invisible)
+    outputs = {}
+    for _, _, name in ROWS:
+        outputs[name] = predict_all(estimators[name], x, rng, 32 if name == "mc_dropout" else 1024)
+        entry["models"][name] = model_figures(name, *outputs[name], y, invisible, max_range)
+    return entry, outputs
+
+
+def h_plus_targets(sets: dict) -> dict:
+    """The H+ targets with their measured values and whether each is met."""
+    ll = sets["val2f"]["models"]["laplace+"]["log_likelihood"]
+    vis = {s: e["errors"]["H+"]["mae_visible_m"] for s, e in sets.items()}
+    ratio = {s: e["errors"]["H+"]["mae_m"] / e["errors"]["H"]["mae_m"] for s, e in sets.items()}
+    return {
+        "targets": H_PLUS_TARGETS,
+        "laplace+_log_likelihood_val2f": ll,
+        "hplus_mae_visible_m": vis,
+        "hplus_mae_over_h_mae": ratio,
+        "met": {
+            "laplace+_log_likelihood_val2f": ll >= 1.0,
+            "hplus_mae_visible_m": all(v <= 0.05 for v in vis.values()),
+            "hplus_mae_over_h_mae": all(r <= 0.5 for r in ratio.values()),
+        },
+    }
+
+
+def report_lines(results: dict, offset: float) -> list[str]:
+    """The printed tables: Table I (metres, then scaled), errors and calibration, H+ targets, timings."""
+    lines = [
+        "Table I: average log-likelihood over the validation sets (ours | paper)",
+        f"{'Algorithm':<12}{'Model':<10}{'Val2F':>22}{'Val3F':>22}",
+    ]
+    for algo, model, name in ROWS:
+        cells = [
+            f"{results['sets'][s]['models'][name]['log_likelihood']:12.2f} | "
+            + (f"{PAPER_TABLE_I[name][i]:6.2f}" if name in PAPER_TABLE_I else "     -")
+            for i, s in enumerate(SETS)
+        ]
+        lines.append(f"{algo:<12}{model:<10}{cells[0]:>22}{cells[1]:>22}")
+    lines.append(
+        f"(above in metres; the same on values scaled to [0, 1] by the max range, i.e. + {offset:.2f}:)"
+    )
+    for algo, model, name in ROWS:
+        cells = [f"{results['sets'][s]['models'][name]['log_likelihood_scaled']:12.2f}" for s in SETS]
+        lines.append(f"{algo:<12}{model:<10}{cells[0]:>13}{cells[1]:>22}")
+    lines += ["", f"{'set':<7}{'distance':<10}{'MAE':>8}{'MAE vis':>9}{'MAE inv':>9}"]
+    for s in SETS:
+        for label, e in results["sets"][s]["errors"].items():
+            lines.append(
+                f"{s:<7}{label:<10}{e['mae_m']:8.3f}{e['mae_visible_m']:9.3f}{e['mae_invisible_m']:9.3f}"
+            )
+    lines += [
+        "",
+        f"{'set':<7}{'model':<12}{'cov50':>7}{'cov90':>7}{'r(u,y)':>8}{'eta2':>6}{'r(|e|,y)':>9}{'LL vis':>10}{'LL inv':>10}",
+    ]
+    for s in SETS:
+        for _, _, name in ROWS:
+            m = results["sets"][s]["models"][name]
+            lines.append(
+                f"{s:<7}{name:<12}{m['coverage_50']:7.2f}{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:8.2f}"
+                f"{m['log_u_hat_explained_by_y_hat']:6.2f}{m['corr_abs_error_y_hat']:9.2f}"
+                f"{m['log_likelihood_visible']:10.2f}{m['log_likelihood_invisible']:10.2f}"
+            )
+    t, h = results["timings"], results["h_plus_targets"]
+    lines += [
+        "",
+        f"H+ targets: Laplace+ LL on Val2F {h['laplace+_log_likelihood_val2f']:.2f} (>= 1.0), H+ MAE on visible "
+        f"beams {', '.join(f'{v:.3f}' for v in h['hplus_mae_visible_m'].values())} m (<= 0.05), H+ MAE / H MAE "
+        f"{', '.join(f'{v:.2f}' for v in h['hplus_mae_over_h_mae'].values())} (<= 0.5); met: {h['met']}",
+        f"timings ({t['threads']} thread): H+U batch 1 {t['hu_batch1_ms']:.3f} ms/scan (target <= 0.5), "
+        f"batch 64 {t['hu_batch64_scans_per_s']:.0f} scans/s (>= 2000), "
+        f"MC Dropout 50 passes {t['mc_dropout_ms_per_scan']:.2f} ms/scan (<= 5)",
+    ]
+    return lines
+
+
+def draw_curves(path: Path, estimators: dict) -> None:
+    """Hold-out loss per epoch of every trained network (from the weights files' metadata), one panel per
+    loss (H: RMSLE, H+: MAE, U: NLL on scaled values)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = {"H, H_D (RMSLE)": ["hallucination", "mc_dropout"], "H+ (MAE, scaled)": ["hallucination+"]}
+    panels["U (NLL, scaled)"] = [n for _, _, n in ROWS if n != "mc_dropout"]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    for ax, (title, names) in zip(axes, panels.items(), strict=True):
+        for name in names:
+            hist = estimators[name].metadata["training"]["history"]
+            ax.plot([h["epoch"] for h in hist], [h["holdout_loss"] for h in hist], marker=".", label=name)
+        ax.set_title(f"hold-out {title}")
+        ax.set_xlabel("epoch")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data-dir", type=Path, default=Path("data"))
     parser.add_argument("--weights-dir", type=Path, default=None, help="default: the shipped weights")
     parser.add_argument("--out", type=Path, default=Path("results/loglikelihood.json"))
     parser.add_argument("--figure", type=Path, default=Path("results/fig5_uncertainty_vs_distance.png"))
+    parser.add_argument("--curves", type=Path, default=Path("results/learning_curves.png"))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-scans", type=int, default=None, help="use only the first scans of each set")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
 
-    estimators = {
-        n: load_estimator(n, args.weights_dir) for n in ("hallucination", "mc_dropout", "gaussian", "laplace")
-    }
+    names = {*(name for name in DISTANCE.values() if name), *(name for *_, name in ROWS)}
+    estimators = {n: load_estimator(n, args.weights_dir) for n in sorted(names)}
+    max_range = estimators["laplace"].max_range
     results: dict = {"sets": {}, "paper_table_i": PAPER_TABLE_I}
-    fig_panels = []
     for split in SETS:
         data = load_dataset(args.data_dir / f"{split}.npz")
         x, y = data.x[: args.max_scans], data.y[: args.max_scans]
-        invisible = x > y + INVISIBLE_MARGIN
-        entry = {
-            "scans": len(x),
-            "beams": int(x.size),
-            "invisible_beam_fraction": float(invisible.mean()),
-            "mae_x_m": float(np.mean(np.abs(x - y))),
-            "mae_x_invisible_m": float(np.mean(np.abs(x - y)[invisible])),
-            "models": {},
-        }
-        y_h = predict_all(estimators["hallucination"], x, rng, 1024)[0]
-        entry["mae_h_m"] = float(np.mean(np.abs(y_h - y)))
-        entry["mae_h_invisible_m"] = float(np.mean(np.abs(y_h - y)[invisible]))
-        outputs = {}
-        for _, _, name in ROWS:
-            y_hat, u_hat = predict_all(estimators[name], x, rng, 32 if name == "mc_dropout" else 1024)
-            outputs[name] = (y_hat, u_hat)
-            entry["models"][name] = model_figures(name, y_hat, u_hat, y, invisible, data.max_range)
-        results["sets"][split] = entry
+        results["sets"][split], outputs = evaluate_set(estimators, x, y, data.max_range, rng)
         if split == "val2f":
-            fig_panels = [("Ours (Laplace)", *outputs["laplace"]), ("MC Dropout", *outputs["mc_dropout"])]
+            panels = [(f"Ours ({n})", *outputs[n]) for n in ("laplace", "laplace+")]
+            panels.append(("MC Dropout", *outputs["mc_dropout"]))
+    results["h_plus_targets"] = h_plus_targets(results["sets"])
     results["timings"] = timings(args.weights_dir, rng)
     results["environment"] = {
         "python": platform.python_version(),
@@ -211,50 +333,10 @@ def main(argv: list[str] | None = None) -> dict:
         "machine": platform.machine(),
         "torch_threads_default": torch.get_num_threads(),
     }
-    draw_figure(args.figure, fig_panels, estimators["laplace"].max_range, rng)
-    results["figure"] = str(args.figure)
-
-    lines = [
-        "Table I: average log-likelihood over the validation sets (ours | paper)",
-        f"{'Algorithm':<12}{'Model':<10}{'Val2F':>22}{'Val3F':>22}",
-    ]
-    for algo, model, name in ROWS:
-        cells = [
-            f"{results['sets'][s]['models'][name]['log_likelihood']:12.2f} | {PAPER_TABLE_I[name][i]:6.2f}"
-            for i, s in enumerate(SETS)
-        ]
-        lines.append(f"{algo:<12}{model:<10}{cells[0]:>22}{cells[1]:>22}")
-    offset = np.log(estimators["laplace"].max_range)
-    lines.append(
-        f"(above in metres; the same on values scaled to [0, 1] by the max range, i.e. + {offset:.2f}:)"
-    )
-    for algo, model, name in ROWS:
-        cells = [f"{results['sets'][s]['models'][name]['log_likelihood_scaled']:12.2f}" for s in SETS]
-        lines.append(f"{algo:<12}{model:<10}{cells[0]:>13}{cells[1]:>22}")
-    lines.append("")
-    lines.append(
-        f"{'set':<7}{'model':<12}{'MAE yhat':>9}{'MAE inv':>9}{'cov50':>7}{'cov90':>7}{'r(u,y)':>8}"
-        f"{'eta2':>6}{'r(|e|,y)':>9}{'LL vis':>10}{'LL inv':>10}"
-    )
-    for s in SETS:
-        e = results["sets"][s]
-        lines.append(f"{s:<7}{'laser x':<12}{e['mae_x_m']:9.3f}{e['mae_x_invisible_m']:9.3f}")
-        lines.append(f"{s:<7}{'H':<12}{e['mae_h_m']:9.3f}{e['mae_h_invisible_m']:9.3f}")
-        for _, _, name in ROWS:
-            m = e["models"][name]
-            lines.append(
-                f"{s:<7}{name:<12}{m['mae_y_hat_m']:9.3f}{m['mae_y_hat_invisible_m']:9.3f}{m['coverage_50']:7.2f}"
-                f"{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:8.2f}{m['log_u_hat_explained_by_y_hat']:6.2f}"
-                f"{m['corr_abs_error_y_hat']:9.2f}{m['log_likelihood_visible']:10.2f}{m['log_likelihood_invisible']:10.2f}"
-            )
-    t = results["timings"]
-    lines.append("")
-    lines.append(
-        f"timings ({t['threads']} thread): H+U batch 1 {t['hu_batch1_ms']:.3f} ms/scan (target <= 0.5), "
-        f"batch 64 {t['hu_batch64_scans_per_s']:.0f} scans/s (>= 2000), "
-        f"MC Dropout 50 passes {t['mc_dropout_ms_per_scan']:.2f} ms/scan (<= 5)"
-    )
-    print("\n".join(lines), file=sys.stderr)
+    draw_figure(args.figure, panels, max_range, rng)
+    draw_curves(args.curves, estimators)
+    results["figure"], results["curves"] = str(args.figure), str(args.curves)
+    print("\n".join(report_lines(results, float(np.log(max_range)))), file=sys.stderr)
     text = json.dumps(results, indent=2)
     print(text)
     atomic_write_text(args.out, text + "\n")

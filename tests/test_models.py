@@ -13,6 +13,7 @@ from uncertnav_env.models import (
     ErrorDistribution,
     HallucinationEstimator,
     HallucinationNet,
+    HallucinationPlusNet,
     MCDropoutEstimator,
     UncertaintyEstimator,
     UncertaintyNet,
@@ -45,8 +46,12 @@ def _estimators():
     h = _randomise_bn(HallucinationNet())
     u = _randomise_bn(UncertaintyNet(), 1)
     hd = _randomise_bn(HallucinationNet(dropout=0.5), 2)
+    hp = _randomise_bn(HallucinationPlusNet(), 3)
     meta = {"note": "test", "val": {"mae": 0.1}}
     return {
+        "hallucination+": HallucinationEstimator({"h": hp}, MAX_RANGE, meta, name="hallucination+"),
+        "laplace+": UncertaintyEstimator({"h": hp, "u": u}, MAX_RANGE, "laplace", meta, name="laplace+"),
+        "gaussian+": UncertaintyEstimator({"h": hp, "u": u}, MAX_RANGE, "gaussian", meta, name="gaussian+"),
         "hallucination": HallucinationEstimator({"h": h}, MAX_RANGE, meta),
         "gaussian": UncertaintyEstimator({"h": h, "u": u}, MAX_RANGE, "gaussian", meta),
         "laplace": UncertaintyEstimator({"h": h, "u": u}, MAX_RANGE, "laplace", meta),
@@ -119,6 +124,80 @@ def test_inference_network_matches_reference(batch):
     with torch.no_grad():
         torch.testing.assert_close(inference_network(h)(x), h(x), atol=1e-5, rtol=1e-5)
         torch.testing.assert_close(inference_network(u)(xu), u(xu), atol=1e-5, rtol=1e-5)
+
+
+def test_h_plus_shapes_range_and_residual_path():
+    """H+ outputs x - relu(d) in [0, 1]: never beyond the laser, and exactly x where the correction is off."""
+    net = _randomise_bn(HallucinationPlusNet())
+    x = torch.rand(3, 1, 128, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        y = net(x)
+        assert y.shape == (3, 1, 128) and float(y.min()) >= 0.0
+        assert torch.all(y <= x + 1e-7)
+        net.head.bias.fill_(-1e3)  # the correction is <= 0 everywhere: the laser passes through
+        torch.testing.assert_close(net(x), x)
+        net.head.bias.fill_(1e3)  # a huge correction pulls every beam in to 0
+        assert float(net(x).max()) == 0.0
+
+
+def test_h_plus_uses_skips_and_context():
+    """Changing one far beam changes the correction near another (context through the encoder), and with a
+    zeroed bottleneck the skips still carry the input."""
+    net = _randomise_bn(HallucinationPlusNet())
+    seen = []
+    net.head.register_forward_hook(lambda _m, _i, out: seen.append(out))
+    x = torch.full((1, 1, 128), 0.9)
+    x2 = x.clone()
+    x2[0, 0, 40] = 0.1
+    with torch.no_grad():
+        net(x), net(x2)
+        assert not torch.allclose(seen[0][0, 0, 60:70], seen[1][0, 0, 60:70])
+        net.encoder[3][1].weight.zero_()
+        net.encoder[3][1].bias.fill_(-1.0)
+        net(x), net(x2)
+        assert not torch.allclose(seen[2], seen[3])
+
+
+def test_h_plus_bad_arguments_and_inference_copy():
+    with pytest.raises(ValueError, match="multiple of 16"):
+        HallucinationPlusNet(n_beams=100)
+    with pytest.raises(ValueError, match="stem"):
+        HallucinationPlusNet(stem=0)
+    net = _randomise_bn(HallucinationPlusNet())
+    x = torch.rand(4, 1, 128)
+    with torch.no_grad():
+        torch.testing.assert_close(inference_network(net)(x), net(x), atol=1e-5, rtol=1e-5)
+
+
+def test_registry_names_their_networks_and_bases():
+    from uncertnav_env.models import ESTIMATORS, UNCERTAINTY_ESTIMATORS
+    from uncertnav_env.models.estimators import NETWORK_CLASSES
+
+    assert {"laplace+", "gaussian+", "hallucination+"} <= set(ESTIMATORS)
+    assert {"laplace+", "gaussian+"} <= set(UNCERTAINTY_ESTIMATORS)
+    for name, kind in ESTIMATORS.items():
+        assert kind.h_class in NETWORK_CLASSES
+        if kind.family == "uncertainty":
+            base = ESTIMATORS[kind.base]
+            assert base.family == "hallucination" and base.h_class == kind.h_class, name
+            assert kind.distribution == kind.spline
+
+
+def test_weights_with_the_wrong_distance_network_are_refused(tmp_path):
+    est = _estimators()["laplace"]  # the paper's H inside
+    est.name = "laplace+"
+    est.save(tmp_path / "laplace+.pt")
+    with pytest.raises(
+        WeightsFileError, match=r"laplace\+\.pt: networks\.h: laplace\+ needs a HallucinationPlusNet"
+    ):
+        load_estimator("laplace+", weights_dir=tmp_path)
+
+
+@pytest.mark.parametrize("name", ["hallucination+", "laplace+", "gaussian+"])
+def test_shipped_h_plus_weights_load(name):
+    est = load_estimator(name)
+    assert est.name == name and type(est.networks["h"]) is HallucinationPlusNet
+    assert est.metadata["training"]["train_seconds"] <= 30 * 60
 
 
 def test_dropout_rate_and_scaling():
@@ -226,7 +305,10 @@ def test_registry_round_trip():
 # Estimators
 
 
-@pytest.mark.parametrize("name", ["hallucination", "gaussian", "laplace", "mc_dropout"])
+ALL_NAMES = ["hallucination", "gaussian", "laplace", "mc_dropout", "hallucination+", "gaussian+", "laplace+"]
+
+
+@pytest.mark.parametrize("name", ALL_NAMES)
 @pytest.mark.parametrize("shape", [(128,), (1, 128), (9, 128)])
 def test_estimator_predict_shapes(name, shape):
     est = _estimators()[name]
@@ -234,7 +316,7 @@ def test_estimator_predict_shapes(name, shape):
     y_hat, u_hat = est.predict(x)
     assert y_hat.shape == shape and y_hat.dtype == np.float32
     assert np.all((y_hat >= 0) & (y_hat <= MAX_RANGE))
-    if name == "hallucination":
+    if name.startswith("hallucination"):
         assert u_hat is None
     else:
         assert u_hat.shape == shape and u_hat.dtype == np.float32 and np.all(u_hat > 0)
@@ -338,7 +420,7 @@ def test_mc_dropout_matches_unbatched_reference(monkeypatch, one_torch_thread):
     assert 0.45 < same_pass_other_scan < 0.55 and 0.4 < same_scan_other_pass < 0.6  # independent, p = 0.5
 
 
-@pytest.mark.parametrize("name", ["hallucination", "gaussian", "laplace", "mc_dropout"])
+@pytest.mark.parametrize("name", ALL_NAMES)
 def test_save_load_round_trip(tmp_path, name):
     est = _estimators()[name]
     est.save(tmp_path / f"{name}.pt")

@@ -14,7 +14,7 @@
 ``laplace``         log-likelihood of eq. 3 (resp. eq. 4) of ``H(x)`` centred on the true ``y``. The file
 ``gaussian+``       bundles that H, so H and U always travel together. Trained to convergence: Adam lr 1e-3,
 ``laplace+``        batch 128, learning rate x 0.3 on a 2-epoch plateau, stopped after 5 epochs without
-                    hold-out improvement, on 48k scans of whole segments (the paper's lr 1e-4, batch 32 are
+                    hold-out improvement, within 25 minutes (the paper's lr 1e-4, batch 32 are
                     ``TrainConfig(lr=1e-4, batch_size=32)``).
 ==================  ===================================================================================
 
