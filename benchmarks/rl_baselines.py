@@ -9,7 +9,7 @@ Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.train`` on the 
 * ``oracle``: the true distance y as the channels (an upper bound).
 
 Each configuration trains with ``--seeds`` seeds for the same wall-clock budget (``--minutes`` each, two runs
-at a time on the two cores) on ``--train-env`` (default ``UncertNavProceduralRoomTask-v0``: room-level tasks,
+at a time on the two cores) or env-step budget (``--steps``), whichever ends first, on ``--train-env`` (default ``UncertNavProceduralRoomTask-v0``: room-level tasks,
 1-4 m, a floor per reset from 100 generated ones), then is evaluated on the tasks of that preset on each of
 ``--eval-worlds`` (default the built-in floors ``teaching_room``, ``office_floor3`` and ``university_floor``,
 never seen in training), the same seeded tasks for every policy. Writes ``--out``/results.json, table.md and
@@ -60,8 +60,9 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
         env_id=args.train_env,
         env_kwargs=env_kwargs,
         map_wrapper=map_wrapper,
-        total_steps=20_000_000,
+        total_steps=args.steps,
         n_envs=N_ENVS,
+        processes=args.processes,
         seed=seed,
         eval_every=250_000,
         eval_episodes=40,
@@ -173,6 +174,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl"))
     p.add_argument("--minutes", type=float, default=5.0, help="training wall time per run [min]")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=20_000_000,
+        help="training env steps per run (with --minutes: which comes first)",
+    )
+    p.add_argument("--processes", type=int, default=1, help="worker processes per run (SB3ProcessVecEnv)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
     p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
@@ -191,6 +199,7 @@ def main() -> None:
     def launch(job):
         cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
                "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
+               "--steps", str(args.steps), "--processes", str(args.processes),
                "--eval-worlds", *args.eval_worlds]  # fmt: skip
         done = subprocess.run(
             cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
@@ -226,6 +235,8 @@ def main() -> None:
         "train_env": args.train_env,
         "eval_worlds": list(args.eval_worlds),
         "minutes_per_run": args.minutes,
+        "steps_per_run": args.steps,
+        "processes_per_run": args.processes,
         "seeds": args.seeds,
         "episodes_per_floor": args.episodes,
         "eval_seed": EVAL_SEED,
