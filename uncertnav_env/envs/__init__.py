@@ -16,7 +16,7 @@ space at a start-goal distance in ``goal_distance``; ``observation="unit"``: eve
 ``progress="geodesic"``: the dense reward measures progress along the shortest free path, not the straight
 line into a glass wall; ``collision_penalty=1``: a collision still ends the episode, and so forgoes the +10 of
 the goal, but PPO trained with the -10 of the paper's ids learned to stand still: on the room preset, 400k
-steps gave 16% success with -10 and 62% with -1, ``benchmarks/results/rl/README.md``):
+steps gave 16% success with -10 and 62% with -1, ``benchmarks/results/rl/reward_presets.json``):
 
 ==================================  =====================  ==========  ==========  ====================
 id                                  world                  distance    steps       notes
