@@ -9,8 +9,10 @@ robot can hit it, follows from its material and height interval alone (paper eq.
   near normal incidence;
 * the robot of height ``H`` can hit a solid when ``z_min < H``.
 
-World file format (YAML, ``format: uncertnav-world``, ``version: 1``) is documented in ``worlds/README.md``.
-Every error names the file, the field and the value (:class:`WorldFileError`).
+World file format (YAML, ``format: uncertnav-world``, ``version: 1``) is documented in ``worlds/README.md``; a
+file may also be the same mapping as a JSON document (JSON is YAML too), which :func:`save_world` writes for big,
+map-derived worlds because it parses much faster. Every error names the file, the field and the value
+(:class:`WorldFileError`).
 """
 
 from __future__ import annotations
