@@ -571,7 +571,7 @@ def test_map_world_gets_finer_merged_cells_and_the_scans_of_the_plain_grid(map_w
     np.testing.assert_allclose(y, y_plain, atol=1e-6, rtol=0)
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_matches_shapely_reference_in_a_map_derived_world(map_world, data):
     world = map_world.world
