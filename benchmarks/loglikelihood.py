@@ -178,13 +178,17 @@ def draw_figure(
     tmp.replace(path)
 
 
-def error_figures(y_hat: np.ndarray, y: np.ndarray, visible: np.ndarray) -> dict:
-    """Mean absolute error [m] of a distance estimate: all beams, visible beams, invisible beams."""
+def error_figures(y_hat: np.ndarray, x: np.ndarray, y: np.ndarray, visible: np.ndarray) -> dict:
+    """Mean absolute error [m] of a distance estimate on all, visible and invisible beams; its median on visible
+    beams; and the fraction of visible beams it pulls in from the laser's return by more than the margin (a
+    hallucinated obstacle where the laser is right)."""
     err = np.abs(y_hat - y)
     return {
         "mae_m": float(err.mean()),
         "mae_visible_m": float(err[visible].mean()),
         "mae_invisible_m": float(err[~visible].mean()) if (~visible).any() else None,
+        "median_error_visible_m": float(np.median(err[visible])),
+        "visible_pulled_in_fraction": float(np.mean((y_hat < x - INVISIBLE_MARGIN)[visible])),
     }
 
 
@@ -200,7 +204,7 @@ def evaluate_set(estimators: dict, x: np.ndarray, y: np.ndarray, max_range: floa
     }
     for label, name in DISTANCE.items():
         y_hat = x if name is None else predict_all(estimators[name], x, rng, 1024)[0]
-        entry["errors"][label] = error_figures(y_hat, y, ~invisible)
+        entry["errors"][label] = error_figures(y_hat, x, y, ~invisible)
     outputs = {}
     for _, _, name in ROWS:
         outputs[name] = predict_all(estimators[name], x, rng, 32 if name == "mc_dropout" else 1024)
@@ -245,11 +249,15 @@ def report_lines(results: dict, offset: float) -> list[str]:
     for algo, model, name in ROWS:
         cells = [f"{results['sets'][s]['models'][name]['log_likelihood_scaled']:12.2f}" for s in SETS]
         lines.append(f"{algo:<12}{model:<10}{cells[0]:>13}{cells[1]:>22}")
-    lines += ["", f"{'set':<7}{'distance':<10}{'MAE':>8}{'MAE vis':>9}{'MAE inv':>9}"]
+    lines += [
+        "",
+        f"{'set':<7}{'distance':<10}{'MAE':>8}{'MAE vis':>9}{'MAE inv':>9}{'med vis':>9}{'pulled':>8}",
+    ]
     for s in SETS:
         for label, e in results["sets"][s]["errors"].items():
             lines.append(
                 f"{s:<7}{label:<10}{e['mae_m']:8.3f}{e['mae_visible_m']:9.3f}{e['mae_invisible_m']:9.3f}"
+                f"{e['median_error_visible_m']:9.4f}{e['visible_pulled_in_fraction']:8.3f}"
             )
     lines += [
         "",
