@@ -270,9 +270,14 @@ def test_config_rejects_methods_without_the_slam_map_or_with_duplicate_keys():
         ex.BenchmarkConfig(methods=ex.PAPER_METHODS[1:])
     with pytest.raises(ValueError, match="unique keys"):
         ex.BenchmarkConfig(methods=ex.PAPER_METHODS + ex.PAPER_METHODS[-1:])
-    assert [m.key for m in ex.BenchmarkConfig().methods] == [
-        m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS
+    assert ex.BenchmarkConfig().methods == ex.ALL_METHODS
+    shipped = [
+        m for m in ex.PLUS_METHODS if ex.config._shipped(m.estimator)
+    ]  # the H+ maps whose weights ship
+    assert [m.key for m in ex.ALL_METHODS] == [
+        m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS + tuple(shipped)
     ]
+    assert not ex.config._shipped("no_such_estimator")
 
 
 # ---------------------------------------------------------------------------------------------------------
