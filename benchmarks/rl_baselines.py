@@ -170,6 +170,28 @@ def plot(runs: list[dict], path: Path, train_env: str) -> None:
     plt.close(fig)
 
 
+def summarise(runs: list[dict], g2g: dict, args: argparse.Namespace):
+    """Pooled rows per policy, per-seed success, steps per run and mean success per evaluation world."""
+    rows = {"go_to_goal heuristic": pooled(list(g2g.values()))}
+    per_seed, steps = {}, {}
+    for name in args.configs:
+        mine = [r for r in runs if r["config"] == name]
+        rows[f"PPO {name}"] = pooled([s for r in mine for s in r["held_out"].values()])
+        per_seed[f"PPO {name}"] = [pooled(list(r["held_out"].values()))["success"]["rate"] for r in mine]
+        steps[f"PPO {name}"] = [r["train"]["steps"] for r in mine]
+    per_floor = {
+        world: {"go_to_goal heuristic": g2g[world]["success"]["rate"]}
+        | {
+            f"PPO {n}": float(
+                np.mean([r["held_out"][world]["success"]["rate"] for r in runs if r["config"] == n])
+            )
+            for n in args.configs
+        }  # fmt: skip
+        for world in args.eval_worlds
+    }
+    return rows, per_seed, steps, per_floor
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl"))
@@ -212,23 +234,7 @@ def main() -> None:
     with ThreadPoolExecutor(args.parallel) as pool:
         runs = list(pool.map(launch, jobs))
     g2g = heuristic(args)
-    rows = {"go_to_goal heuristic": pooled(list(g2g.values()))}
-    per_seed, steps = {}, {}
-    for name in args.configs:
-        mine = [r for r in runs if r["config"] == name]
-        rows[f"PPO {name}"] = pooled([s for r in mine for s in r["held_out"].values()])
-        per_seed[f"PPO {name}"] = [pooled(list(r["held_out"].values()))["success"]["rate"] for r in mine]
-        steps[f"PPO {name}"] = [r["train"]["steps"] for r in mine]
-    per_floor = {
-        world: {"go_to_goal heuristic": g2g[world]["success"]["rate"]}
-        | {
-            f"PPO {n}": float(
-                np.mean([r["held_out"][world]["success"]["rate"] for r in runs if r["config"] == n])
-            )
-            for n in args.configs
-        }  # fmt: skip
-        for world in args.eval_worlds
-    }
+    rows, per_seed, steps, per_floor = summarise(runs, g2g, args)
     text = table(rows, per_seed, steps)
     out = {
         "benchmark": "rl_baselines",
