@@ -6,7 +6,8 @@ Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.train`` on the 
 * ``laser``: laser only;
 * ``laplace``: laser + hallucinated y-hat + uncertainty u-hat (Ours-Laplace networks);
 * ``laplace_map``: ``laplace`` + the uncertainty-map image of the map wrapper (CNN);
-* ``oracle``: the true distance y as the channels (an upper bound).
+* ``oracle``: the true distance y as the channels (an upper bound);
+* ``laplace_plus``: laser + y-hat and u-hat of H+ and its Laplace U (beyond the paper).
 
 Each configuration trains with ``--seeds`` seeds for the same wall-clock budget (``--minutes`` each, two runs
 at a time on the two cores) or env-step budget (``--steps``), whichever ends first, on ``--train-env`` (default ``UncertNavProceduralRoomTask-v0``: room-level tasks,
@@ -39,6 +40,7 @@ CONFIGS = {
     "laplace": ({"uncertainty": "laplace"}, None),
     "laplace_map": ({"uncertainty": "laplace"}, {}),
     "oracle": ({"uncertainty": "oracle"}, None),
+    "laplace_plus": ({"uncertainty": "laplace+"}, None),
 }
 HYPERPARAMETERS = {"n_steps": 128, "batch_size": 512, "n_epochs": 5, "net_arch": [64, 64]}
 """PPO with 16 robots: 2,048 env steps per update, 5 epochs of minibatches of 512, SB3's default 64 x 64 MLPs
