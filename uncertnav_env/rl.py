@@ -165,7 +165,8 @@ class TrainConfig:
     """torch threads (small MLPs run fastest on one; the env is the bottleneck)."""
     processes: int = 1
     """Worker processes the training robots are split over (:class:`uncertnav_env.envs.sb3.SB3ProcessVecEnv`):
-    their physics and lidar run on that many cores while the learner waits; results equal one process's."""
+    their physics and lidar run on that many cores while the learner waits; results equal one process's. Slower
+    than one process on a 2-core machine (``benchmarks/rl_throughput.py``); for machines with cores to spare."""
     numba_threads: int = 1
     """Threads of the vector env's parallel lidar kernel. One by default: on a busy 2-core machine the
     parallel kernel ran 8 robots at 735 env-steps/s with two threads against 8,000 with one."""

@@ -18,7 +18,9 @@ env in ``SameStep`` autoreset mode (:func:`sb3_vec_env` builds one). Infos are t
 :class:`SB3ProcessVecEnv` (``sb3_vec_env(..., processes=K)``) splits the robots over K worker processes, each
 stepping a native vector env of its share, so that the physics and lidar of the robots use K cores while
 the learner waits for their step; its results equal one native vector env's of all the robots (robot i is
-seeded with ``seed + i`` either way).
+seeded with ``seed + i`` either way). It pays only with cores to spare: on 2 cores PPO trained 64 robots at
+5,634 env-steps/s over two workers against 7,118 in one process (``benchmarks/rl_throughput.py``), since the
+learner's forward and update leave the workers idle and the pipes carry every robot's info dict.
 """
 
 from __future__ import annotations
