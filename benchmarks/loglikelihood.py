@@ -42,13 +42,8 @@ from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.data import load_dataset
 from uncertnav_env.models import ESTIMATORS, get_distribution, load_estimator
 
-ROWS = [
-    ("MC Dropout", "Gaussian", "mc_dropout"),
-    ("Ours", "Gaussian", "gaussian"),
-    ("Ours", "Laplace", "laplace"),
-    ("Ours H+", "Gaussian", "gaussian+"),
-    ("Ours H+", "Laplace", "laplace+"),
-]
+TABLE_I = ("mc_dropout", "gaussian", "laplace", "gaussian+", "laplace+")
+"""The estimators of Table I's rows: the paper's three, then the two U models on H+."""
 DISTANCE = {"laser x": None, "H": "hallucination", "H+": "hallucination+"}
 """The distance estimates whose errors are reported (the raw laser, the paper's H, H+)."""
 PAPER_TABLE_I = {"mc_dropout": (-2.55, -4.63), "gaussian": (-1.42, 1.48), "laplace": (1.65, 3.25)}
@@ -206,7 +201,7 @@ def evaluate_set(estimators: dict, x: np.ndarray, y: np.ndarray, max_range: floa
         y_hat = x if name is None else predict_all(estimators[name], x, rng, 1024)[0]
         entry["errors"][label] = error_figures(y_hat, x, y, ~invisible)
     outputs = {}
-    for _, _, name in ROWS:
+    for name in TABLE_I:
         outputs[name] = predict_all(estimators[name], x, rng, 32 if name == "mc_dropout" else 1024)
         entry["models"][name] = model_figures(name, *outputs[name], y, invisible, max_range)
     return entry, outputs
@@ -230,25 +225,36 @@ def h_plus_targets(sets: dict) -> dict:
     }
 
 
+def table_i_columns(name: str) -> str:
+    """Table I's Algorithm and Model columns of estimator ``name`` (``MC Dropout``, ``Ours`` or ``Ours H+``;
+    its distribution), padded to 12 and 10 characters."""
+    kind = ESTIMATORS[name]
+    if kind.family == "mc_dropout":
+        algorithm = "MC Dropout"
+    else:
+        algorithm = "Ours H+" if kind.base == "hallucination+" else "Ours"
+    return f"{algorithm:<12}{kind.distribution.capitalize():<10}"
+
+
 def report_lines(results: dict, offset: float) -> list[str]:
     """The printed tables: Table I (metres, then scaled), errors and calibration, H+ targets, timings."""
     lines = [
         "Table I: average log-likelihood over the validation sets (ours | paper)",
         f"{'Algorithm':<12}{'Model':<10}{'Val2F':>22}{'Val3F':>22}",
     ]
-    for algo, model, name in ROWS:
+    for name in TABLE_I:
         cells = [
             f"{results['sets'][s]['models'][name]['log_likelihood']:12.2f} | "
             + (f"{PAPER_TABLE_I[name][i]:6.2f}" if name in PAPER_TABLE_I else "     -")
             for i, s in enumerate(SETS)
         ]
-        lines.append(f"{algo:<12}{model:<10}{cells[0]:>22}{cells[1]:>22}")
+        lines.append(f"{table_i_columns(name)}{cells[0]:>22}{cells[1]:>22}")
     lines.append(
         f"(above in metres; the same on values scaled to [0, 1] by the max range, i.e. + {offset:.2f}:)"
     )
-    for algo, model, name in ROWS:
+    for name in TABLE_I:
         cells = [f"{results['sets'][s]['models'][name]['log_likelihood_scaled']:12.2f}" for s in SETS]
-        lines.append(f"{algo:<12}{model:<10}{cells[0]:>13}{cells[1]:>22}")
+        lines.append(f"{table_i_columns(name)}{cells[0]:>13}{cells[1]:>22}")
     lines += [
         "",
         f"{'set':<7}{'distance':<10}{'MAE':>8}{'MAE vis':>9}{'MAE inv':>9}{'med vis':>9}{'pulled':>8}",
@@ -264,7 +270,7 @@ def report_lines(results: dict, offset: float) -> list[str]:
         f"{'set':<7}{'model':<12}{'cov50':>7}{'cov90':>7}{'r(u,y)':>8}{'eta2':>6}{'r(|e|,y)':>9}{'LL vis':>10}{'LL inv':>10}",
     ]
     for s in SETS:
-        for _, _, name in ROWS:
+        for name in TABLE_I:
             m = results["sets"][s]["models"][name]
             lines.append(
                 f"{s:<7}{name:<12}{m['coverage_50']:7.2f}{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:8.2f}"
@@ -293,7 +299,7 @@ def draw_curves(path: Path, estimators: dict) -> None:
     import matplotlib.pyplot as plt
 
     panels = {"H, H_D (RMSLE)": ["hallucination", "mc_dropout"], "H+ (MAE, scaled)": ["hallucination+"]}
-    panels["U (NLL, scaled)"] = [n for _, _, n in ROWS if n != "mc_dropout"]
+    panels["U (NLL, scaled)"] = [n for n in TABLE_I if n != "mc_dropout"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     for ax, (title, names) in zip(axes, panels.items(), strict=True):
         for name in names:
@@ -322,7 +328,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
 
-    names = {*(name for name in DISTANCE.values() if name), *(name for *_, name in ROWS)}
+    names = {*(name for name in DISTANCE.values() if name), *TABLE_I}
     estimators = {n: load_estimator(n, args.weights_dir) for n in sorted(names)}
     max_range = estimators["laplace"].max_range
     results: dict = {"sets": {}, "paper_table_i": PAPER_TABLE_I}

@@ -62,7 +62,22 @@ from uncertnav_env.evaluation import (
 
 
 @dataclass(frozen=True)
-class PPOParams:
+class SB3Params:
+    """What the hyper-parameters of every algorithm share; a subclass adds its own fields, ending with
+    ``net_arch: tuple[int, ...]`` (the hidden layers of its networks)."""
+
+    learning_rate: float = 3e-4
+    """Adam step size of every network (SB3's default for PPO and SAC)."""
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """The algorithm's keyword arguments: the fields, with ``net_arch`` in ``policy_kwargs``."""
+        kwargs = asdict(self)
+        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
+        return kwargs
+
+
+@dataclass(frozen=True)
+class PPOParams(SB3Params):
     """PPO hyper-parameters (Stable-Baselines3 names; defaults chosen for 16 robots of the native vector env on
     a 2-core CPU, the setting of ``benchmarks/rl_baselines.py``).
 
@@ -70,7 +85,6 @@ class PPOParams:
     minibatches of ``batch_size``: short rollouts and few epochs keep the update cost (on one torch thread)
     below the env's."""
 
-    learning_rate: float = 3e-4
     n_steps: int = 128
     """Env steps per env per rollout."""
     batch_size: int = 512
@@ -85,18 +99,12 @@ class PPOParams:
     net_arch: tuple[int, ...] = (64, 64)
     """Hidden layers of the policy and value MLPs (separate networks; SB3's default)."""
 
-    def sb3_kwargs(self) -> dict[str, Any]:
-        kwargs = asdict(self)
-        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
-        return kwargs
-
 
 @dataclass(frozen=True)
-class SACParams:
+class SACParams(SB3Params):
     """SAC hyper-parameters (Stable-Baselines3 names). With ``n_envs`` envs each ``train_freq`` step collects
     ``n_envs`` transitions, so ``gradient_steps`` = -1 (one per transition) keeps the update ratio of one env."""
 
-    learning_rate: float = 3e-4
     buffer_size: int = 100_000
     """Transitions kept (about 100 MB for laser-only observations)."""
     learning_starts: int = 5_000
@@ -108,13 +116,8 @@ class SACParams:
     ent_coef: str | float = "auto"
     net_arch: tuple[int, ...] = (256, 256)
 
-    def sb3_kwargs(self) -> dict[str, Any]:
-        kwargs = asdict(self)
-        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
-        return kwargs
 
-
-ALGORITHMS: dict[str, type] = {"ppo": PPOParams, "sac": SACParams}
+ALGORITHMS: dict[str, type[SB3Params]] = {"ppo": PPOParams, "sac": SACParams}
 """Algorithm name -> its hyper-parameter dataclass."""
 
 
@@ -190,7 +193,7 @@ class TrainConfig:
         _int("eval_seed", self.eval_seed, 0)
         self.params()  # unknown or ill-typed hyper-parameters fail here
 
-    def params(self) -> PPOParams | SACParams:
+    def params(self) -> SB3Params:
         """The algorithm's hyper-parameters with :attr:`hyperparameters` applied."""
         cls = ALGORITHMS[self.algo]
         names = {f.name for f in fields(cls)}

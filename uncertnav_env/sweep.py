@@ -193,25 +193,21 @@ def load_sweep(
     trip_order = data.get("trip_order", "uniform")
     if trip_order not in ("uniform", "paper"):
         raise SweepFileError(src, "trip_order", f"expected 'uniform' or 'paper', got {_short(trip_order)}")
-    worlds = _worlds(
-        src, base, _list(src, "worlds", data["worlds"]), proc_seed, allow_unreachable, generated_dir
-    )
-    weights = tuple(
-        _weights(src, f"weights[{i}]", base, w, methods)
-        for i, w in enumerate(_list(src, "weights", data.get("weights", [SHIPPED])))
-    )
-    _unique(src, "weights", [w.label for w in weights], "folder names")
-    noise = tuple(
-        _noise(src, f"pose_noise[{i}]", v)
-        for i, v in enumerate(_list(src, "pose_noise", data.get("pose_noise", [[0.0, 0.0]])))
-    )
-    _unique(src, "pose_noise", noise)
-    return Sweep(
+    return Sweep(  # worlds, weights, pose_noise and drive are read and checked here, in this order
         source=src,
-        worlds=worlds,
+        worlds=_worlds(
+            src, base, _list(src, "worlds", data["worlds"]), proc_seed, allow_unreachable, generated_dir
+        ),
         seeds=seeds,
-        weights=weights,
-        pose_noise=noise,
+        weights=_axis(
+            src,
+            "weights",
+            data.get("weights", [SHIPPED]),
+            lambda src, key, w: _weights(src, key, base, w, methods),
+            label=lambda w: w.label,
+            what="folder names",
+        ),
+        pose_noise=_axis(src, "pose_noise", data.get("pose_noise", [[0.0, 0.0]]), _noise),
         methods=methods,
         trips=trip_count,
         drive=_bool(src, "drive", data.get("drive", True)),
@@ -242,6 +238,21 @@ def _bool(src: str, key: str, v: Any) -> bool:
     if not isinstance(v, bool):
         raise SweepFileError(src, key, f"expected true or false, got {_short(v)}")
     return v
+
+
+def _axis(
+    src: str,
+    key: str,
+    value: Any,
+    read: Callable[[str, str, Any], Any],
+    label: Callable[[Any], Any] = lambda entry: entry,
+    what: str = "entries",
+) -> tuple:
+    """The non-empty list field ``key``, each entry read by ``read(src, field path, entry)``; no two may have
+    the same ``label`` (``what`` names the labels in the error)."""
+    entries = tuple(read(src, f"{key}[{i}]", v) for i, v in enumerate(_list(src, key, value)))
+    _unique(src, key, [label(e) for e in entries], what)
+    return entries
 
 
 def _unique(src: str, key: str, values: Sequence, what: str = "entries") -> None:
@@ -947,7 +958,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--results-only",
         action="store_true",
-        help="keep only each cell's results.json/.csv and table.md (no figures, no maps): kilobytes per cell "
+        help=f"keep only each cell's {', '.join(RESULT_FILES)} (no figures, no maps): kilobytes per cell "
         "through the driver instead of megabytes",
     )
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")

@@ -219,29 +219,30 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = super().reset(seed=seed, options=options)
-        self._last = (obs, info)
         self.episode_id += 1
         if self.recording and self.video_length == float("inf"):
             self.stop_recording()
-        if self.episode_trigger and self.episode_trigger(self.episode_id):
-            self.start_recording(f"{self.name_prefix}-episode-{self.episode_id}")
-        if self.recording:
-            self._capture_frame()
-            if len(self.recorded_frames) > self.video_length:
-                self.stop_recording()
+        triggered = bool(self.episode_trigger and self.episode_trigger(self.episode_id))
+        self._record(obs, info, f"{self.name_prefix}-episode-{self.episode_id}" if triggered else None)
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._last = (obs, info)
         self.step_id += 1
-        if self.step_trigger and self.step_trigger(self.step_id):
-            self.start_recording(f"{self.name_prefix}-step-{self.step_id}")
+        triggered = bool(self.step_trigger and self.step_trigger(self.step_id))
+        self._record(obs, info, f"{self.name_prefix}-step-{self.step_id}" if triggered else None)
+        return obs, reward, terminated, truncated, info
+
+    def _record(self, obs: Any, info: dict, start: str | None) -> None:
+        """After a reset or step: keep ``(obs, info)`` for the next frame, start the recording ``start`` (a
+        video name; None: none starts), then capture a frame while recording, stopping past ``video_length``."""
+        self._last = (obs, info)
+        if start is not None:
+            self.start_recording(start)
         if self.recording:
             self._capture_frame()
             if len(self.recorded_frames) > self.video_length:
                 self.stop_recording()
-        return obs, reward, terminated, truncated, info
 
     def start_recording(self, video_name: str) -> None:
         """Start a new recording (stopping and saving the current one first)."""
