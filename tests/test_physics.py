@@ -243,3 +243,29 @@ def test_reset_clears_contact_state_and_copies_continue_identically():
     for _ in range(20):
         assert phys.step(1.0, 0.3) == fresh.step(1.0, 0.3)
         np.testing.assert_array_equal(phys.pose, fresh.pose)
+
+
+def test_steps_free_of_obstacles_skip_pymunk_and_match_it_to_the_bit(monkeypatch):
+    """Away from obstacles a step is integrated without Pymunk (Physics._drive_free); poses and contacts
+    must equal those of Pymunk's substeps exactly, also across the hand-overs near the walls."""
+    world = make_world(
+        [
+            {"kind": "glass", "points": [[12, 5], [12, 25]], "mullion_spacing": 0},
+            {"kind": "block", "polygon": [[5, 5], [7, 5], [7, 7], [5, 7]], "height": 1.0},
+        ]
+    )
+    fast, reference = Physics(world), Physics(world)
+    monkeypatch.setattr(reference, "_clear_of_obstacles", lambda *args: False)
+    rng = np.random.default_rng(5)
+    free = contacts = 0
+    for start in ((11.0, 15.0, 0.0), (6.0, 8.0, -1.5), (20.0, 20.0, 2.0)):
+        for p in (fast, reference):
+            p.reset(start)
+        for _ in range(300):
+            v, w = rng.uniform(-0.2, 1.0), rng.uniform(-2, 2)
+            hit = fast.step(v, w)
+            free += fast._free is not None
+            assert hit == reference.step(v, w)
+            contacts += hit is not None
+            np.testing.assert_array_equal(fast.pose, reference.pose)
+    assert free > 100 and contacts > 10  # both paths were exercised

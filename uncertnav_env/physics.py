@@ -15,6 +15,10 @@ resolved here, not by its impulse solver: after a substep the disc is pushed out
 contact normal (to a resting overlap of 1 mm), and in the next substep the component of the command that
 points into a touched surface is removed, so the robot slides along walls. The whole state is the pose and
 the last contact normals, which pickle and deepcopy exactly (Pymunk's hidden solver biases do not).
+
+Steps that cannot touch anything (the robot stays at least :data:`FREE_MARGIN` clear of every obstacle, known
+from one Pymunk nearest-point query per free disc of :data:`FREE_QUERY_REACH`) skip Pymunk: the substeps are
+integrated in Python exactly as Pymunk integrates a free body, to the same bits, several times faster.
 """
 
 from __future__ import annotations
@@ -33,6 +37,13 @@ MAX_SUBSTEP_TRAVEL = 0.02
 
 _ROBOT, _OBSTACLE = 1, 2
 """Collision types and filter categories of robot and obstacles (only robot-obstacle pairs collide)."""
+
+FREE_QUERY_REACH = 1.0
+"""How far [m] beyond the robot's edge one free-space query looks (:meth:`Physics.step` skips the Pymunk
+substeps while the robot stays inside the free disc found)."""
+
+FREE_MARGIN = 0.01
+"""Clearance [m] a step must keep from every obstacle to be integrated without Pymunk (no contact possible)."""
 
 _RESTING_OVERLAP = 1e-3
 """Overlap [m] left between the robot and a surface it is pressed against (keeps the contact alive)."""
@@ -150,13 +161,16 @@ class Physics:
         self._contacts: list[tuple[Collision, pymunk.Vec2d, float]] = []
         self.space.on_collision(_ROBOT, _OBSTACLE, pre_solve=_record_contact, data=self._contacts)
         self._query_filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_OBSTACLE)
+        self._free_centre, self._free_radius = (0.0, 0.0), -1.0
         self.reset(world.start)
 
     @property
     def pose(self) -> np.ndarray:
-        """``(x [m], y [m], yaw [rad])`` with yaw in ``[-pi, pi)``."""
-        x, y = self.body.position
-        return np.array((x, y, (self.body.angle + math.pi) % (2.0 * math.pi) - math.pi))
+        """``(x [m], y [m], yaw [rad])`` with yaw in ``[-pi, pi)`` (a new array each call)."""
+        if self._pose is None:
+            x, y, angle = self._free if self._free is not None else (*self.body.position, self.body.angle)
+            self._pose = np.array((x, y, (angle + math.pi) % (2.0 * math.pi) - math.pi))
+        return self._pose.copy()
 
     def reset(self, pose) -> None:
         """Place the robot at ``pose = (x, y, yaw)`` at rest; contact history is cleared."""
@@ -170,6 +184,9 @@ class Physics:
         self.space.add(self.body, self.shape)
         self._contacts.clear()
         self._normals: list[pymunk.Vec2d] = []
+        self._pose: np.ndarray | None = None
+        self._free: tuple[float, float, float] | None = None
+        """The pose while driving free of obstacles (:meth:`_drive_free`); None when the body holds it."""
 
     def obstacle_near(self, xy, margin: float = 0.0) -> Collision | None:
         """The obstacle nearest to ``xy`` [m] if a robot placed there would be within ``margin`` [m] of it."""
@@ -184,12 +201,20 @@ class Physics:
         Commands are used as given (limits are the caller's business). Returns the first contact of the step,
         or None when the robot touched nothing.
         """
-        h, body, contacts, normals = self._h, self.body, self._contacts, self._normals
-        substep = self.space.step
+        self._pose = None
+        x, y, angle = self._free if self._free is not None else (*self.body.position, self.body.angle)
+        h = self._h
         half = 0.5 * w * h
         chord = v * (math.sin(half) / half if half != 0.0 else 1.0)
-        heading = body.angle + half
+        heading = angle + half
+        if not self._normals and self._clear_of_obstacles(x, y, abs(v) * self.dt):
+            self._drive_free(x, y, angle, chord, heading, half, w)
+            return None
+        body, contacts, normals = self.body, self._contacts, self._normals
+        if self._free is not None:  # hand the pose back to Pymunk
+            body.position, body.angle, self._free = (x, y), angle, None
         body.angular_velocity = w
+        substep = self.space.step
         first = None
         for _ in range(self.substeps):
             vx, vy = chord * math.cos(heading), chord * math.sin(heading)
@@ -215,3 +240,28 @@ class Physics:
                 normals = []
         self._normals = normals
         return first
+
+    def _clear_of_obstacles(self, x: float, y: float, travel: float) -> bool:
+        """Whether every point within ``travel`` [m] of the centre ``(x, y)`` [m] keeps the disc at least
+        :data:`FREE_MARGIN` from every obstacle. One Pymunk query finds the free disc around the centre (up to
+        :data:`FREE_QUERY_REACH` beyond the robot); later steps inside that disc need no query."""
+        cx, cy = self._free_centre
+        if math.hypot(x - cx, y - cy) + travel <= self._free_radius:
+            return True
+        reach = self.robot.radius + FREE_QUERY_REACH
+        hit = self.space.point_query_nearest((x, y), reach, self._query_filter)
+        gap = (hit.distance if hit is not None else reach) - self.robot.radius
+        self._free_centre, self._free_radius = (x, y), gap - FREE_MARGIN
+        return travel <= self._free_radius
+
+    def _drive_free(self, x, y, angle, chord: float, heading: float, half: float, w: float) -> None:
+        """The substeps of :meth:`step` when no contact can occur, integrated as Pymunk integrates a free body
+        (``p += v h``, then ``angle += w h``, per substep): the same pose to the bit, kept in ``_free`` without
+        a Pymunk call until a step near an obstacle hands it back."""
+        h = self._h
+        for _ in range(self.substeps):
+            x += chord * math.cos(heading) * h
+            y += chord * math.sin(heading) * h
+            angle += w * h
+            heading += 2.0 * half
+        self._free = (x, y, angle)
