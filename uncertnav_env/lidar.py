@@ -30,6 +30,7 @@ from uncertnav_env.raycast import (
     COLLIDABLE,
     OPAQUE,
     SPECULAR,
+    GridStack,
     adaptive_cell_size,
     build_segment_grid,
     cast_scan,
@@ -168,7 +169,7 @@ class Lidar:
         self._max_range = float(config.max_range)
         self._cos_glass = math.cos(config.glass_return_angle)
         self._noise_std = float(config.noise_std)
-        self._stack = stack_grids([self.grid])
+        self._stack = _kernel_arrays(stack_grids([self.grid]))
         self._no_noise = np.zeros((0, 0), dtype=np.float32)
         self._no_world = np.zeros(0, dtype=np.int64)
 
@@ -199,8 +200,7 @@ class Lidar:
         shape = (p.shape[0], self._directions.shape[0] // pool)
         x = np.empty(shape, dtype=np.float32)
         y = np.empty(shape, dtype=np.float32)
-        args = (stack.geometries, stack.cell_base, stack.cell_start, stack.entries)
-        bad = kernel(p, world, self._directions, pool, self._max_range, self._cos_glass, args, noise,
+        bad = kernel(p, world, self._directions, pool, self._max_range, self._cos_glass, stack, noise,
                      self._noise_std, x, y)  # fmt: skip
         if bad >= 0:
             raise ValueError(f"poses[{bad}]: expected finite (x, y, yaw), got {p[bad].tolist()}")
@@ -245,7 +245,7 @@ class LidarBatch:
                 raise ValueError("LidarBatch.scan: every lidar must have the same LidarConfig")
             self._unique = list({id(lidar): lidar for lidar in lidars}.values())
             self._index = {id(lidar): i for i, lidar in enumerate(self._unique)}
-            self._stack = stack_grids([lidar.grid for lidar in self._unique])
+            self._stack = _kernel_arrays(stack_grids([lidar.grid for lidar in self._unique]))
         world = first._no_world
         if len(self._unique) > 1:
             world = np.fromiter((self._index[id(lidar)] for lidar in lidars), np.int64, len(lidars))
@@ -256,8 +256,20 @@ class LidarBatch:
         return first._cast(p, first._pool, noise, world, self._stack, cast_scan_parallel)
 
 
+def _kernel_arrays(stack: GridStack) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The ``stack`` argument of :func:`~uncertnav_env.raycast.cast_scan` (built once, not per scan)."""
+    return stack.geometries, stack.cell_base, stack.cell_start, stack.entries
+
+
 def _poses(poses: np.ndarray) -> np.ndarray:
     """``poses`` as a contiguous float64 ``(R, 3)`` array (shape checked)."""
+    if (
+        type(poses) is np.ndarray
+        and poses.shape == (3,)
+        and poses.dtype == np.float64
+        and poses.flags.c_contiguous
+    ):
+        return poses.reshape(1, 3)
     p = np.asarray(poses, dtype=np.float64)
     if p.shape[-1:] != (3,) or p.ndim > 2:
         raise ValueError(f"poses: expected shape (3,) or (R, 3) rows (x, y, yaw), got {p.shape}")
