@@ -21,6 +21,7 @@ from uncertnav_env.rl import (  # noqa: E402
     load_policy,
     main,
     make_training_env,
+    phase_threads_callback,
     train,
 )
 
@@ -195,3 +196,18 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path):
     policy = load_policy(tmp_path / "run")
     assert policy.model.observation_space["map"].shape == (1, 36, 36)
     assert evaluate_run(tmp_path / "run", episodes=1).to_dict()["summary"]["episodes"] == 1
+
+
+def test_threads_reach_the_vector_env_and_each_phase(monkeypatch):
+    import numba
+    import torch
+
+    venv = make_training_env("UncertNavTeaching-v0", 2, 0, threads=2)
+    assert venv.unwrapped.venv.unwrapped._batch.threads == min(2, numba.config.NUMBA_NUM_THREADS)
+    venv.close()
+    calls = []
+    monkeypatch.setattr(torch, "set_num_threads", calls.append)
+    callback = phase_threads_callback(3)
+    callback.on_rollout_start()
+    callback.on_rollout_end()
+    assert calls == [1, 3]  # rollouts on one thread, the update on the configured ones

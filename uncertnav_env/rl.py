@@ -165,14 +165,17 @@ class TrainConfig:
     the ``"map"`` image to the observations of training and evaluation; None: no map."""
     tensorboard: bool = True
     torch_threads: int = 1
-    """torch threads (small MLPs run fastest on one; the env is the bottleneck)."""
+    """torch threads of the policy updates; the rollouts' forwards of a few observations always run on one
+    (thread hand-off costs more than it saves there). Two pay off only on an otherwise idle machine
+    (``benchmarks/rl_throughput.py``)."""
     processes: int = 1
     """Worker processes the training robots are split over (:class:`uncertnav_env.envs.sb3.SB3ProcessVecEnv`):
     their physics and lidar run on that many cores while the learner waits; results equal one process's. Slower
     than one process on a 2-core machine (``benchmarks/rl_throughput.py``); for machines with cores to spare."""
     numba_threads: int = 1
-    """Threads of the vector env's parallel lidar kernel. One by default: on a busy 2-core machine the
-    parallel kernel ran 8 robots at 735 env-steps/s with two threads against 8,000 with one."""
+    """Threads of the training vector env's batched lidar kernel and network forward (its ``threads``). One by
+    default: on a busy 2-core machine the parallel kernel ran 8 robots at 735 env-steps/s with two threads
+    against 8,000 with one; on an idle one two are faster (``benchmarks/rl_throughput.py``)."""
 
     def __post_init__(self):
         if self.algo not in ALGORITHMS:
@@ -230,19 +233,26 @@ def _int(name: str, value: Any, low: int) -> None:
 
 
 def make_training_env(
-    env_id: str, n_envs: int, seed: int, map_wrapper: dict | None = None, processes: int = 1, **env_kwargs
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    map_wrapper: dict | None = None,
+    processes: int = 1,
+    threads: int = 1,
+    **env_kwargs,
 ):
     """SB3 ``VecEnv`` of ``n_envs`` robots of ``env_id`` with ``env_kwargs``: the native batched vector env
     (:func:`uncertnav_env.envs.sb3.sb3_vec_env`, one lidar call and one network forward for all robots of a
     process, split over ``processes`` worker processes), with the uncertainty-map vector wrapper when
     ``map_wrapper`` (its arguments) is given, under SB3's ``VecMonitor``; robot i is seeded with ``seed + i``
-    at the first reset. ValueError naming the option for an unknown id or env option."""
+    at the first reset; ``threads``: the vector env's (its batched lidar and network forward). ValueError naming
+    the option for an unknown id or env option."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from uncertnav_env.envs.sb3 import sb3_vec_env
 
     check_env_options(env_id, env_kwargs)
-    venv = VecMonitor(sb3_vec_env(env_id, n_envs, map_wrapper, processes, **env_kwargs))
+    venv = VecMonitor(sb3_vec_env(env_id, n_envs, map_wrapper, processes, threads=threads, **env_kwargs))
     venv.seed(seed)
     return venv
 
@@ -457,6 +467,25 @@ def _tensorboard_available() -> bool:
     return importlib.util.find_spec("tensorboard") is not None
 
 
+def phase_threads_callback(update_threads: int):
+    """An SB3 callback that runs the rollouts on one torch thread (forwards of ``n_envs`` observations) and
+    the updates on ``update_threads``."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class PhaseThreads(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            torch.set_num_threads(1)
+
+        def _on_rollout_end(self) -> None:
+            torch.set_num_threads(update_threads)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return PhaseThreads()
+
+
 def _callback(run: _Run, progress: bool, deadline: float):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -597,7 +626,13 @@ def train(
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
     env_kwargs = _env_kwargs(config)
     venv = make_training_env(
-        config.env_id, config.n_envs, config.seed, config.map_wrapper, config.processes, **env_kwargs
+        config.env_id,
+        config.n_envs,
+        config.seed,
+        config.map_wrapper,
+        config.processes,
+        config.numba_threads,
+        **env_kwargs,
     )
     model, evaluations = _model(config, venv, out, folder)
     _set_logger(model, config, out)
@@ -608,7 +643,10 @@ def train(
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=_callback(run, progress, t0 + (math.inf if time_limit_s is None else time_limit_s)),
+                callback=[
+                    _callback(run, progress, t0 + (math.inf if time_limit_s is None else time_limit_s)),
+                    phase_threads_callback(config.torch_threads),
+                ],
                 reset_num_timesteps=folder is None,
                 log_interval=1,
             )
