@@ -53,6 +53,7 @@ class SB3VecEnv(VecEnv):
                 "envs in the same step)"
             )
         self.venv = venv
+        base.batch_info_rows = False  # the rows are read from last_infos / final_infos below
         self.render_mode = base.render_mode
         super().__init__(base.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None

@@ -110,6 +110,10 @@ class UncertNavVectorEnv(VectorEnv):
         """``SameStep`` mode: robot index -> the info its episode ended with in the last step."""
         self.final_scans: dict[int, tuple] = {}
         """``SameStep`` mode: robot index -> ``(pose, (x, y, y_hat, u_hat))`` its episode ended with."""
+        self.batch_info_rows = True
+        """False: ``reset`` and ``step`` leave the per-robot info rows out of the returned infos (only
+        ``final_obs``/``final_info`` remain); a consumer that reads :attr:`last_infos` and :attr:`final_infos`
+        itself (:class:`~.sb3.SB3VecEnv`) saves batching them every step."""
 
     @property
     def estimator(self):
@@ -132,7 +136,7 @@ class UncertNavVectorEnv(VectorEnv):
         self._autoreset[:] = False
         obs, rows = self._observe(self._all)
         self.last_infos = rows
-        return obs, batch_infos(rows)
+        return obs, self._batched(rows)
 
     def step(self, actions):
         actions = self._check_actions(actions)
@@ -165,7 +169,7 @@ class UncertNavVectorEnv(VectorEnv):
                 rows[i] = new_rows[j]
             self.last_infos = rows
             self.final_infos = {int(i): final_rows[j] for j, i in enumerate(done)}
-            infos = batch_infos(rows)
+            infos = self._batched(rows)
             for j, i in enumerate(done):
                 infos = self._add_info(
                     infos, {"final_obs": final_obs[j], "final_info": final_rows[j]}, int(i)
@@ -173,8 +177,11 @@ class UncertNavVectorEnv(VectorEnv):
         else:
             self._autoreset = terminated | truncated
             self.last_infos, self.final_infos = rows, {}
-            infos = batch_infos(rows)
+            infos = self._batched(rows)
         return obs, rewards, terminated, truncated, infos
+
+    def _batched(self, rows: list[dict[str, Any]]) -> dict[str, Any]:
+        return batch_infos(rows) if self.batch_info_rows else {}
 
     def _observe(self, indices: np.ndarray) -> tuple[dict[str, np.ndarray], list[dict[str, Any]]]:
         """One lidar call and one estimator forward for the robots ``indices``, then each one's observation
