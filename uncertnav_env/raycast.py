@@ -276,11 +276,14 @@ def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entrie
     """Distances ``(x, y)`` [m] along the unit ray ``o + t d``; ``max_range`` where nothing is hit."""
     best_x = max_range
     best_y = max_range
-    t0, t1 = _clip_to_grid(ox, oy, dx, dy, max_range, geometry)
-    if t0 > t1:
-        return best_x, best_y
     x0, y0, cell = geometry[0], geometry[1], geometry[2]
     nx, ny = int(geometry[3]), int(geometry[4])
+    if x0 <= ox <= x0 + nx * cell and y0 <= oy <= y0 + ny * cell:  # the usual case: no clipping to do
+        t0, t1 = 0.0, max_range  # the walk stops at the grid's border (cell index out of range)
+    else:
+        t0, t1 = _clip_to_grid(ox, oy, dx, dy, max_range, geometry)
+        if t0 > t1:
+            return best_x, best_y
     inv_cell = 1.0 / cell
     ix = min(max(int(math.floor((ox + t0 * dx - x0) * inv_cell)), 0), nx - 1)
     iy = min(max(int(math.floor((oy + t0 * dy - y0) * inv_cell)), 0), ny - 1)
