@@ -110,7 +110,7 @@ def test_trained_policy_evaluates(run, tmp_path, capsys):
     result = evaluate(policy, "UncertNavTeaching-v0", episodes=2, env_kwargs={"max_episode_steps": 20})
     assert result.summary()["episodes"] == 2
     assert evaluate_run(run, episodes=2).to_dict()["setup"]["seed"] == TrainConfig().eval_seed
-    obs, _ = make_training_env("UncertNavTeaching-v0", 1, 0).reset(), None
+    obs, _ = make_training_env(tiny(env_id="UncertNavTeaching-v0", n_envs=1)).reset(), None
     assert policy.predict({k: v[0] for k, v in obs.items()})[0].shape == (2,)
     assert main(["eval", str(run), "--episodes", "2", "--out", str(tmp_path / "ev")]) == 0
     assert "success" in capsys.readouterr().out and (tmp_path / "ev.json").is_file()
@@ -202,7 +202,7 @@ def test_threads_reach_the_vector_env_and_each_phase(monkeypatch):
     import numba
     import torch
 
-    venv = make_training_env("UncertNavTeaching-v0", 2, 0, threads=2)
+    venv = make_training_env(tiny(env_id="UncertNavTeaching-v0", numba_threads=2))
     assert venv.unwrapped.venv.unwrapped._batch.threads == min(2, numba.config.NUMBA_NUM_THREADS)
     venv.close()
     calls = []

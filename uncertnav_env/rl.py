@@ -232,28 +232,22 @@ def _int(name: str, value: Any, low: int) -> None:
 # Environments
 
 
-def make_training_env(
-    env_id: str,
-    n_envs: int,
-    seed: int,
-    map_wrapper: dict | None = None,
-    processes: int = 1,
-    threads: int = 1,
-    **env_kwargs,
-):
-    """SB3 ``VecEnv`` of ``n_envs`` robots of ``env_id`` with ``env_kwargs``: the native batched vector env
-    (:func:`uncertnav_env.envs.sb3.sb3_vec_env`, one lidar call and one network forward for all robots of a
-    process, split over ``processes`` worker processes), with the uncertainty-map vector wrapper when
-    ``map_wrapper`` (its arguments) is given, under SB3's ``VecMonitor``; robot i is seeded with ``seed + i``
-    at the first reset; ``threads``: the vector env's (its batched lidar and network forward). ValueError naming
-    the option for an unknown id or env option."""
+def make_training_env(config: TrainConfig):
+    """SB3 ``VecEnv`` of ``config.n_envs`` robots of ``config.env_id`` with its env options: the native batched
+    vector env (:func:`uncertnav_env.envs.sb3.sb3_vec_env`, one lidar call and one network forward for all
+    robots of a process, on ``numba_threads`` threads, split over ``processes`` worker processes), with the
+    uncertainty-map vector wrapper when ``map_wrapper`` is given, under SB3's ``VecMonitor``; robot i is seeded
+    with ``seed + i`` at the first reset. ValueError naming the option for an unknown id or env option."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from uncertnav_env.envs.sb3 import sb3_vec_env
 
-    check_env_options(env_id, env_kwargs)
-    venv = VecMonitor(sb3_vec_env(env_id, n_envs, map_wrapper, processes, threads=threads, **env_kwargs))
-    venv.seed(seed)
+    env_kwargs = _env_kwargs(config)
+    check_env_options(config.env_id, env_kwargs)
+    venv = sb3_vec_env(config.env_id, config.n_envs, config.map_wrapper, config.processes,
+                       threads=config.numba_threads, **env_kwargs)  # fmt: skip
+    venv = VecMonitor(venv)
+    venv.seed(config.seed)
     return venv
 
 
@@ -624,16 +618,7 @@ def train(
     config, folder = _run_config(config, out, resume)
     torch.set_num_threads(config.torch_threads)
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
-    env_kwargs = _env_kwargs(config)
-    venv = make_training_env(
-        config.env_id,
-        config.n_envs,
-        config.seed,
-        config.map_wrapper,
-        config.processes,
-        config.numba_threads,
-        **env_kwargs,
-    )
+    venv = make_training_env(config)
     model, evaluations = _model(config, venv, out, folder)
     _set_logger(model, config, out)
     run = _Run(out, config, evaluations)
