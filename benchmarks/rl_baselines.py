@@ -13,7 +13,9 @@ Each configuration trains with ``--seeds`` seeds for the same wall-clock budget 
 at a time on the two cores) or env-step budget (``--steps``), whichever ends first, on ``--train-env`` (default ``UncertNavProceduralRoomTask-v0``: room-level tasks,
 1-4 m, a floor per reset from 100 generated ones), then is evaluated on the tasks of that preset on each of
 ``--eval-worlds`` (default the built-in floors ``teaching_room``, ``office_floor3`` and ``university_floor``,
-never seen in training), the same seeded tasks for every policy. Writes ``--out``/results.json, table.md and
+never seen in training), the same seeded tasks for every policy. ``--n-envs`` robots per run (16), 2,048 env
+steps per update whatever their number; ``--threads 2`` runs each rollout's lidar and network forward and each
+update on two threads (for a run alone on an idle 2-core machine). Writes ``--out``/results.json, table.md and
 learning_curves.png (success and collisions by material against env steps, on the training preset).
 
     python benchmarks/rl_baselines.py [--minutes 5] [--seeds 0 1 2] [--episodes 60]
@@ -42,10 +44,16 @@ CONFIGS = {
     "oracle": ({"uncertainty": "oracle"}, None),
     "laplace_plus": ({"uncertainty": "laplace+"}, None),
 }
-HYPERPARAMETERS = {"n_steps": 128, "batch_size": 512, "n_epochs": 5, "net_arch": [64, 64]}
-"""PPO with 16 robots: 2,048 env steps per update, 5 epochs of minibatches of 512, SB3's default 64 x 64 MLPs
-(and NatureCNN for the map image); everything else SB3's defaults (lr 3e-4, gamma 0.99, GAE 0.95, clip 0.2)."""
-N_ENVS = 16
+STEPS_PER_UPDATE = 2048
+
+
+def hyperparameters(n_envs: int) -> dict:
+    """PPO: 2,048 env steps per update (``n_steps`` = 2048 / ``n_envs``, 128 with the default 16 robots), 5
+    epochs of minibatches of 512, SB3's default 64 x 64 MLPs (and NatureCNN for the map image); everything
+    else SB3's defaults (lr 3e-4, gamma 0.99, GAE 0.95, clip 0.2)."""
+    return {"n_steps": STEPS_PER_UPDATE // n_envs, "batch_size": 512, "n_epochs": 5, "net_arch": [64, 64]}
+
+
 EVAL_SEED = 50_000
 
 
@@ -63,13 +71,15 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
         env_kwargs=env_kwargs,
         map_wrapper=map_wrapper,
         total_steps=args.steps,
-        n_envs=N_ENVS,
+        n_envs=args.n_envs,
         processes=args.processes,
+        numba_threads=args.threads,
+        torch_threads=args.threads,
         seed=seed,
         eval_every=250_000,
         eval_episodes=40,
         checkpoint_every=1_000_000,
-        hyperparameters=HYPERPARAMETERS,
+        hyperparameters=hyperparameters(args.n_envs),
         tensorboard=False,
     )
     trained = train(config, run_dir, progress=False, time_limit_s=60.0 * args.minutes)
@@ -205,6 +215,13 @@ def main() -> None:
         help="training env steps per run (with --minutes: which comes first)",
     )
     p.add_argument("--processes", type=int, default=1, help="worker processes per run (SB3ProcessVecEnv)")
+    p.add_argument("--n-envs", type=int, default=16, help="training robots per run (default 16)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="lidar/network threads of the rollouts and torch threads of the updates",
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
     p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
@@ -223,7 +240,8 @@ def main() -> None:
     def launch(job):
         cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
                "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
-               "--steps", str(args.steps), "--processes", str(args.processes),
+               "--steps", str(args.steps), "--processes", str(args.processes), "--n-envs", str(args.n_envs),
+               "--threads", str(args.threads),
                "--eval-worlds", *args.eval_worlds]  # fmt: skip
         done = subprocess.run(
             cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
@@ -248,8 +266,9 @@ def main() -> None:
         "seeds": args.seeds,
         "episodes_per_floor": args.episodes,
         "eval_seed": EVAL_SEED,
-        "hyperparameters": HYPERPARAMETERS,
-        "n_envs": N_ENVS,
+        "hyperparameters": hyperparameters(args.n_envs),
+        "n_envs": args.n_envs,
+        "threads": args.threads,
         "pooled": rows,
         "success_per_floor": per_floor,
         "runs": [{k: v for k, v in r.items() if k != "curve"} for r in runs],
