@@ -15,7 +15,9 @@ at a time on the two cores) or env-step budget (``--steps``), whichever ends fir
 ``--eval-worlds`` (default the built-in floors ``teaching_room``, ``office_floor3`` and ``university_floor``,
 never seen in training), the same seeded tasks for every policy. ``--n-envs`` robots per run (16), 2,048 env
 steps per update whatever their number; ``--threads 2`` runs each rollout's lidar and network forward and each
-update on two threads (for a run alone on an idle 2-core machine). Writes ``--out``/results.json, table.md and
+update on two threads (for a run alone on an idle 2-core machine). A run whose folder holds a finished run
+(``train.json`` and every held-out evaluation) is read back, not retrained: an interrupted benchmark goes on
+where it stopped, and a configuration can get its own budget from an earlier invocation. Writes ``--out``/results.json, table.md and
 learning_curves.png (success and collisions by material against env steps, on the training preset).
 
     python benchmarks/rl_baselines.py [--minutes 5] [--seeds 0 1 2] [--episodes 60]
@@ -90,6 +92,19 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
         held_out[world] = result.summary()
     curve = json.loads((run_dir / "evaluations.json").read_text())
     return {"config": name, "seed": seed, "train": trained, "held_out": held_out, "curve": curve}
+
+
+def finished_run(name: str, seed: int, args: argparse.Namespace) -> dict | None:
+    """The record of a run that an earlier invocation trained and evaluated on every ``--eval-worlds`` (read
+    back from its folder, whatever its budget), or None."""
+    run_dir = args.out / "runs" / f"{name}_seed{seed}"
+    paths = [run_dir / "held_out" / f"{world}.json" for world in args.eval_worlds]
+    if not (run_dir / "train.json").is_file() or not all(p.is_file() for p in paths):
+        return None
+    held_out = {w: json.loads(p.read_text())["summary"] for w, p in zip(args.eval_worlds, paths, strict=True)}
+    curve = json.loads((run_dir / "evaluations.json").read_text())
+    train = json.loads((run_dir / "train.json").read_text())
+    return {"config": name, "seed": seed, "train": train, "held_out": held_out, "curve": curve}
 
 
 def heuristic(args: argparse.Namespace) -> dict:
@@ -238,6 +253,10 @@ def main() -> None:
     jobs = [(name, seed) for name in args.configs for seed in args.seeds]
 
     def launch(job):
+        done = finished_run(*job, args)
+        if done is not None:
+            print(f"read back {job[0]} seed {job[1]} ({done['train']['steps']:,} steps)", flush=True)
+            return done
         cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
                "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
                "--steps", str(args.steps), "--processes", str(args.processes), "--n-envs", str(args.n_envs),
