@@ -38,7 +38,7 @@ from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.mapping.rosmap import write_ros_map
 from uncertnav_env.physics import Physics, RobotConfig
-from uncertnav_env.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear, stack_grids
+from uncertnav_env.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear
 from uncertnav_env.world import World, available_worlds, load_world, save_world
 from uncertnav_env.world_from_map import from_ros_map, synthetic_slam_maps
 
@@ -292,11 +292,11 @@ def bench_grid_choice(lidar: Lidar, poses: np.ndarray, args: argparse.Namespace)
     merged = merge_collinear(lidar.segments, lidar.flags)
     grids = [("unmerged", 1.0, build_segment_grid(lidar.segments, lidar.flags, 1.0))]
     grids += [("merged", c, build_segment_grid(*merged, c)) for c in (1.0, 0.5**0.5, 0.5, 0.5**1.5, 0.25)]
-    chosen = (lidar.grid, lidar._stack)
+    chosen = lidar.grid
     rows = []
     try:
         for edges, cell, grid in grids:
-            lidar.grid, lidar._stack = grid, stack_grids([grid])  # the kernel reads the stack
+            lidar.use_grid(grid)
             rate = timed_rate(per_pose(lidar.scan, poses, 1), args.repeats, 0.3)
             counts = np.diff(grid.cell_start)
             rows.append(
@@ -305,11 +305,11 @@ def bench_grid_choice(lidar: Lidar, poses: np.ndarray, args: argparse.Namespace)
                     "cell_m": cell,
                     "segments_per_nonempty_cell": float(counts.sum() / max(1, np.count_nonzero(counts))),
                     "scan_us_per_pose": _us(rate),
-                    "chosen": edges == "merged" and math.isclose(cell, float(chosen[0].geometry[2])),
+                    "chosen": edges == "merged" and math.isclose(cell, float(chosen.geometry[2])),
                 }
             )
     finally:
-        lidar.grid, lidar._stack = chosen
+        lidar.use_grid(chosen)
     return rows
 
 

@@ -576,3 +576,16 @@ def test_map_world_gets_finer_merged_cells_and_the_scans_of_the_plain_grid(map_w
 def test_matches_shapely_reference_in_a_map_derived_world(map_world, data):
     world = map_world.world
     check_against_reference(map_world.few_rays, world, data.draw(pose_in(world, margin=0.5)))
+
+
+def test_any_grid_of_the_same_segments_gives_the_same_scans():
+    lidar = Lidar(load_world("office_floor3"), LidarConfig())
+    poses = np.array([[3.0, 3.0, 0.3], [10.0, 6.0, -2.0], [20.0, 4.0, 1.0]])
+    x, y = lidar.native_scan(poses)
+    chosen = lidar.grid
+    for cell in (0.3, 2.0):
+        lidar.use_grid(build_segment_grid(*merge_collinear(lidar.segments, lidar.flags), cell))
+        assert lidar.grid.geometry[2] == cell
+        np.testing.assert_array_equal(lidar.native_scan(poses), (x, y))
+    lidar.use_grid(chosen)
+    np.testing.assert_array_equal(lidar.native_scan(poses)[0], x)

@@ -31,6 +31,7 @@ from uncertnav_env.raycast import (
     OPAQUE,
     SPECULAR,
     GridStack,
+    SegmentGrid,
     adaptive_cell_size,
     build_segment_grid,
     cast_scan,
@@ -172,6 +173,11 @@ class Lidar:
         self._stack = _kernel_arrays(stack_grids([self.grid]))
         self._no_noise = np.zeros((0, 0), dtype=np.float32)
         self._no_world = np.zeros(0, dtype=np.int64)
+
+    def use_grid(self, grid: SegmentGrid) -> None:
+        """Cast over ``grid`` (built from these segments) from now on: how the benchmarks compare grids."""
+        self.grid = grid
+        self._stack = _kernel_arrays(stack_grids([grid]))
 
     def scan(
         self, poses: np.ndarray, rng: np.random.Generator | None = None
