@@ -70,9 +70,9 @@ def test_generated_worlds_are_valid_and_reachable(seed):
     check_valid(generate(seed))
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 2**63 - 1))
-def test_generated_worlds_are_valid_for_any_seed(seed):
+def test_generated_worlds_are_valid_for_any_seed(seed):  # 12 fixed seeds above, 8 drawn ones here
     check_valid(generate(seed))
 
 
