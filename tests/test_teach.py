@@ -281,7 +281,7 @@ def test_click_plans_and_the_follower_drives_to_the_goal(fresh):
         session.step()
         if session.reached:
             break
-    assert math.dist(session.goal, goal) <= session.renderer.scale ** -1  # the clicked pixel's centre
+    assert math.dist(session.goal, goal) <= 1.0 / session.renderer.scale  # the clicked pixel's centre
     assert session.reached and math.dist(session.pose[:2], session.goal) <= session.base.goal_tolerance
     session.click(5, 5, 1)  # the HUD, not the map: nothing happens
     assert session.goal is not None
