@@ -232,10 +232,7 @@ def main() -> None:
     p.add_argument("--processes", type=int, default=1, help="worker processes per run (SB3ProcessVecEnv)")
     p.add_argument("--n-envs", type=int, default=16, help="training robots per run (default 16)")
     p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="lidar/network threads of the rollouts and torch threads of the updates",
+        "--threads", type=int, default=1, help="threads of the rollouts' lidar/network and the updates"
     )
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
