@@ -160,7 +160,7 @@ class Lidar:
         self.segments, self.flags = flagged_segments(world, config.height, self.robot_height)
         merged, merged_flags = merge_collinear(self.segments, self.flags)
         cell = adaptive_cell_size(merged, merged_flags, GRID_CELL_SIZE)
-        self.grid = build_segment_grid(merged, merged_flags, cell)
+        self.use_grid(build_segment_grid(merged, merged_flags, cell))
         self.native_angles = config.native_angles
         self.beam_angles = config.beam_angles
         for array in (self.segments, self.flags, self.native_angles, self.beam_angles):
@@ -170,7 +170,6 @@ class Lidar:
         self._max_range = float(config.max_range)
         self._cos_glass = math.cos(config.glass_return_angle)
         self._noise_std = float(config.noise_std)
-        self._stack = _kernel_arrays(stack_grids([self.grid]))
         self._no_noise = np.zeros((0, 0), dtype=np.float32)
         self._no_world = np.zeros(0, dtype=np.int64)
 

@@ -1,8 +1,8 @@
 """Exact 2D ray casting against line segments, accelerated by a uniform grid (numba kernels).
 
 Pure functions over arrays, no world or env objects. The kernels use numba's ``error_model="numpy"`` (no
-zero-division checks: every division is guarded), about 5% faster on map-derived worlds. The segments are bucketed once into a uniform grid of
-square cells (:func:`build_segment_grid`, per-cell segment lists in CSR arrays); each ray walks the cells it
+zero-division checks: every division is guarded), about 5% faster on map-derived worlds. The segments are
+bucketed once into a uniform grid of square cells (:func:`build_segment_grid`, per-cell segment lists in CSR arrays); each ray walks the cells it
 crosses in order with the Amanatides-Woo DDA ("A fast voxel traversal algorithm for ray tracing", 1987) and
 tests only the segments of those cells, so its cost depends on the clutter near the ray, not on the total
 number of segments, and it stops at the first confirmed hit or at the maximum range.

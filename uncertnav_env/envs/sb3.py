@@ -19,7 +19,7 @@ env in ``SameStep`` autoreset mode (:func:`sb3_vec_env` builds one). Infos are t
 stepping a native vector env of its share, so that the physics and lidar of the robots use K cores while
 the learner waits for their step; its results equal one native vector env's of all the robots (robot i is
 seeded with ``seed + i`` either way). It pays only with cores to spare: on 2 cores PPO trained 64 robots at
-5,634 env-steps/s over two workers against 7,118 in one process (``benchmarks/rl_throughput.py``), since the
+7,006 env-steps/s over two workers against 9,130 in one process (``benchmarks/rl_throughput.py``), since the
 learner's forward and update leave the workers idle and the pipes carry every robot's info dict.
 """
 
