@@ -36,7 +36,9 @@ def _goal_bearing_decoder(env: gym.Env) -> tuple[float, float]:
 @dataclass(frozen=True)
 class GoToGoalPolicy:
     """Turn toward the goal, drive straight at full speed when facing it: it uses ``obs["goal"]`` only, so it
-    runs into every obstacle between the robot and the goal (a floor for learned policies to beat).
+    runs into every obstacle between the robot and the goal (a floor for learned policies to beat). With a
+    ``waypoint`` channel (the guided presets) it turns toward the waypoint instead: a pure path follower of
+    the global plan, blind to whatever the plan's clearance does not keep it off.
 
     Action (normalised): ``w = clip(turn_gain * bearing, -1, 1)``, ``v = 1`` when ``|bearing| <
     facing_tolerance`` else 0 (turn in place); multiplied by ``action_scale`` for a velocity action space.
@@ -60,7 +62,8 @@ class GoToGoalPolicy:
         return cls(bearing_scale=scale, bearing_offset=offset, action_scale=(high[0], high[1]), **kwargs)
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        bearing = self.bearing_scale * float(obs["goal"][1]) + self.bearing_offset
+        target = obs["waypoint"] if "waypoint" in obs else obs["goal"]
+        bearing = self.bearing_scale * float(target[1]) + self.bearing_offset
         turn = min(max(self.turn_gain * bearing, -1.0), 1.0)
         drive = 1.0 if abs(bearing) < self.facing_tolerance else 0.0
         return np.array([drive * self.action_scale[0], turn * self.action_scale[1]], dtype=np.float32)

@@ -24,7 +24,7 @@ import os
 import reprlib
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -160,6 +160,13 @@ class World:
             for s in self.solids
             if s.collidable(robot_height) and (s.specular or not s.visible_at(lidar_height))
         ]
+
+    def seen_by_laser(self, robot_height: float, lidar_height: float) -> World:
+        """This world without its :meth:`invisible_solids`: what a perfect map built from the lidar's scans
+        holds (a SLAM map that missed every glass pane and table top); named goals and start unchanged."""
+        hidden = {id(s) for s in self.invisible_solids(robot_height, lidar_height)}
+        solids = tuple(s for s in self.solids if id(s) not in hidden)
+        return replace(self, name=f"{self.name} (laser map)", solids=solids, spec={})
 
 
 class WorldFileError(ValueError):

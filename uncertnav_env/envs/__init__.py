@@ -23,13 +23,18 @@ id                                  world                  distance    steps    
 ==================================  =====================  ==========  ==========  ====================
 ``UncertNavRoomTask-v0``            ``teaching_room``      1-4 m       200         room level
 ``UncertNavFloorTask-v0``           ``university_floor``   2-20 m      800         floor level
+``UncertNavFloorGuidedTask-v0``     ``university_floor``   2-20 m      800         floor level, waypoint
 ``UncertNavProceduralRoomTask-v0``  100 generated floors   1-4 m       200         room level
 ``UncertNavProceduralTask-v0``      100 generated floors   2-20 m      800         floor level, curriculum
 ==================================  =====================  ==========  ==========  ====================
 
 Every preset keyword can be overridden (``gymnasium.make("UncertNavRoomTask-v0", reward="sparse")``; the
 held-out evaluation of a policy trained on procedural floors is ``world="university_floor"``). All presets
-observe goal distances up to 32 m (``max_goal_distance``), so one policy reads every world alike. The
+observe goal distances up to 32 m (``max_goal_distance``), so one policy reads every world alike. The guided
+floor preset adds the ``waypoint`` channel: the point 0.5 m ahead on the shortest path to the goal planned
+on the floor as the lidar sees it (a perfect laser-built map, without glass and table tops: the paper's
+premise), the global plan of a navigation stack, with the policy as its local planner. Without it, PPO on
+the floor preset stayed below the go-to-goal heuristic (``benchmarks/results/rl/floor_20min``). The
 procedural presets draw a floor per reset from 100 generated once (``procedural_floors``, ``floor_seed`` 0; the
 training data of the networks came from other generator seeds).
 
@@ -68,6 +73,11 @@ ENV_IDS: dict[str, dict] = {
         "world": "university_floor",
         "max_episode_steps": 800,
         "kwargs": {**_TASK, "goal_distance": (2.0, 20.0)},
+    },
+    "UncertNavFloorGuidedTask-v0": {
+        "world": "university_floor",
+        "max_episode_steps": 800,
+        "kwargs": {**_TASK, "goal_distance": (2.0, 20.0), "waypoint": 0.5},
     },
     "UncertNavProceduralRoomTask-v0": {
         "world": "procedural",

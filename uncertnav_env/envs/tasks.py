@@ -103,6 +103,7 @@ class GoalField:
         finite = field[np.isfinite(field)]
         self.ceiling = float(finite.max()) if finite.size else 0.0
         """Largest finite value [m]: the base of the values outside the window."""
+        self._ahead: tuple[int, np.ndarray] | None = None  # (cells, flat cell -> flat cell `cells` ahead)
 
     def __call__(self, xy: np.ndarray) -> float:
         f, res = self.field, self.resolution
@@ -128,6 +129,64 @@ class GoalField:
             return self.ceiling + math.hypot(xy[0] - self.goal[0], xy[1] - self.goal[1])
         cx, cy = self.origin[0] + (nc + 0.5) * res, self.origin[1] + (nr + 0.5) * res
         return float(f[nr, nc]) + math.hypot(xy[0] - cx, xy[1] - cy)
+
+    def waypoint(self, xy: np.ndarray, cells: int) -> tuple[float, float]:
+        """The point [m] ``cells`` steps of steepest descent ahead of ``xy`` on the shortest free path to the
+        goal: from the free cell of ``xy`` (its nearest free cell off the free space), each step moves to the
+        lowest of the 8 neighbours (a diagonal only between two free cells), so ``cells`` steps cover
+        ``cells`` to ``1.41 cells`` cell widths of path. The goal itself once the path reaches the goal's
+        cell, or where ``xy`` lies outside the field's window."""
+        if self._ahead is None or self._ahead[0] != cells:
+            self._ahead = (cells, _jump(_descent(self.field), cells))
+        f, res = self.field, self.resolution
+        r = min(max(math.floor((xy[1] - self.origin[1]) / res), 0), f.shape[0] - 1)
+        c = min(max(math.floor((xy[0] - self.origin[0]) / res), 0), f.shape[1] - 1)
+        if not math.isfinite(f[r, c]):
+            r, c = int(self._nearest[0, r, c]), int(self._nearest[1, r, c])
+            if not math.isfinite(f[r, c]):
+                return self.goal
+        target = int(self._ahead[1][r * f.shape[1] + c])
+        tr, tc = divmod(target, f.shape[1])
+        if f[tr, tc] == 0.0:  # the goal's cell
+            return self.goal
+        return self.origin[0] + (tc + 0.5) * res, self.origin[1] + (tr + 0.5) * res
+
+
+_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+
+
+def _descent(field: np.ndarray) -> np.ndarray:
+    """Flat index of each cell's lowest 8-neighbour where it is lower than the cell (else the cell itself);
+    a diagonal counts only where both cells beside it are finite (no corner cutting past a solid)."""
+    rows, cols = field.shape
+    padded = np.pad(field, 1, constant_values=np.inf)
+    best = field.copy()
+    index = np.arange(rows * cols).reshape(rows, cols)
+    nxt = index.copy()
+    for dr, dc in _NEIGHBOURS:
+        value = padded[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
+        if dr and dc:  # both orthogonal cells beside the diagonal must be free
+            beside = np.isfinite(padded[1 + dr : 1 + dr + rows, 1 : 1 + cols]) & np.isfinite(
+                padded[1 : 1 + rows, 1 + dc : 1 + dc + cols]
+            )
+            value = np.where(beside, value, np.inf)
+        lower = value < best
+        best = np.where(lower, value, best)
+        nxt = np.where(lower, index + dr * cols + dc, nxt)
+    return nxt.ravel()
+
+
+def _jump(step: np.ndarray, count: int) -> np.ndarray:
+    """``step`` applied ``count`` times to every index (pointer doubling: log2(count) gathers)."""
+    out = np.arange(step.size)
+    power = step
+    while count:
+        if count & 1:
+            out = power[out]
+        count >>= 1
+        if count:
+            power = power[power]
+    return out
 
 
 class Curriculum:

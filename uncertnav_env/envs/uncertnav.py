@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from uncertnav_env.envs.tasks import Curriculum, FreeSpace, GoalField, floor_pool
+from uncertnav_env.envs.tasks import SAMPLE_RESOLUTION, Curriculum, FreeSpace, GoalField, floor_pool
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.physics import Collision, Physics, RobotConfig
@@ -26,6 +26,9 @@ fixed u-hat of :data:`ORACLE_UNCERTAINTY`: an upper bound for what the channels 
 ORACLE = "oracle"
 ORACLE_UNCERTAINTY = 0.05
 """u-hat [m] of the oracle channels (about the lidar's range noise and a map cell)."""
+WAYPOINT_REACH = 2.0
+"""Cap of the observed waypoint distance, in lookaheads (a robot off the free space can be farther away from
+its path's point than the lookahead)."""
 _OPTION_KEYS = frozenset({"start", "goal"})
 
 
@@ -73,14 +76,25 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | ``goal``         | (2,)  | [0, -pi] | [D, pi]   | goal distance [m], bearing [rad] from heading    |
     | ``hallucinated`` | (N,)  | 0        | R         | y-hat [m] of network H (with ``uncertainty``)    |
     | ``uncertainty``  | (N,)  | 0        | R         | u-hat [m] of U or MC Dropout (same)              |
+    | ``waypoint``     | (2,)  | [0, -pi] | [2L, pi]  | distance [m], bearing [rad] of the path point L  |
+    |                  |       |          |           | ahead (with ``waypoint`` = L)                    |
 
     The goal bearing is counter-clockwise positive, like the beam angles, and wraps at +-pi (goal behind).
     D = ``max_goal_distance``, the floor's diagonal rounded up (for ``"procedural"``: of the largest floor the
     generator makes); farther goals read D. y-hat and u-hat are clipped to [0, R] (a scale beyond the range
     says nothing more).
 
+    The waypoint (``waypoint`` = L [m], beyond the paper: a global plan for floor-level tasks) is the point
+    about L ahead of the robot on the shortest path to the goal that keeps the robot's disc plus 0.1 m off the
+    solids of a map (:meth:`~uncertnav_env.envs.tasks.GoalField.waypoint`: L / 0.1 m cells of steepest descent
+    on that map's geodesic field, the goal itself once the path reaches it). ``waypoint_map="laser"``
+    (default) plans on the world as the lidar sees it, without glass panes, table tops, bench seats and
+    shelf boards (a perfect laser-built SLAM map: the paper's premise), so the path may run through what the
+    lidar misses; ``"true"`` plans on every solid (privileged ground truth).
+
     With ``observation="unit"`` every channel is divided by its range: laser, y-hat and u-hat by R (in
-    [0, 1]), the goal distance by D (in [0, 1]) and the bearing by pi (in [-1, 1], the sign is the side);
+    [0, 1]), the goal distance by D and the waypoint distance by 2L (in [0, 1]) and the bearings by pi (in
+    [-1, 1], the sign is the side);
     :attr:`last_scan` keeps the scan in metres.
 
     ## Rewards
@@ -150,6 +164,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``collision``: ``"terminate"`` or ``"continue"``.
     * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
     * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
+    * ``waypoint``: ``None`` or the lookahead L [m] (>= 0.1) of the ``waypoint`` channel; ``waypoint_map``:
+      ``"laser"`` or ``"true"`` (see Observation Space).
     * ``observation``: ``"metres"`` or ``"unit"`` (see Observation Space); ``max_goal_distance`` [m]: D
       (default the floor's diagonal; the task presets fix it at 32 m so that one policy reads every world alike).
     * ``reward``: ``"dense"`` or ``"sparse"``; ``progress``: ``"euclidean"`` or ``"geodesic"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
@@ -190,6 +206,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         max_goal_distance: float | None = None,
         procedural_floors: int | None = None,
         floor_seed: int = 0,
+        waypoint: float | None = None,
+        waypoint_map: Literal["laser", "true"] = "laser",
         goal_tolerance: float = 0.3,
         dt: float = 0.1,
         progress_weight: float = 1.0,
@@ -211,6 +229,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         _choice("observation", observation, ("metres", "unit"))
         _choice("reward", reward, ("dense", "sparse"))
         _choice("progress", progress, ("euclidean", "geodesic"))
+        _choice("waypoint_map", waypoint_map, ("laser", "true"))
         _choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         if not isinstance(curriculum, bool):
             raise ValueError(f"UncertNavEnv: curriculum must be True or False, got {curriculum!r}")
@@ -220,6 +239,14 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.collision_penalty = _weight("collision_penalty", collision_penalty)
         self.time_penalty = _weight("time_penalty", time_penalty)
         self.goal_distance_range = _distance_band(goal_distance)
+        self.waypoint = None if waypoint is None else _weight("waypoint", waypoint)
+        """Lookahead [m] of the ``waypoint`` observation (None: no such channel)."""
+        self.waypoint_map = waypoint_map
+        self._plan: tuple[World, FreeSpace] | None = None  # the world and free space the waypoints use
+        if self.waypoint is not None and self.waypoint < SAMPLE_RESOLUTION:
+            raise ValueError(
+                f"UncertNavEnv: waypoint must be None or a lookahead >= {SAMPLE_RESOLUTION} m, got {waypoint!r}"
+            )
         self.dt = float(dt)
         self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
@@ -237,6 +264,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._goal = np.zeros(2)
         self._goal_distance = 0.0
         self._goal_field: GoalField | None = None
+        self._plan_field: GoalField | None = None
         self._potential = 0.0
         self._success = False
         self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
@@ -293,6 +321,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "laser": spaces.Box(0.0, top, (n,), np.float32),
             "goal": spaces.Box(np.array([0.0, -goal_box[1]], np.float32), goal_box, dtype=np.float32),
         }
+        if self.waypoint is not None:
+            reach = np.float32(WAYPOINT_REACH * self.waypoint)
+            self._waypoint_scale = (
+                np.array([1.0 / reach, 1.0 / math.pi], np.float32) if unit else np.ones(2, np.float32)
+            )
+            box = np.array([reach, math.pi], np.float32) * self._waypoint_scale
+            obs_spaces["waypoint"] = spaces.Box(np.array([0.0, -box[1]], np.float32), box, dtype=np.float32)
         if self.uncertainty is not None:
             obs_spaces["hallucinated"] = spaces.Box(0.0, top, (n,), np.float32)
             obs_spaces["uncertainty"] = spaces.Box(0.0, top, (n,), np.float32)
@@ -338,6 +373,19 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             rob = self.robot_config
             self._free_space = FreeSpace(self.world, rob.radius, rob.height)
         return self._free_space
+
+    @property
+    def plan_space(self) -> FreeSpace:
+        """The free space the ``waypoint`` path is planned over: that of the current world as the laser sees it
+        (``waypoint_map="laser"``, :meth:`~uncertnav_env.world.World.seen_by_laser`) or the true one
+        (``"true"``); built on first use per world (about 20 ms for a university floor)."""
+        if self.waypoint_map == "true":
+            return self.free_space
+        if self._plan is None or self._plan[0] is not self.world:
+            rob = self.robot_config
+            seen = self.world.seen_by_laser(rob.height, self.lidar_config.height)
+            self._plan = (self.world, FreeSpace(seen, rob.radius, rob.height))
+        return self._plan[1]
 
     # -----------------------------------------------------------------------------------------------------
     # The public API composes three phases, so that the native vector env (:mod:`.vector`) can run the
@@ -406,9 +454,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._goal_distance = math.hypot(self._goal[0] - pose[0], self._goal[1] - pose[1])
         if self.progress_mode == "geodesic":
             self._goal_field = self.free_space.goal_field(self._goal, pose[:2])
-            self._potential = self._goal_field(pose)
-        else:
-            self._potential = self._goal_distance
+        if self.waypoint is not None:
+            self._plan_field = self.plan_space.goal_field(self._goal, pose[:2])
+        self._potential = self._goal_field(pose) if self.progress_mode == "geodesic" else self._goal_distance
         self._success = False
         self._step_result = None
 
@@ -454,7 +502,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         gx, gy = self._goal
         distance = math.hypot(gx - pose[0], gy - pose[1])
         self._goal_distance = distance
-        potential = self._goal_field(pose) if self._goal_field is not None else distance
+        potential = self._goal_field(pose) if self.progress_mode == "geodesic" else distance
         progress, self._potential = self._potential - potential, potential
         self._success = distance <= self.goal_tolerance
         terms = {
@@ -482,19 +530,18 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def observe(self, x, y, y_hat, u_hat) -> tuple[dict, dict]:
         """Observation and info from the scan of :meth:`sense` (rows of a batch for the vector env)."""
         pose = self.physics.pose
-        gx, gy = self._goal
-        bearing = math.atan2(gy - pose[1], gx - pose[0]) - pose[2]
-        bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
-        goal = np.array((min(self._goal_distance, self.max_goal_distance), bearing), dtype=np.float32)
+        goal = _distance_bearing(pose, self._goal, self.max_goal_distance)
         if y_hat is not None:  # a scale beyond the range says nothing more
             r = self.lidar_config.max_range
             np.clip(y_hat, 0.0, r, out=y_hat)
             np.clip(u_hat, 0.0, r, out=u_hat)
-        obs = self.scale_observation(
-            {"laser": x, "goal": goal}
-            if y_hat is None
-            else {"laser": x, "goal": goal, "hallucinated": y_hat, "uncertainty": u_hat}
-        )
+        obs = {"laser": x, "goal": goal}
+        if y_hat is not None:
+            obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
+        if self.waypoint is not None:
+            target = self._plan_field.waypoint(pose, round(self.waypoint / SAMPLE_RESOLUTION))
+            obs["waypoint"] = _distance_bearing(pose, target, WAYPOINT_REACH * self.waypoint)
+        obs = self.scale_observation(obs)
         self._last = obs
         self._last_pose, self._last_y, self._last_scan = pose, y, (x, y, y_hat, u_hat)
         _, _, collision, terms = self._step_result or (0.0, False, None, _NO_TERMS)
@@ -529,6 +576,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 if key in obs:
                     obs[key] = obs[key] * self._range_scale
             obs["goal"] = obs["goal"] * self._goal_scale
+            if "waypoint" in obs:
+                obs["waypoint"] = obs["waypoint"] * self._waypoint_scale
         return obs
 
     # -----------------------------------------------------------------------------------------------------
@@ -585,6 +634,15 @@ def oracle_channels(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 _NO_TERMS = {"progress": 0.0, "time": 0.0, "success": 0.0, "collision": 0.0}
 """``info["reward_terms"]`` after a reset."""
+
+
+def _distance_bearing(pose: tuple[float, float, float], target, reach: float) -> np.ndarray:
+    """``(distance [m], bearing [rad])`` float32 of point ``target`` from ``pose``: the distance capped at
+    ``reach``, the bearing counter-clockwise from the heading in [-pi, pi)."""
+    tx, ty = float(target[0]), float(target[1])
+    bearing = math.atan2(ty - pose[1], tx - pose[0]) - pose[2]
+    bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+    return np.array((min(math.hypot(tx - pose[0], ty - pose[1]), reach), bearing), dtype=np.float32)
 
 
 def _choice(name: str, value: Any, allowed: tuple) -> None:
