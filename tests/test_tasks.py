@@ -11,7 +11,8 @@ import pytest
 import shapely
 
 import uncertnav_env  # noqa: F401  (registers the ids)
-from uncertnav_env.envs.tasks import Curriculum
+from uncertnav_env.baselines import make_baseline
+from uncertnav_env.envs.tasks import Curriculum, FreeSpace
 from uncertnav_env.envs.uncertnav import UncertNavEnv
 from uncertnav_env.reachability import reachability
 
@@ -94,6 +95,9 @@ def test_bad_preset_options_name_the_argument():
         ({"goal_distance": "far"}, "goal_distance"),
         ({"curriculum": "yes"}, "curriculum"),
         ({"max_goal_distance": 0}, "max_goal_distance"),
+        ({"waypoint": 0.05}, "waypoint"),
+        ({"waypoint": "far"}, "waypoint"),
+        ({"waypoint": 1.0, "waypoint_map": "floor plan"}, "waypoint_map"),
     ]:
         with pytest.raises(ValueError, match=name):
             UncertNavEnv("teaching_room", **kwargs)
@@ -154,3 +158,81 @@ def test_geodesic_progress_does_not_reward_driving_into_glass():
             break
     assert info["collision"]
     assert euclidean > 0.3 and geodesic < 0.5 * euclidean
+
+
+def _around_glass_task(env: UncertNavEnv) -> tuple[np.ndarray, np.ndarray]:
+    """A seeded start and goal of ``env`` whose straight line crosses only what the lidar misses (glass, a
+    table top), so the laser-seen floor plans straight through and the true one goes around."""
+    rob = env.robot_config
+    free = env.free_space
+    seen = FreeSpace(env.world.seen_by_laser(rob.height, env.lidar_config.height), rob.radius, rob.height)
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        start = free.sample_start(rng)[:2]
+        goal = free.sample_goal(rng, start, 2.0, 6.0)
+        line = math.dist(start, goal)
+        if (
+            free.goal_field(goal, start)(start) > 1.5 * line
+            and seen.goal_field(goal, start)(start) < 1.1 * line
+        ):
+            return start, goal
+    raise AssertionError("no task with glass across the straight line")
+
+
+def _waypoint_chain(field, start: np.ndarray, cells: int) -> list[tuple[float, float]]:
+    chain = [tuple(start)]
+    for _ in range(200):
+        chain.append(field.waypoint(np.array(chain[-1]), cells))
+        if chain[-1] == field.goal:
+            return chain
+    raise AssertionError("the waypoints never reached the goal")
+
+
+@pytest.mark.parametrize("cells", [1, 5, 12])
+def test_waypoints_lie_ahead_on_the_free_path_and_lead_to_the_goal(cells):
+    env = UncertNavEnv("teaching_room", task="random", waypoint=0.5, waypoint_map="true")
+    free = env.free_space
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        start = free.sample_start(rng)[:2]
+        goal = free.sample_goal(rng, start, 1.0, 6.0)
+        field = free.goal_field(goal, start)
+        chain = np.array(_waypoint_chain(field, start, cells))
+        hops = np.hypot(*np.diff(chain, axis=0).T)
+        reach = 0.1 * cells
+        assert hops[:-1].max() <= math.sqrt(2) * reach + 0.08  # never farther than `cells` diagonals
+        drops = -np.diff([field(p) for p in chain[1:]])  # path length of each hop, along the field
+        assert 0.9 * reach <= drops[:-1].min() and drops[:-1].max() <= 1.8 * reach
+        assert free._reach.is_reachable(chain[1:]).all()  # on the free space, never through a solid
+        assert math.dist(chain[-1], goal) == 0.0
+
+
+def test_a_laser_map_waypoint_runs_through_glass_and_a_true_one_goes_around():
+    env = UncertNavEnv("teaching_room", task="random", waypoint=0.5)
+    start, goal = _around_glass_task(env)
+    laser = np.array(_waypoint_chain(env.plan_space.goal_field(goal, start), start, 5))
+    true = np.array(_waypoint_chain(env.free_space.goal_field(goal, start), start, 5))
+    reachable = env.free_space._reach.is_reachable
+    assert not reachable(laser[1:]).all()  # some laser-plan waypoint lies in glass the robot cannot cross
+    assert reachable(true[1:]).all()
+    assert np.hypot(*np.diff(true, axis=0).T).sum() > 1.3 * np.hypot(*np.diff(laser, axis=0).T).sum()
+    seen = env.world.seen_by_laser(env.robot_config.height, env.lidar_config.height)
+    hidden = env.world.invisible_solids(env.robot_config.height, env.lidar_config.height)
+    assert len(seen.solids) == len(env.world.solids) - len(hidden) and hidden
+    assert not set(map(id, seen.solids)) & set(map(id, hidden))
+
+
+@pytest.mark.parametrize(("waypoint_map", "succeeds"), [("true", True), ("laser", False)])
+def test_the_heuristic_follows_the_waypoint(waypoint_map, succeeds):
+    env = gym.make("UncertNavTeaching-v0", task="random", waypoint=0.5, waypoint_map=waypoint_map)
+    start, goal = _around_glass_task(env.unwrapped)
+    yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    obs, _ = env.reset(seed=0, options={"start": (*start, yaw), "goal": tuple(goal)})
+    assert env.observation_space.contains(obs)
+    policy = make_baseline("go_to_goal", env)
+    for _ in range(300):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    assert info["is_success"] is succeeds
+    assert info["collision"] is not succeeds  # the laser plan leads it into what the lidar misses

@@ -73,6 +73,7 @@ def assert_same_trace(native, sync, channel_tol=None):
         ("UncertNavTeaching-v0", {"uncertainty": "oracle"}, 0.0),
         ("UncertNavRoomTask-v0", {"uncertainty": "laplace"}, 1e-4),
         ("UncertNavProceduralRoomTask-v0", {}, None),
+        ("UncertNavFloorGuidedTask-v0", {}, None),
         ("UncertNavRoomTask-v0", {"uncertainty": "mc_dropout"}, None),  # channels: same distribution only
     ],
 )

@@ -157,11 +157,19 @@ _NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1,
 
 def _descent(field: np.ndarray) -> np.ndarray:
     """Flat index of each cell's lowest 8-neighbour where it is lower than the cell (else the cell itself);
-    a diagonal counts only where both cells beside it are finite (no corner cutting past a solid)."""
-    rows, cols = field.shape
-    padded = np.pad(field, 1, constant_values=np.inf)
-    best = field.copy()
-    index = np.arange(rows * cols).reshape(rows, cols)
+    a diagonal counts only where both cells beside it are finite (no corner cutting past a solid). Computed
+    in the bounding box of the finite cells (the field's window; everything outside is infinite)."""
+    full = np.arange(field.size)
+    finite = np.isfinite(field)
+    rows_used, cols_used = np.flatnonzero(finite.any(axis=1)), np.flatnonzero(finite.any(axis=0))
+    if rows_used.size == 0:
+        return full
+    r0, r1, c0, c1 = rows_used[0], rows_used[-1] + 1, cols_used[0], cols_used[-1] + 1
+    window = field[r0:r1, c0:c1]
+    rows, cols = window.shape
+    padded = np.pad(window, 1, constant_values=np.inf)
+    best = window.copy()
+    index = (r0 + np.arange(rows))[:, None] * field.shape[1] + (c0 + np.arange(cols))[None, :]
     nxt = index.copy()
     for dr, dc in _NEIGHBOURS:
         value = padded[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
@@ -172,8 +180,9 @@ def _descent(field: np.ndarray) -> np.ndarray:
             value = np.where(beside, value, np.inf)
         lower = value < best
         best = np.where(lower, value, best)
-        nxt = np.where(lower, index + dr * cols + dc, nxt)
-    return nxt.ravel()
+        nxt = np.where(lower, index + dr * field.shape[1] + dc, nxt)
+    full.reshape(field.shape)[r0:r1, c0:c1] = nxt
+    return full
 
 
 def _jump(step: np.ndarray, count: int) -> np.ndarray:
