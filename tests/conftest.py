@@ -13,3 +13,25 @@ def pytest_configure(config):
         share = str(max(1, (os.cpu_count() or 1) // int(workers)))
         for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(name, share)
+
+
+HEAVY_FIRST = (
+    "test_teach.py",
+    "test_collision.py",
+    "test_vector.py",
+    "test_envs.py",
+    "test_sweep.py",
+    "test_worldgen.py",
+    "test_rl.py",
+    "test_models.py",
+    "test_lidar.py",
+    "test_training.py",
+)
+"""The files that take longest (3-15 s each, ``pytest --durations=0``), slowest first. With ``--dist loadfile
+--no-loadscope-reorder`` the workers take whole files in collection order, so a big file left to the end would
+leave one worker idle while the other finishes it."""
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept otherwise
