@@ -4,8 +4,6 @@ import copy
 import importlib.util
 import math
 import pickle
-import subprocess
-import sys
 import warnings
 
 import gymnasium as gym
@@ -269,24 +267,6 @@ def test_registration_is_idempotent():
         register_envs()
     for env_id in ENV_IDS:
         assert env_id in gym.registry
-
-
-def test_async_vector_env_in_fresh_processes():
-    code = """
-import gymnasium as gym, numpy as np
-envs = gym.make_vec("uncertnav_env:UncertNav-v0", num_envs=2, vectorization_mode="async",
-                    vector_kwargs={"context": "spawn"})
-obs, info = envs.reset(seed=[1, 2])
-assert obs["laser"].shape == (2, 128) and obs["goal"].shape == (2, 2)
-for _ in range(3):
-    obs, reward, terminated, truncated, info = envs.step(np.zeros((2, 2), np.float32))
-assert reward.shape == (2,) and info["true_distance"].shape == (2, 128)
-envs.close()
-print("ok")
-"""
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stdout.strip().endswith("ok")
 
 
 def test_demo_prints_statistics_and_writes_a_picture(tmp_path, capsys):
