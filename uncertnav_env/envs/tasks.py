@@ -13,6 +13,7 @@ from collections import deque
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy.ndimage import distance_transform_edt
 
 from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE
@@ -103,7 +104,6 @@ class GoalField:
         finite = field[np.isfinite(field)]
         self.ceiling = float(finite.max()) if finite.size else 0.0
         """Largest finite value [m]: the base of the values outside the window."""
-        self._ahead: tuple[int, np.ndarray] | None = None  # (cells, flat cell -> flat cell `cells` ahead)
 
     def __call__(self, xy: np.ndarray) -> float:
         f, res = self.field, self.resolution
@@ -136,8 +136,6 @@ class GoalField:
         lowest of the 8 neighbours (a diagonal only between two free cells), so ``cells`` steps cover
         ``cells`` to ``1.41 cells`` cell widths of path. The goal itself once the path reaches the goal's
         cell, or where ``xy`` lies outside the field's window."""
-        if self._ahead is None or self._ahead[0] != cells:
-            self._ahead = (cells, _jump(_descent(self.field), cells))
         f, res = self.field, self.resolution
         r = min(max(math.floor((xy[1] - self.origin[1]) / res), 0), f.shape[0] - 1)
         c = min(max(math.floor((xy[0] - self.origin[0]) / res), 0), f.shape[1] - 1)
@@ -145,57 +143,37 @@ class GoalField:
             r, c = int(self._nearest[0, r, c]), int(self._nearest[1, r, c])
             if not math.isfinite(f[r, c]):
                 return self.goal
-        target = int(self._ahead[1][r * f.shape[1] + c])
-        tr, tc = divmod(target, f.shape[1])
+        tr, tc = _descend(f, r, c, cells)
         if f[tr, tc] == 0.0:  # the goal's cell
             return self.goal
         return self.origin[0] + (tc + 0.5) * res, self.origin[1] + (tr + 0.5) * res
 
 
-_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+_NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)])
 
 
-def _descent(field: np.ndarray) -> np.ndarray:
-    """Flat index of each cell's lowest 8-neighbour where it is lower than the cell (else the cell itself);
-    a diagonal counts only where both cells beside it are finite (no corner cutting past a solid). Computed
-    in the bounding box of the finite cells (the field's window; everything outside is infinite)."""
-    full = np.arange(field.size)
-    finite = np.isfinite(field)
-    rows_used, cols_used = np.flatnonzero(finite.any(axis=1)), np.flatnonzero(finite.any(axis=0))
-    if rows_used.size == 0:
-        return full
-    r0, r1, c0, c1 = rows_used[0], rows_used[-1] + 1, cols_used[0], cols_used[-1] + 1
-    window = field[r0:r1, c0:c1]
-    rows, cols = window.shape
-    padded = np.pad(window, 1, constant_values=np.inf)
-    best = window.copy()
-    index = (r0 + np.arange(rows))[:, None] * field.shape[1] + (c0 + np.arange(cols))[None, :]
-    nxt = index.copy()
-    for dr, dc in _NEIGHBOURS:
-        value = padded[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
-        if dr and dc:  # both orthogonal cells beside the diagonal must be free
-            beside = np.isfinite(padded[1 + dr : 1 + dr + rows, 1 : 1 + cols]) & np.isfinite(
-                padded[1 : 1 + rows, 1 + dc : 1 + dc + cols]
-            )
-            value = np.where(beside, value, np.inf)
-        lower = value < best
-        best = np.where(lower, value, best)
-        nxt = np.where(lower, index + dr * field.shape[1] + dc, nxt)
-    full.reshape(field.shape)[r0:r1, c0:c1] = nxt
-    return full
-
-
-def _jump(step: np.ndarray, count: int) -> np.ndarray:
-    """``step`` applied ``count`` times to every index (pointer doubling: log2(count) gathers)."""
-    out = np.arange(step.size)
-    power = step
-    while count:
-        if count & 1:
-            out = power[out]
-        count >>= 1
-        if count:
-            power = power[power]
-    return out
+@njit(cache=True)
+def _descend(field, r, c, steps):
+    """The cell ``steps`` moves of steepest descent from free cell ``(r, c)``: each move goes to the lowest
+    8-neighbour (the first in :data:`_NEIGHBOURS` order among equals) while it is lower than the current cell; a
+    diagonal counts only where both cells beside it are finite (no corner cutting past a solid)."""
+    rows, cols = field.shape
+    for _ in range(steps):
+        best, br, bc = field[r, c], r, c
+        for k in range(8):
+            dr, dc = _NEIGHBOURS[k, 0], _NEIGHBOURS[k, 1]
+            nr, nc = r + dr, c + dc
+            if nr < 0 or nc < 0 or nr >= rows or nc >= cols:
+                continue
+            if dr != 0 and dc != 0:
+                if not (np.isfinite(field[nr, c]) and np.isfinite(field[r, nc])):
+                    continue
+            if field[nr, nc] < best:
+                best, br, bc = field[nr, nc], nr, nc
+        if br == r and bc == c:
+            break
+        r, c = br, bc
+    return r, c
 
 
 class Curriculum:
