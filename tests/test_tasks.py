@@ -236,3 +236,14 @@ def test_the_heuristic_follows_the_waypoint(waypoint_map, succeeds):
             break
     assert info["is_success"] is succeeds
     assert info["collision"] is not succeeds  # the laser plan leads it into what the lidar misses
+
+
+def test_a_procedural_pool_plans_on_each_floor_as_the_lidar_sees_it_once_per_process():
+    a, b = (UncertNavEnv("procedural", procedural_floors=3, floor_seed=5, waypoint=0.5) for _ in range(2))
+    for seed in range(6):
+        a.reset(seed=seed)
+        b.reset(seed=seed)
+        assert a.world is b.world and a.plan_space is b.plan_space  # one pool, one laser map per floor
+        seen = a.world.seen_by_laser(a.robot_config.height, a.lidar_config.height)
+        assert len(a.plan_space._reach.reached) and len(seen.solids) < len(a.world.solids)
+        assert a.plan_space.points.shape[0] >= a.free_space.points.shape[0]  # fewer solids, more free cells

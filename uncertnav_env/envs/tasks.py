@@ -208,6 +208,13 @@ class Curriculum:
             self._results.clear()
 
 
+def seen_free_space(world: World, lidar_height: float, robot) -> FreeSpace:
+    """The free space of ``world`` without the solids the lidar misses (:meth:`World.seen_by_laser`: a perfect
+    laser-built map), for a robot config ``robot`` (radius [m], height [m]); about 20 ms for a university
+    floor."""
+    return FreeSpace(world.seen_by_laser(robot.height, lidar_height), robot.radius, robot.height)
+
+
 class FloorPool:
     """``count`` generated office floors (:func:`uncertnav_env.worldgen.generate_office`; floor ``i`` from
     ``default_rng([seed, i])``) with their lidar grids and free space, each built once on first use: a
@@ -218,6 +225,13 @@ class FloorPool:
         self.count, self.seed = count, seed
         self._lidar_config, self._robot = lidar_config, robot_config
         self._floors: dict[int, tuple] = {}
+        self._seen: dict[int, FreeSpace] = {}
+
+    def seen_free_space(self, i: int) -> FreeSpace:
+        """The free space of floor ``i`` as the lidar sees it (:func:`seen_free_space`), built once."""
+        if i not in self._seen:
+            self._seen[i] = seen_free_space(self.floor(i)[0], self._lidar_config.height, self._robot)
+        return self._seen[i]
 
     def floor(self, i: int) -> tuple:
         """``(world, lidar, free_space)`` of floor ``i`` in ``[0, count)``."""

@@ -10,7 +10,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from uncertnav_env.envs.tasks import SAMPLE_RESOLUTION, Curriculum, FreeSpace, GoalField, floor_pool
+from uncertnav_env.envs.tasks import (
+    SAMPLE_RESOLUTION,
+    Curriculum,
+    FreeSpace,
+    GoalField,
+    floor_pool,
+    seen_free_space,
+)
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.physics import Collision, Physics, RobotConfig
@@ -275,6 +282,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """The world (or the procedural floor pool) and the observed goal-distance bound D."""
         self.procedural = isinstance(world, str) and world == PROCEDURAL
         self._pool = None
+        self._pool_floor = 0  # the index of the pool's floor in use
         self._pool_physics: dict[int, Physics] = {}
         if procedural_floors is not None:
             for name, value, low in (
@@ -378,13 +386,16 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def plan_space(self) -> FreeSpace:
         """The free space the ``waypoint`` path is planned over: that of the current world as the laser sees it
         (``waypoint_map="laser"``, :meth:`~uncertnav_env.world.World.seen_by_laser`) or the true one
-        (``"true"``); built on first use per world (about 20 ms for a university floor)."""
+        (``"true"``); built on first use per world (about 20 ms for a university floor; once per floor of a
+        procedural pool, shared by the envs of the process)."""
         if self.waypoint_map == "true":
             return self.free_space
         if self._plan is None or self._plan[0] is not self.world:
-            rob = self.robot_config
-            seen = self.world.seen_by_laser(rob.height, self.lidar_config.height)
-            self._plan = (self.world, FreeSpace(seen, rob.radius, rob.height))
+            if self._pool is not None:
+                space = self._pool.seen_free_space(self._pool_floor)
+            else:
+                space = seen_free_space(self.world, self.lidar_config.height, self.robot_config)
+            self._plan = (self.world, space)
         return self._plan[1]
 
     # -----------------------------------------------------------------------------------------------------
@@ -419,7 +430,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self.curriculum is not None and self._step_result is not None:
             self.curriculum.record(self._success)
         if self._pool is not None:
-            i = int(self.np_random.integers(self._pool.count))
+            i = self._pool_floor = int(self.np_random.integers(self._pool.count))
             if i not in self._pool_physics:  # this env's Pymunk space of floor i, built once (about 10 ms)
                 self._build(*self._pool.floor(i))
                 self._pool_physics[i] = self.physics
