@@ -246,14 +246,10 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.collision_penalty = _weight("collision_penalty", collision_penalty)
         self.time_penalty = _weight("time_penalty", time_penalty)
         self.goal_distance_range = _distance_band(goal_distance)
-        self.waypoint = None if waypoint is None else _weight("waypoint", waypoint)
+        self.waypoint = _lookahead(waypoint)
         """Lookahead [m] of the ``waypoint`` observation (None: no such channel)."""
         self.waypoint_map = waypoint_map
         self._plan: tuple[World, FreeSpace] | None = None  # the world and free space the waypoints use
-        if self.waypoint is not None and self.waypoint < SAMPLE_RESOLUTION:
-            raise ValueError(
-                f"UncertNavEnv: waypoint must be None or a lookahead >= {SAMPLE_RESOLUTION} m, got {waypoint!r}"
-            )
         self.dt = float(dt)
         self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
@@ -654,6 +650,17 @@ def _distance_bearing(pose: tuple[float, float, float], target, reach: float) ->
     bearing = math.atan2(ty - pose[1], tx - pose[0]) - pose[2]
     bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
     return np.array((min(math.hypot(tx - pose[0], ty - pose[1]), reach), bearing), dtype=np.float32)
+
+
+def _lookahead(value: Any) -> float | None:
+    """The ``waypoint`` argument: None, or a lookahead [m] of at least one free-space cell."""
+    if value is None:
+        return None
+    if _weight("waypoint", value) < SAMPLE_RESOLUTION:
+        raise ValueError(
+            f"UncertNavEnv: waypoint must be None or a lookahead >= {SAMPLE_RESOLUTION} m, got {value!r}"
+        )
+    return float(value)
 
 
 def _choice(name: str, value: Any, allowed: tuple) -> None:
