@@ -12,7 +12,7 @@ import shapely
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.baselines import make_baseline
-from uncertnav_env.envs.tasks import Curriculum, FreeSpace
+from uncertnav_env.envs.tasks import Curriculum, seen_free_space
 from uncertnav_env.envs.uncertnav import UncertNavEnv
 from uncertnav_env.reachability import reachability
 
@@ -163,9 +163,8 @@ def test_geodesic_progress_does_not_reward_driving_into_glass():
 def _around_glass_task(env: UncertNavEnv) -> tuple[np.ndarray, np.ndarray]:
     """A seeded start and goal of ``env`` whose straight line crosses only what the lidar misses (glass, a
     table top), so the laser-seen floor plans straight through and the true one goes around."""
-    rob = env.robot_config
     free = env.free_space
-    seen = FreeSpace(env.world.seen_by_laser(rob.height, env.lidar_config.height), rob.radius, rob.height)
+    seen = seen_free_space(env.world, env.lidar_config.height, env.robot_config)
     rng = np.random.default_rng(1)
     for _ in range(2000):
         start = free.sample_start(rng)[:2]

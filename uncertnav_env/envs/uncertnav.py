@@ -248,6 +248,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.goal_distance_range = _distance_band(goal_distance)
         self.waypoint = _lookahead(waypoint)
         """Lookahead [m] of the ``waypoint`` observation (None: no such channel)."""
+        self._waypoint_cells = 0 if self.waypoint is None else round(self.waypoint / SAMPLE_RESOLUTION)
         self.waypoint_map = waypoint_map
         self._plan: tuple[World, FreeSpace] | None = None  # the world and free space the waypoints use
         self.dt = float(dt)
@@ -546,7 +547,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if y_hat is not None:
             obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
         if self.waypoint is not None:
-            target = self._plan_field.waypoint(pose, round(self.waypoint / SAMPLE_RESOLUTION))
+            target = self._plan_field.waypoint(pose, self._waypoint_cells)
             obs["waypoint"] = _distance_bearing(pose, target, WAYPOINT_REACH * self.waypoint)
         obs = self.scale_observation(obs)
         self._last = obs
