@@ -120,3 +120,10 @@ def test_argument_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as info:
         benchmark_main(["--trips", "0"])
     assert info.value.code == 2 and "--trips must be at least 1" in capsys.readouterr().err
+
+
+def test_too_few_mc_dropout_passes_fail_before_the_mapping_run(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["--world", "teaching_room", "--mc-dropout-passes", "1", "--out", str(out)]
+    assert benchmark_main(argv) == 2
+    assert "mc_dropout_passes must be >= 2, got 1" in _error(capsys) and not out.exists()

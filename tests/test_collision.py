@@ -149,8 +149,9 @@ def test_path_hits_and_densify_catch_a_thin_band():
 def teaching_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     code = benchmark_main(
-        ["--world", "teaching_room", "--trips", "12", "--trip-order", "paper", "--out", str(out)]
-    )
+        ["--world", "teaching_room", "--trips", "12", "--trip-order", "paper", "--mc-dropout-passes", "8",
+         "--out", str(out)]
+    )  # fmt: skip
     assert code == 0
     return out
 
@@ -163,6 +164,7 @@ def test_benchmark_end_to_end_table_matches_csv_and_json(teaching_run, capsys):
     first = lines[: lines.index("")]  # the results table; the coverage and per-obstacle tables follow
     table = [line for line in first if line.startswith("| ")][1:]  # rows below the header
     assert [r["key"] for r in rows] == [m.key for m in ex.ALL_METHODS]
+    assert json.loads((teaching_run / "results.json").read_text())["meta"]["config"]["mc_dropout_passes"] == 8
     assert len(csv_rows) == len(rows) == len(table)
     for r, c, line in zip(rows, csv_rows, table, strict=True):
         cells = [x.strip() for x in line.strip("|").split("|")]

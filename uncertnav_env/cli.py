@@ -118,6 +118,8 @@ def _benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--weights", type=Path, help="folder of retrained weights files (default: the shipped ones)"
     )
+    p.add_argument("--mc-dropout-passes", type=int, metavar="N",
+                   help="stochastic passes per scan of the MC Dropout map (default 50, the paper's)")  # fmt: skip
     p.add_argument(
         "--update-readme", type=Path, metavar="README", help="rewrite the results block of this README"
     )
@@ -183,6 +185,7 @@ def benchmark_main(argv: list[str] | None = None) -> int:
             tour_speed=args.tour_speed,
             scan_period=args.scan_period,
             weights_dir=None if args.weights is None else str(args.weights),
+            mc_dropout_passes=args.mc_dropout_passes,
             trip_order=args.trip_order,
             allow_unreachable=args.allow_unreachable,
         )

@@ -86,6 +86,8 @@ class BenchmarkConfig:
         uncertainty_thresholds: (occupied, free) of the scale-mode uncertainty maps (paper: 0.75 / 0.02).
         costmap: robot radius, inflation radius, cost scaling (paper: 0.18 / 0.4 / 5.0).
         weights_dir: folder of the networks' weights files (None: the shipped weights).
+        mc_dropout_passes: stochastic passes per scan of the MC Dropout map (None: the weights file's, 50 as
+            in the paper); fewer passes give a noisier u-hat at proportionally less cost.
         drive: also drive every distinct plan in Pymunk (score (c)).
         drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
         methods: the maps to compare (default :data:`ALL_METHODS`: the paper's four, hallucinated-only, oracle,
@@ -115,6 +117,7 @@ class BenchmarkConfig:
     uncertainty_thresholds: tuple[float, float] = (0.75, 0.02)
     costmap: CostmapParams = field(default_factory=CostmapParams)
     weights_dir: str | None = None
+    mc_dropout_passes: int | None = None
     drive: bool = True
     drive_speed: float = 1.0
     methods: tuple[MapMethod, ...] = ALL_METHODS
@@ -135,6 +138,10 @@ class BenchmarkConfig:
         if self.floors < 1 or self.floor_seed < 0:
             raise ValueError(
                 f"BenchmarkConfig: floors must be >= 1 and floor_seed >= 0, got {self.floors}, {self.floor_seed}"
+            )
+        if self.mc_dropout_passes is not None and self.mc_dropout_passes < 2:
+            raise ValueError(
+                f"BenchmarkConfig.mc_dropout_passes must be >= 2, got {self.mc_dropout_passes!r}"
             )
         if self.trips < 1:
             raise ValueError(f"BenchmarkConfig.trips must be >= 1, got {self.trips}")

@@ -223,7 +223,7 @@ def build_method_maps(
 ) -> dict[str, RosMap]:
     """The ROS map of every method: the trinary SLAM map and the scale-mode uncertainty maps, encoded as the
     8-bit map_server images the paper's costmap read."""
-    from uncertnav_env.models import load_estimator  # torch is imported only when maps are built
+    from uncertnav_env.models import MCDropoutEstimator, load_estimator  # torch only when maps are built
 
     poses = run.poses
     if config.pose_noise_xy > 0 or config.pose_noise_yaw > 0:
@@ -243,6 +243,8 @@ def build_method_maps(
             y_hat, u_hat = run.y, None
         else:
             estimator = load_estimator(method.estimator, weights_dir=config.weights_dir)
+            if config.mc_dropout_passes is not None and isinstance(estimator, MCDropoutEstimator):
+                estimator.passes = config.mc_dropout_passes
             if estimator.max_range != max_range or estimator.n_beams != len(angles):
                 raise ValueError(
                     f"estimator {method.estimator!r} was trained for {estimator.n_beams} beams and "
