@@ -375,13 +375,15 @@ def train_model(
     out_path: os.PathLike[str] | str,
     seed: int = 0,
     epochs: int | None = None,
+    threads: int | None = None,
     config: TrainConfig | None = None,
     h_path: os.PathLike[str] | str | None = None,
     show_progress: bool = True,
 ) -> dict[str, Any]:
     """Train estimator ``name`` on ``<data_dir>/train.npz`` and write its weights to ``out_path``.
 
-    ``config`` defaults to :data:`MODEL_DEFAULTS` of ``name``; ``epochs`` overrides its ``epochs``. U models
+    ``config`` defaults to :data:`MODEL_DEFAULTS` of ``name``; ``epochs`` and ``threads`` override its
+    fields of that name. U models
     need their trained H (the registry's ``base``): ``h_path`` (default: ``<base>.pt`` beside ``out_path`` if
     it exists, else the shipped one). Returns the metadata stored in the file (configuration, data, training
     history, hold-out figures).
@@ -389,8 +391,8 @@ def train_model(
     if name not in MODEL_NAMES:
         raise ValueError(f"unknown model {name!r} (known: {', '.join(MODEL_NAMES)})")
     config = config or MODEL_DEFAULTS[name]
-    if epochs is not None:
-        config = TrainConfig(**{**asdict(config), "epochs": epochs})
+    overrides = {k: v for k, v in (("epochs", epochs), ("threads", threads)) if v is not None}
+    config = TrainConfig(**{**asdict(config), **overrides})
     data_path = Path(data_dir) / "train.npz"
     data = load_dataset(data_path)
     if data.metadata["split"] != "train":
