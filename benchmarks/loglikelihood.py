@@ -16,6 +16,11 @@ Reads the validation sets ``val2f.npz`` / ``val3f.npz`` written by :func:`uncert
 * the H+ targets (docs/design.md, "H+"): Laplace log-likelihood of H+ + U >= +1.0 nats per beam on Val2F, H+
   error <= 0.05 m on visible beams, H+ overall error at most half the paper-H's; each with its measured value;
 * calibration: fraction of true distances inside each model's 50 % and 90 % central intervals;
+* the evidence Algorithm 1 gives the invisible obstacles: on invisible beams, the log-odds (before alpha) that
+  the beam adds to the cell half a map cell (0.05 m) behind the true surface, with the model's spline and the
+  benchmark's clamp: its mean, and the fractions of beams whose vote is positive and whose vote is the full
+  free clamp (y-hat beyond the obstacle by 4 u-hat or more). A pane becomes lethal only where the positive
+  votes outweigh the free ones (docs/design.md section 4);
 * Pearson correlation of u-hat with y-hat (Fig. 5: strong for MC Dropout in the paper, absent for ours);
 * inference timings: H + U at batch 1 [ms/scan] and batch 64 [scans/s], MC Dropout (50 passes) [ms/scan],
   against the targets of docs/design.md section 6 (median of repeated runs; the machine may be shared).
@@ -39,7 +44,9 @@ import numpy as np
 import torch
 
 from uncertnav_env.atomic import atomic_write_text
+from uncertnav_env.collision import BenchmarkConfig
 from uncertnav_env.data import load_dataset
+from uncertnav_env.mapping import GridSpec, UncertaintyMap
 from uncertnav_env.models import ESTIMATORS, get_distribution, load_estimator
 
 TABLE_I = ("mc_dropout", "gaussian", "laplace", "gaussian+", "laplace+")
@@ -107,7 +114,23 @@ def model_figures(
         lo, hi = dist.central_interval(level, t["y"], t["u"])
         inside = (t["t"] >= lo) & (t["t"] <= hi)
         out[f"coverage_{int(level * 100)}"] = float(inside.double().mean())
+    if invisible.any():
+        out.update(invisible_evidence(dist.name, y_hat[invisible], u_hat[invisible], y[invisible]))
     return out
+
+
+def invisible_evidence(spline: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray) -> dict:
+    """Algorithm 1's vote, per invisible beam, on the cell half a map cell behind the true surface y (see the
+    module docstring): log-odds before alpha, with the benchmark's map resolution and the map's clamp."""
+    resolution = BenchmarkConfig().resolution
+    umap = UncertaintyMap(GridSpec((0.0, 0.0), resolution, (1, 1)), alpha=1.0, model=spline)
+    t = (y + resolution / 2 - y_hat) / u_hat
+    vote = umap.beam_log_odds(t)
+    return {
+        "invisible_evidence_mean": float(vote.mean()),
+        "invisible_evidence_positive_fraction": float(np.mean(vote > 0)),
+        "invisible_evidence_free_clamped_fraction": float(np.mean(t <= -umap.spline.support)),
+    }
 
 
 def _median_time(fn, repeats: int, inner: int) -> float:
@@ -276,6 +299,18 @@ def report_lines(results: dict, offset: float) -> list[str]:
                 f"{s:<7}{name:<12}{m['coverage_50']:7.2f}{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:8.2f}"
                 f"{m['log_u_hat_explained_by_y_hat']:6.2f}{m['corr_abs_error_y_hat']:9.2f}"
                 f"{m['log_likelihood_visible']:10.2f}{m['log_likelihood_invisible']:10.2f}"
+            )
+    lines += [
+        "",
+        "Algorithm 1's vote on the invisible obstacles (log-odds per invisible beam, before alpha)",
+        f"{'set':<7}{'model':<12}{'mean':>8}{'positive':>10}{'free clamp':>12}",
+    ]
+    for s in SETS:
+        for name in TABLE_I:
+            m = results["sets"][s]["models"][name]
+            lines.append(
+                f"{s:<7}{name:<12}{m['invisible_evidence_mean']:8.3f}"
+                f"{m['invisible_evidence_positive_fraction']:10.3f}{m['invisible_evidence_free_clamped_fraction']:12.3f}"
             )
     t, h = results["timings"], results["h_plus_targets"]
     lines += [

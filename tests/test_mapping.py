@@ -243,6 +243,20 @@ def test_single_beam_marks_free_occupied_unknown():
     np.testing.assert_array_equal(m.occupancy()[[0, 1, 3, 4]], 0.5)  # other rows untouched
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_beam_log_odds_is_what_one_beam_adds(model):
+    """The per-cell evidence of one beam along a row equals ``beam_log_odds`` at each cell's t."""
+    g = GridSpec((0.0, 0.0), 0.05, (3, 200))
+    m = UncertaintyMap(g, model=model)
+    pose = np.array([0.025, 0.075, 0.0])
+    y_hat, u_hat = 4.0, 0.2
+    m.integrate(pose, np.array([0.0]), np.array([y_hat]), np.array([u_hat]), max_range=9.5)
+    d = g.cell_center(np.column_stack([np.full(200, 1), np.arange(200)]))[:, 0] - pose[0]
+    expected = m.beam_log_odds((d - y_hat) / u_hat)
+    np.testing.assert_allclose(m.log_odds[1], expected, atol=1e-8)
+    assert expected.min() == pytest.approx(0.01 * math.log(0.03 / 0.97)) and expected.max() > 0
+
+
 def test_no_hit_beam_marks_only_free_space_up_to_max_range():
     g = GridSpec((0.0, 0.0), 0.05, (3, 200))
     m = UncertaintyMap(g)

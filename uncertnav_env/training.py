@@ -7,15 +7,16 @@
 ``hallucination``   H (docs/design.md section 2): RMSLE on values scaled by the max range, target ``min(x, y)``,
                     random mirror flip (p = 0.5), Adam lr 1e-3, batch 32.
 ``mc_dropout``      H_D: the same with dropout 0.5 after every hidden convolutional layer (paper IV-B).
-``hallucination+``  H+ (beyond the paper, docs/design.md "H+"): mean absolute error against ``y`` (scaled),
-                    mirror flip, Adam lr 1e-3, batch 64, learning rate x 0.3 after 2 epochs without
-                    hold-out improvement.
+``hallucination+``  H+ (beyond the paper, docs/design.md "H+"): pinball loss of the 0.240-quantile of ``y``
+                    (scaled; :func:`~uncertnav_env.mapping.uncertainty_map.vote_balance_quantile`: H+ pulls a
+                    beam in once an obstacle the laser misses is that likely), mirror flip, Adam lr 1e-3,
+                    batch 64, learning rate x 0.3 after 2 epochs without hold-out improvement, 2 threads.
 ``gaussian``        U (paper III-B): input ``[x, H(x)]`` of the trained H (``...+``: of H+), negative
 ``laplace``         log-likelihood of eq. 3 (resp. eq. 4) of ``H(x)`` centred on the true ``y``. The file
 ``gaussian+``       bundles that H, so H and U always travel together. Trained to convergence: Adam lr 1e-3,
 ``laplace+``        batch 128, learning rate x 0.3 on a 2-epoch plateau, stopped after 5 epochs without
-                    hold-out improvement, within 25 minutes (the paper's lr 1e-4, batch 32 are
-                    ``TrainConfig(lr=1e-4, batch_size=32)``).
+                    hold-out improvement, within 25 minutes, the ``+`` ones on 2 threads (the paper's lr
+                    1e-4, batch 32 are ``TrainConfig(lr=1e-4, batch_size=32)``).
 ==================  ===================================================================================
 
 :data:`MODEL_DEFAULTS` holds these settings (``train_model(name, ...)`` with no ``config`` uses them; the
@@ -49,6 +50,7 @@ import torch
 from torch import nn
 
 from uncertnav_env.data import ScanDataset, check_fields, load_dataset
+from uncertnav_env.mapping.uncertainty_map import vote_balance_quantile
 from uncertnav_env.models.distributions import get_distribution
 from uncertnav_env.models.estimators import (
     WEIGHTS_DIR,
@@ -87,6 +89,8 @@ class TrainConfig:
     dropout: float = 0.5
     """Dropout rate of H_D."""
     mc_passes: int = 50
+    quantile: float = 0.5
+    """The quantile of the true distance H+ estimates (pinball loss; 0.5: the median)."""
     threads: int = 1
     """torch intra-op threads during training."""
 
@@ -101,6 +105,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.lr: expected a positive learning rate, got {self.lr}")
         if self.max_fit_scans is not None:
             check_fields(self, counts=("max_fit_scans",))
+        if not 0.0 < self.quantile < 1.0:
+            raise ValueError(f"TrainConfig.quantile: expected a quantile in (0, 1), got {self.quantile}")
         if not 0.0 < self.lr_decay <= 1.0:
             raise ValueError(f"TrainConfig.lr_decay: expected a factor in (0, 1], got {self.lr_decay}")
 
@@ -117,9 +123,20 @@ MODEL_DEFAULTS: dict[str, TrainConfig] = {
     "hallucination": TrainConfig(max_minutes=7.0),
     "mc_dropout": TrainConfig(max_minutes=7.0),
     "hallucination+": TrainConfig(
-        batch_size=64, lr=1e-3, lr_decay=0.3, epochs=100, patience=5, max_minutes=28.0
+        batch_size=64,
+        lr=1e-3,
+        lr_decay=0.3,
+        epochs=100,
+        patience=5,
+        max_minutes=28.0,
+        quantile=vote_balance_quantile(),
+        threads=2,
     ),
-    **{name: TrainConfig(**_CONVERGE) for name, kind in ESTIMATORS.items() if kind.family == "uncertainty"},
+    **{
+        name: TrainConfig(**_CONVERGE, threads=2 if kind.base == "hallucination+" else 1)
+        for name, kind in ESTIMATORS.items()
+        if kind.family == "uncertainty"
+    },
 }
 """The training settings of each shipped estimator (see the module docstring)."""
 
@@ -250,10 +267,15 @@ def _hallucination_loss(net, batch, gen):
     return rmsle(net(x), target)
 
 
-def _plus_loss(net, batch, gen):
-    """H+: mean absolute error against y (scaled), random mirror flip."""
-    x, target = _flip(gen, *batch)
-    return torch.mean(torch.abs(net(x) - target))
+def _plus_loss(quantile: float):
+    def loss(net, batch, gen):
+        """H+: pinball (quantile) loss against y (scaled), random mirror flip; ``quantile = 0.5``: half the
+        mean absolute error."""
+        x, target = _flip(gen, *batch)
+        err = target - net(x)
+        return torch.mean(torch.maximum(quantile * err, (quantile - 1.0) * err))
+
+    return loss
 
 
 def _uncertainty_loss(distribution: str):
@@ -306,7 +328,12 @@ def _distance_task(
     """H, H_D or H+ and its task; returns ``(task, make_estimator)``."""
     kind, max_range, n_beams = ESTIMATORS[name], data.max_range, data.x.shape[1]
     if kind.h_class == "HallucinationPlusNet":
-        net, loss, target, lr = HallucinationPlusNet(n_beams), _plus_loss, data.y, config.lr or 1e-3
+        net, loss, target, lr = (
+            HallucinationPlusNet(n_beams),
+            _plus_loss(config.quantile),
+            data.y,
+            config.lr or 1e-3,
+        )
     else:
         dropout = config.dropout if kind.family == "mc_dropout" else 0.0
         net, loss, target = (

@@ -42,6 +42,22 @@ from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import SplineModel, spline_for
 from uncertnav_env.mapping.traversal import buffer_size, scan_inputs, traverse
 
+DEFAULT_CLAMP = (0.03, 0.97)
+"""Bounds of the per-sample occupancy before its log-odds are added (supereight's, docs/design.md section 4)."""
+PEAK_OCCUPANCY = 0.75
+"""The largest per-beam occupancy of eq. 7, ``H(4) = 0.75`` (t = tau = 4 u-hat behind the estimate)."""
+
+
+def vote_balance_quantile(clamp: tuple[float, float] = DEFAULT_CLAMP) -> float:
+    """The largest share of "miss" beams a cell can take and still gain evidence: a beam stopping at the cell
+    adds at most ``log(0.75 / 0.25)``, a beam running past it by 4 u-hat or more subtracts ``log(high / low)``
+    (the symmetric clamp: ``high = 1 - low``), so the cell gains only while misses are fewer than
+    ``log 3 / (log 3 + log(high / low))`` of its beams (0.240 with the default clamp; docs/design.md section 4).
+    """
+    hit = math.log(PEAK_OCCUPANCY / (1.0 - PEAK_OCCUPANCY))
+    miss = math.log(clamp[1] / clamp[0])
+    return hit / (hit + miss)
+
 
 class UncertaintyMap:
     """Algorithm 1 accumulated over any number of scans.
@@ -58,7 +74,7 @@ class UncertaintyMap:
         grid: GridSpec,
         alpha: float = 0.01,
         model: SplineModel = "laplace",
-        clamp: tuple[float, float] = (0.03, 0.97),
+        clamp: tuple[float, float] = DEFAULT_CLAMP,
     ):
         if not (0.0 < alpha <= 1.0):
             raise ValueError(f"UncertaintyMap: alpha must be in (0, 1], got {alpha!r}")
@@ -106,6 +122,15 @@ class UncertaintyMap:
             self.log_odds, poses, angles, y, u, float(max_range), ox, oy, g.resolution,
             self._table, -s.support, 2.0 * s.support, m_low, m_high, cap,
         )  # fmt: skip
+
+    def beam_log_odds(self, t: np.ndarray) -> np.ndarray:
+        """The alpha-scaled log-odds one beam adds to a cell at ``t = (d - y_hat) / u_hat`` (elementwise):
+        ``alpha * log(o / (1 - o))`` of the clamped ``o = H(t)``, the free clamp for ``t <= -support``, and 0
+        from ``t = 2 support`` on (the walk has stopped). What :meth:`integrate` adds, without the ray walk."""
+        t = np.asarray(t, dtype=np.float64)
+        low, high = self.clamp
+        o = np.clip(self.spline.occupancy(t), low, high)
+        return np.where(t >= 2.0 * self.spline.support, 0.0, self.alpha * np.log(o / (1.0 - o)))
 
     def free_probability(self) -> np.ndarray:
         """``1 / (1 + exp(M))`` as Algorithm 1 returns it: P(free) = ROS map image intensity / 255."""
