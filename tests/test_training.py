@@ -40,6 +40,41 @@ def test_rmsle_closed_form():
     assert abs(float(rmsle(pred, target)) - np.log(2.0) / np.sqrt(2.0)) < 1e-6
 
 
+def test_h_plus_loss_is_the_pinball_loss_of_its_quantile():
+    from uncertnav_env.training import _plus_loss
+
+    target = torch.tensor([[[0.2, 0.6, 1.0]]])
+    for q in (0.5, 0.24):
+        loss = _plus_loss(q)
+
+        def net(x):
+            return torch.full_like(x, 0.6)
+
+        # below the estimate: (1 - q) per unit, above it: q per unit (flips keep a constant output constant)
+        expected = ((1 - q) * 0.4 + q * 0.4) / 3
+        assert float(loss(net, (target, target), torch.Generator().manual_seed(0))) == pytest.approx(expected)
+    # the minimiser of the pinball loss is the q-quantile: 0.24 of samples below a constant estimate
+    samples = torch.linspace(0.0, 1.0, 1001).reshape(1, 1, -1)
+    estimates = torch.linspace(0.0, 1.0, 101)
+    losses = [
+        float(_plus_loss(0.24)(lambda x, e=e: torch.full_like(x, float(e)), (samples, samples), None))
+        for e in estimates
+    ]
+    assert float(estimates[int(np.argmin(losses))]) == pytest.approx(0.24, abs=0.011)
+
+
+def test_h_plus_defaults_to_the_vote_balance_quantile():
+    from uncertnav_env.mapping.uncertainty_map import vote_balance_quantile
+
+    q = vote_balance_quantile()
+    assert q == pytest.approx(np.log(3) / (np.log(3) + np.log(0.97 / 0.03)))
+    assert MODEL_DEFAULTS["hallucination+"].quantile == q and MODEL_DEFAULTS["hallucination"].quantile == 0.5
+    assert vote_balance_quantile((0.1, 0.9)) > q  # a milder free vote tolerates more misses
+    for bad in (0.0, 1.0, 1.5):
+        with pytest.raises(ValueError, match="TrainConfig.quantile"):
+            TrainConfig(quantile=bad)
+
+
 def test_split_is_by_whole_segments_and_disjoint(data_dir):
     data = load_dataset(data_dir / "train.npz")
     parts = split_segments(data, 0.1, seed=0)
