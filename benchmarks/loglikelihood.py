@@ -333,7 +333,10 @@ def draw_curves(path: Path, estimators: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = {"H, H_D (RMSLE)": ["hallucination", "mc_dropout"], "H+ (MAE, scaled)": ["hallucination+"]}
+    panels = {
+        "H, H_D (RMSLE)": ["hallucination", "mc_dropout"],
+        "H+ (pinball loss, scaled)": ["hallucination+"],
+    }
     panels["U (NLL, scaled)"] = [n for n in TABLE_I if n != "mc_dropout"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     for ax, (title, names) in zip(axes, panels.items(), strict=True):
