@@ -259,6 +259,16 @@ def table_i_columns(name: str) -> str:
     return f"{algorithm:<12}{kind.distribution.capitalize():<10}"
 
 
+def model_table(results: dict, columns: tuple[tuple[str, str, int, int], ...]) -> list[str]:
+    """A header and one line per set and Table I model; ``columns``: (header, figure key, width, decimals)."""
+    lines = [f"{'set':<7}{'model':<12}" + "".join(f"{head:>{w}}" for head, _, w, _ in columns)]
+    for s in SETS:
+        for name in TABLE_I:
+            m = results["sets"][s]["models"][name]
+            lines.append(f"{s:<7}{name:<12}" + "".join(f"{m[key]:{w}.{d}f}" for _, key, w, d in columns))
+    return lines
+
+
 def report_lines(results: dict, offset: float) -> list[str]:
     """The printed tables: Table I (metres, then scaled), errors and calibration, H+ targets, timings."""
     lines = [
@@ -288,30 +298,19 @@ def report_lines(results: dict, offset: float) -> list[str]:
                 f"{s:<7}{label:<10}{e['mae_m']:8.3f}{e['mae_visible_m']:9.3f}{e['mae_invisible_m']:9.3f}"
                 f"{e['median_error_visible_m']:9.4f}{e['visible_pulled_in_fraction']:8.3f}"
             )
-    lines += [
-        "",
-        f"{'set':<7}{'model':<12}{'cov50':>7}{'cov90':>7}{'r(u,y)':>8}{'eta2':>6}{'r(|e|,y)':>9}{'LL vis':>10}{'LL inv':>10}",
-    ]
-    for s in SETS:
-        for name in TABLE_I:
-            m = results["sets"][s]["models"][name]
-            lines.append(
-                f"{s:<7}{name:<12}{m['coverage_50']:7.2f}{m['coverage_90']:7.2f}{m['corr_u_hat_y_hat']:8.2f}"
-                f"{m['log_u_hat_explained_by_y_hat']:6.2f}{m['corr_abs_error_y_hat']:9.2f}"
-                f"{m['log_likelihood_visible']:10.2f}{m['log_likelihood_invisible']:10.2f}"
-            )
-    lines += [
-        "",
-        "Algorithm 1's vote on the invisible obstacles (log-odds per invisible beam, before alpha)",
-        f"{'set':<7}{'model':<12}{'mean':>8}{'positive':>10}{'free clamp':>12}",
-    ]
-    for s in SETS:
-        for name in TABLE_I:
-            m = results["sets"][s]["models"][name]
-            lines.append(
-                f"{s:<7}{name:<12}{m['invisible_evidence_mean']:8.3f}"
-                f"{m['invisible_evidence_positive_fraction']:10.3f}{m['invisible_evidence_free_clamped_fraction']:12.3f}"
-            )
+    calibration = (
+        ("cov50", "coverage_50", 7, 2), ("cov90", "coverage_90", 7, 2), ("r(u,y)", "corr_u_hat_y_hat", 8, 2),
+        ("eta2", "log_u_hat_explained_by_y_hat", 6, 2), ("r(|e|,y)", "corr_abs_error_y_hat", 9, 2),
+        ("LL vis", "log_likelihood_visible", 10, 2), ("LL inv", "log_likelihood_invisible", 10, 2),
+    )  # fmt: skip
+    votes = (
+        ("mean", "invisible_evidence_mean", 8, 3),
+        ("positive", "invisible_evidence_positive_fraction", 10, 3),
+        ("free clamp", "invisible_evidence_free_clamped_fraction", 12, 3),
+    )
+    lines += ["", *model_table(results, calibration)]
+    lines += ["", "Algorithm 1's vote on the invisible obstacles (log-odds per invisible beam, before alpha)"]
+    lines += model_table(results, votes)
     t, h = results["timings"], results["h_plus_targets"]
     lines += [
         "",
