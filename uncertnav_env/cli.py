@@ -299,9 +299,10 @@ def train_main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, help="torch threads (default: the model's setting, 2 = both cores)")
     _add_debug(p)
     args = p.parse_args(argv)
-    kwargs = {"epochs": args.epochs} if args.epochs else {}
     out = args.out or Path("weights") / f"{args.model}.pt"
-    training.train_model(args.model, args.data, out, seed=args.seed, threads=args.threads, **kwargs)
+    training.train_model(
+        args.model, args.data, out, seed=args.seed, epochs=args.epochs or None, threads=args.threads
+    )
     print(f"wrote {out}; use it with `uncertnav-benchmark --weights {out.parent}`")
     return 0
 

@@ -268,9 +268,10 @@ def _hallucination_loss(net, batch, gen):
 
 
 def _plus_loss(quantile: float):
+    """H+'s loss: the pinball loss of ``quantile`` against y (scaled), random mirror flip (``quantile = 0.5``:
+    half the mean absolute error)."""
+
     def loss(net, batch, gen):
-        """H+: pinball (quantile) loss against y (scaled), random mirror flip; ``quantile = 0.5``: half the
-        mean absolute error."""
         x, target = _flip(gen, *batch)
         err = target - net(x)
         return torch.mean(torch.maximum(quantile * err, (quantile - 1.0) * err))
