@@ -201,3 +201,39 @@ def test_diverse_floors_hold_every_glass_variant_and_low_furniture():
         frames += sum(np.hypot(*np.subtract(*o["points"])) < 0.16 for o in walls)
     assert {"pane", "top", "seat", "block"} <= set(parts)
     assert low_tops and sills and bare and frames
+
+
+def test_diverse_floors_hold_free_standing_shelves_of_many_builds():
+    """Open shelves stand against walls and free as room dividers; their lowest board lies below or above the
+    scan plane (0.3 m), their posts and boards vary."""
+    free, against, lowest, builds = 0, 0, [], set()
+    for seed in range(2, 5):
+        world = generate(seed, DIVERSE_OFFICE)
+        obstacles = world.spec["obstacles"]
+        walls = shapely.union_all(
+            [
+                shapely.Polygon(s.polygon)
+                for s in world.solids
+                if obstacles[s.obstacle]["kind"] in ("wall", "glass")
+            ]
+        )
+        for idx, shelf in enumerate(obstacles):
+            if shelf["kind"] != "shelf":
+                continue
+            footprint = shapely.union_all(
+                [shapely.Polygon(s.polygon) for s in world.solids if s.obstacle == idx]
+            )
+            gap = footprint.distance(walls)
+            free += gap >= DIVERSE_OFFICE.passage - 1e-3
+            against += gap < 2 * DIVERSE_OFFICE.robot_radius  # no way behind it
+            lowest.append(shelf["lowest_board"])
+            builds.add((shelf["boards"], shelf["post_size"], shelf["height"]))
+            assert shelf["lowest_board"] < shelf["height"]
+    assert free and against
+    assert min(lowest) < 0.3 < max(lowest)
+    assert len(builds) == len(lowest) > 5
+
+
+def test_shelf_whose_lowest_board_is_not_below_its_top_is_a_clear_error():
+    with pytest.raises(ValueError, match="shelf_lowest_board"):
+        OfficeGenConfig(shelf_lowest_board=(0.5, 1.0), shelf_height=(0.9, 1.5))

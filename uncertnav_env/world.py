@@ -426,18 +426,22 @@ def _build_bench(f: _Fields, idx: int) -> list[Solid]:
     return _build_legged(f, idx, 0.45, 0.05, "seat", "wood")
 
 
+SHELF_DEFAULTS = {"height": 1.8, "lowest_board": 0.4, "post_size": 0.04, "boards": 4}
+"""An open shelf's optional fields and their defaults: top [m], lowest board [m], post side [m], boards."""
+
+
 def _build_shelf(f: _Fields, idx: int) -> list[Solid]:
     """Open shelving unit: four corner posts (visible) and ``boards`` boards from ``lowest_board`` [m] up to
     ``height`` [m]; with the lowest board above the lidar plane, only the posts show in a scan."""
     center = f.get("center", kind=_point)
     size = f.get("size", kind=_pair)
     yaw = math.radians(f.get("yaw_deg", 0.0, _number))
-    height = f.get("height", 1.8, _positive)
-    lowest = f.get("lowest_board", 0.4, _positive)
-    boards = f.get("boards", 4, _count)
+    height = f.get("height", SHELF_DEFAULTS["height"], _positive)
+    lowest = f.get("lowest_board", SHELF_DEFAULTS["lowest_board"], _positive)
+    boards = f.get("boards", SHELF_DEFAULTS["boards"], _count)
     if boards > MAX_PIECES:
         raise f.error("boards", f"{boards} boards, more than the limit of {MAX_PIECES}")
-    post = f.get("post_size", 0.04, _positive)
+    post = f.get("post_size", SHELF_DEFAULTS["post_size"], _positive)
     if lowest >= height:
         raise f.error("lowest_board", f"must be below height {height}, got {lowest}")
     rect = rectangle(center, size, yaw)

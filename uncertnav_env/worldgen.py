@@ -24,7 +24,7 @@ import scipy.ndimage
 import shapely
 
 from uncertnav_env.reachability import Reachability, reachability  # noqa: F401 (re-exported)
-from uncertnav_env.world import WORLD_FORMAT, WORLD_FORMAT_VERSION, World, world_from_dict
+from uncertnav_env.world import SHELF_DEFAULTS, WORLD_FORMAT, WORLD_FORMAT_VERSION, World, world_from_dict
 
 Range = tuple[float, float]
 
@@ -90,6 +90,13 @@ class OfficeGenConfig:
     """Square legs of tables and benches [m]."""
     shelf_length: Range = (0.8, 2.4)
     shelf_width: Range = (0.3, 0.45)
+    shelf_height: Range = (1.8, 1.8)
+    """Height of an open shelf's top board and posts [m]."""
+    shelf_lowest_board: Range = (0.4, 0.4)
+    """Height of its lowest board [m]: above the scan plane only the posts show in a scan."""
+    shelf_boards: tuple[int, int] = (4, 4)
+    shelf_post_size: Range = (0.04, 0.04)
+    """Side of a shelf's square corner posts [m]."""
     cabinet_length: Range = (0.6, 1.2)
     cabinet_width: Range = (0.4, 0.6)
     cabinet_height: Range = (1.0, 2.0)
@@ -109,6 +116,8 @@ class OfficeGenConfig:
     corridor_clutter_probability: float = 0.3
     free_table_probability: float = 0.5
     """A table stands free in its room (else against a wall)."""
+    free_shelf_probability: float = 0.0
+    """An open shelf stands free in its room, a room divider with a passage all round (else against a wall)."""
     metal_cabinet_probability: float = 0.5
     """A cabinet or clutter box is metal (else wood)."""
     n_goals: int = 15
@@ -153,6 +162,11 @@ class OfficeGenConfig:
             self.leg_size[1] + LEG_INSET
         ):
             raise ValueError(f"OfficeGenConfig.leg_size: {self.leg_size} too thick for the narrowest top")
+        if self.shelf_lowest_board[1] >= self.shelf_height[0] or self.shelf_boards[0] < 1:
+            raise ValueError(
+                "OfficeGenConfig.shelf_lowest_board/shelf_boards: need lowest board below the shelf height "
+                f"and at least one board, got {self.shelf_lowest_board}, {self.shelf_height}, {self.shelf_boards}"
+            )
         if (
             self.n_goals < 1
             or self.goal_clearance < self.robot_radius
@@ -197,11 +211,18 @@ DIVERSE_OFFICE = OfficeGenConfig(
     leg_size=(0.03, 0.08),
     tables=(6, 18),
     benches=(3, 10),
+    shelves=(2, 6),
+    shelf_height=(0.9, 2.2),
+    shelf_lowest_board=(0.1, 0.8),
+    shelf_boards=(2, 6),
+    shelf_post_size=(0.02, 0.06),
+    free_shelf_probability=0.4,
 )
 """The training-data collector's floors: more and more varied glass (mullion spacing, mullions only at the
 ends, opaque frames, sills that may or may not reach the scan plane), tables and benches of many sizes and
 heights (coffee tables whose top sits just above the scan plane, bar tables), thinner and thicker legs, and
-clutter (low boxes the lidar passes over, slabs above the scan plane)."""
+clutter (low boxes the lidar passes over, slabs above the scan plane), and open shelves of many builds (lowest
+board below or above the scan plane, thin and thick posts) against walls and standing free as room dividers."""
 
 _FLUSH = 0.05
 """Gap [m] between a wall and furniture standing against it."""
@@ -546,8 +567,13 @@ class _Furnisher(_Draws):
         """Centre [m] of an ``ex`` x ``ey`` piece: free-standing (tables, clutter, by chance) with a passage
         all round, else against the wall its long side runs along."""
         rx0, ry0, rx1, ry1 = region.box
-        rng, margin = self.rng, self.cfg.passage
-        free = self.cfg.free_table_probability if kind in ("table", "clutter") else 0.0
+        cfg = self.cfg
+        rng, margin = self.rng, cfg.passage
+        free = {
+            "table": cfg.free_table_probability,
+            "clutter": cfg.free_table_probability,
+            "shelf": cfg.free_shelf_probability,
+        }.get(kind, 0.0)
         if free and rng.random() < free:
             cx = rng.uniform(rx0 + margin + ex / 2, max(rx0 + margin + ex / 2, rx1 - margin - ex / 2))
             cy = rng.uniform(ry0 + margin + ey / 2, max(ry0 + margin + ey / 2, ry1 - margin - ey / 2))
@@ -569,12 +595,13 @@ class _Furnisher(_Draws):
                 "size": [_r(size[0]), _r(size[1])],
                 "yaw_deg": 0.0 if along_x else 90.0,
             }
-            if kind != "shelf":
-                height = cfg.table_height if kind == "table" else cfg.bench_height
-                if height[0] != height[1]:
-                    entry["height"] = _r(self.opt(height))
-                if cfg.leg_size[0] != cfg.leg_size[1]:
-                    entry["leg_size"] = _r(self.opt(cfg.leg_size))
+            if kind == "shelf":
+                return entry | self.shelf_build()
+            height = cfg.table_height if kind == "table" else cfg.bench_height
+            if height[0] != height[1]:
+                entry["height"] = _r(self.opt(height))
+            if cfg.leg_size[0] != cfg.leg_size[1]:
+                entry["leg_size"] = _r(self.opt(cfg.leg_size))
             return entry
         if kind == "pillar":
             return {
@@ -591,6 +618,22 @@ class _Furnisher(_Draws):
         else:
             z["height"] = _r(self.u(cfg.clutter_height if kind == "clutter" else cfg.cabinet_height))
         return {"kind": "block", "polygon": _rect(*box), **z, "material": material}
+
+    def shelf_build(self) -> dict[str, Any]:
+        """The drawn fields of an open shelf's entry (none where its ranges are fixed at the world file's
+        defaults)."""
+        cfg = self.cfg
+        build: dict[str, Any] = {}
+        for key, pair in (
+            ("height", cfg.shelf_height),
+            ("lowest_board", cfg.shelf_lowest_board),
+            ("post_size", cfg.shelf_post_size),
+        ):
+            if pair[0] != pair[1] or pair[0] != SHELF_DEFAULTS[key]:
+                build[key] = _r(self.opt(pair))
+        if cfg.shelf_boards != (SHELF_DEFAULTS["boards"],) * 2:
+            build["boards"] = self.count(cfg.shelf_boards)
+        return build
 
     def place(self, kind: str) -> _Piece | None:
         """Sample a piece of ``kind`` where it fits; ``None`` after :data:`_PLACE_TRIES` failed tries."""
