@@ -564,8 +564,8 @@ class _Furnisher(_Draws):
     def position(
         self, kind: str, region: _Region, ex: float, ey: float, along_x: bool
     ) -> tuple[float, float]:
-        """Centre [m] of an ``ex`` x ``ey`` piece: free-standing (tables, clutter, by chance) with a passage
-        all round, else against the wall its long side runs along."""
+        """Centre [m] of an ``ex`` x ``ey`` piece: free-standing (tables, clutter and shelves, by chance) with
+        a passage all round, else against the wall its long side runs along."""
         rx0, ry0, rx1, ry1 = region.box
         cfg = self.cfg
         rng, margin = self.rng, cfg.passage
