@@ -237,3 +237,32 @@ def test_diverse_floors_hold_free_standing_shelves_of_many_builds():
 def test_shelf_whose_lowest_board_is_not_below_its_top_is_a_clear_error():
     with pytest.raises(ValueError, match="shelf_lowest_board"):
         OfficeGenConfig(shelf_lowest_board=(0.5, 1.0), shelf_height=(0.9, 1.5))
+
+
+def test_diverse_furniture_backs_onto_its_wall_flush_or_up_to_the_wall_gap():
+    """Furniture against a wall stands ``wall_gap`` off it (some clearly off, none as far as a passage);
+    free-standing furniture keeps the passage all round."""
+    from uncertnav_env.worldgen import _Furnisher, _Plan, _Structure
+
+    low, high = DIVERSE_OFFICE.wall_gap
+    against = []
+    for seed in range(2):
+        rng, plan = np.random.default_rng(seed), _Plan()
+        _Structure(rng, DIVERSE_OFFICE, plan).build()
+        _Furnisher(rng, DIVERSE_OFFICE, plan).build()
+        for piece in plan.pieces:
+            x0, y0, x1, y1 = piece.box
+            region = next(
+                r.box
+                for r in plan.regions
+                if r.box[0] <= x0 and r.box[1] <= y0 and x1 <= r.box[2] and y1 <= r.box[3]
+            )
+            gap = min(x0 - region[0], y0 - region[1], region[2] - x1, region[3] - y1)
+            assert gap >= low - 1e-9 and not high + 1e-9 < gap < DIVERSE_OFFICE.passage - 1e-9
+            against += [gap] if gap < DIVERSE_OFFICE.passage else []
+    assert max(against) > 0.2 and min(against) < 0.1
+
+
+def test_wall_gap_the_robot_could_enter_is_a_clear_error():
+    with pytest.raises(ValueError, match="wall_gap"):
+        OfficeGenConfig(wall_gap=(0.05, 0.5))

@@ -29,6 +29,10 @@ from uncertnav_env.world import SHELF_DEFAULTS, WORLD_FORMAT, WORLD_FORMAT_VERSI
 Range = tuple[float, float]
 
 
+_FLUSH = 0.05
+"""Least gap [m] between a wall and furniture standing against it."""
+
+
 @dataclass(frozen=True)
 class OfficeGenConfig:
     """Parameters of :func:`generate_office`. Pairs are ``(low, high)`` ranges sampled uniformly (counts:
@@ -116,6 +120,9 @@ class OfficeGenConfig:
     corridor_clutter_probability: float = 0.3
     free_table_probability: float = 0.5
     """A table stands free in its room (else against a wall)."""
+    wall_gap: Range = (0.05, 0.05)
+    """Gap [m] between a wall and the furniture standing against it (below the robot's diameter: no way
+    behind it; beams through a table or shelf end on the wall this far behind it)."""
     free_shelf_probability: float = 0.0
     """An open shelf stands free in its room, a room divider with a passage all round (else against a wall)."""
     metal_cabinet_probability: float = 0.5
@@ -162,6 +169,11 @@ class OfficeGenConfig:
             self.leg_size[1] + LEG_INSET
         ):
             raise ValueError(f"OfficeGenConfig.leg_size: {self.leg_size} too thick for the narrowest top")
+        if self.wall_gap[0] < _FLUSH or self.wall_gap[1] >= 2 * self.robot_radius:
+            raise ValueError(
+                f"OfficeGenConfig.wall_gap: expected {_FLUSH} <= gap < the robot's diameter "
+                f"{2 * self.robot_radius}, got {self.wall_gap}"
+            )
         if self.shelf_lowest_board[1] >= self.shelf_height[0] or self.shelf_boards[0] < 1:
             raise ValueError(
                 "OfficeGenConfig.shelf_lowest_board/shelf_boards: need lowest board below the shelf height "
@@ -217,15 +229,15 @@ DIVERSE_OFFICE = OfficeGenConfig(
     shelf_boards=(2, 6),
     shelf_post_size=(0.02, 0.06),
     free_shelf_probability=0.4,
+    wall_gap=(0.05, 0.35),
 )
 """The training-data collector's floors: more and more varied glass (mullion spacing, mullions only at the
 ends, opaque frames, sills that may or may not reach the scan plane), tables and benches of many sizes and
 heights (coffee tables whose top sits just above the scan plane, bar tables), thinner and thicker legs, and
 clutter (low boxes the lidar passes over, slabs above the scan plane), and open shelves of many builds (lowest
-board below or above the scan plane, thin and thick posts) against walls and standing free as room dividers."""
+board below or above the scan plane, thin and thick posts) against walls and standing free as room dividers, and
+furniture that stands up to 0.35 m off the wall it backs onto."""
 
-_FLUSH = 0.05
-"""Gap [m] between a wall and furniture standing against it."""
 _MIN_SEGMENT = 0.05
 """Shorter wall or glass pieces [m] are left out."""
 _OPEN_PILLAR = 0.2
@@ -522,10 +534,12 @@ class _Furnisher(_Draws):
     """Tables, benches, open shelves, pillars, cabinets and clutter, each placed where it fits."""
 
     def fits(self, box: tuple[float, float, float, float], region: _Region) -> bool:
-        """Inside the region, flush against a wall or a passage away from it, clear of doors and furniture."""
+        """Inside the region, against a wall (``_FLUSH`` to ``wall_gap`` off it) or a passage away from it,
+        clear of doors and furniture."""
         rx0, ry0, rx1, ry1 = region.box
         gaps = (box[0] - rx0, box[1] - ry0, rx1 - box[2], ry1 - box[3])
-        if any(g < _FLUSH - 1e-9 or 2 * _FLUSH < g < self.cfg.passage for g in gaps):
+        against = max(2 * _FLUSH, self.cfg.wall_gap[1] + 1e-9)
+        if any(g < _FLUSH - 1e-9 or against < g < self.cfg.passage for g in gaps):
             return False
         if any(_box_gap(box, k) == 0.0 for k in self.plan.keepouts):
             return False
@@ -579,11 +593,12 @@ class _Furnisher(_Draws):
             cy = rng.uniform(ry0 + margin + ey / 2, max(ry0 + margin + ey / 2, ry1 - margin - ey / 2))
             return cx, cy
         side = int(rng.integers(2))
+        gap = self.opt(cfg.wall_gap)
         if along_x:
             cx = rng.uniform(rx0 + ex / 2, max(rx0 + ex / 2, rx1 - ex / 2))
-            return cx, (ry0 + _FLUSH + ey / 2 if side == 0 else ry1 - _FLUSH - ey / 2)
+            return cx, (ry0 + gap + ey / 2 if side == 0 else ry1 - gap - ey / 2)
         cy = rng.uniform(ry0 + ey / 2, max(ry0 + ey / 2, ry1 - ey / 2))
-        return (rx0 + _FLUSH + ex / 2 if side == 0 else rx1 - _FLUSH - ex / 2), cy
+        return (rx0 + gap + ex / 2 if side == 0 else rx1 - gap - ex / 2), cy
 
     def entry(self, kind: str, box, centre, size, along_x: bool) -> dict[str, Any]:
         """The world-file entry of a placed piece (heights and materials drawn here)."""
