@@ -646,8 +646,9 @@ class _Furnisher(_Draws):
         ):
             if pair[0] != pair[1] or pair[0] != SHELF_DEFAULTS[key]:
                 build[key] = _r(self.opt(pair))
-        if cfg.shelf_boards != (SHELF_DEFAULTS["boards"],) * 2:
-            build["boards"] = self.count(cfg.shelf_boards)
+        low, high = cfg.shelf_boards
+        if (low, high) != (SHELF_DEFAULTS["boards"],) * 2:
+            build["boards"] = low if low == high else self.count(cfg.shelf_boards)
         return build
 
     def place(self, kind: str) -> _Piece | None:
