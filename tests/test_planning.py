@@ -459,6 +459,18 @@ def test_follower_tracks_an_l_shaped_path_to_its_end():
     assert follower.command(poses[-1]) == (0.0, 0.0)
 
 
+def test_follower_with_max_shortcut_cuts_the_corner_less_and_still_ends():
+    path = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0]])
+    cut = {}
+    for shortcut in (None, 0.02):
+        follower = PathFollower(path, FollowerConfig(lookahead=0.4, max_shortcut=shortcut))
+        poses, _ = _drive(follower, np.array([0.0, 0.0, 0.0]))
+        assert follower.done(poses[-1])
+        cut[shortcut] = _distance_to_polyline(poses[:, :2], path).max()
+    assert cut[0.02] < 0.6 * cut[None]
+    assert cut[0.02] < 0.05
+
+
 def test_follower_turns_in_place_when_facing_away():
     follower = PathFollower(np.array([[0.0, 0.0], [2.0, 0.0]]))
     v, w = follower.command(np.array([0.0, 0.0, math.pi * 0.9]))
@@ -482,6 +494,8 @@ def test_follower_rejects_bad_input():
         PathFollower(np.zeros((0, 2)))
     with pytest.raises(ValueError, match="lookahead"):
         FollowerConfig(lookahead=0.0)
+    with pytest.raises(ValueError, match="max_shortcut"):
+        FollowerConfig(max_shortcut=-0.01)
 
 
 # ---------------------------------------------------------------------------------------------------------

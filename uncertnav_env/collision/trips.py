@@ -163,6 +163,12 @@ def densify(path: np.ndarray, step: float) -> np.ndarray:
     return np.vstack([path[:1], path[which] + seg[which] * frac[:, None]])
 
 
+DRIVE_SHORTCUT = 0.02
+"""How far [m] the driven follower may stray from the plan at its bends (``FollowerConfig.max_shortcut``): navfn
+keeps plans just outside the inscribed radius of a door jamb, and a classic 0.4 m lookahead cut that bend by
+centimetres, into the jamb."""
+
+
 def drive_trip(physics: Physics, path: np.ndarray, follower_cfg: FollowerConfig) -> tuple[bool, bool]:
     """Drive ``path`` in Pymunk with pure pursuit; returns (collided, reached)."""
     d = path[1] - path[0] if len(path) > 1 else np.array([1.0, 0.0])
@@ -188,7 +194,10 @@ class Referee:
         self.scenario, self.physics = scenario, physics
         grid = scenario.grid
         self.follower = FollowerConfig(
-            max_linear_speed=config.drive_speed, lookahead=0.4, goal_tolerance=0.15
+            max_linear_speed=config.drive_speed,
+            lookahead=0.4,
+            goal_tolerance=0.15,
+            max_shortcut=DRIVE_SHORTCUT,
         )
         self._safe = NavfnPlanner(scenario.safe_costs, grid)
         self._safe_lengths: dict[tuple[int, int], float] = {}

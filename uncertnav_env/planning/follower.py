@@ -3,7 +3,10 @@
 The paper drives a TurtleBot with ``move_base`` (DWA local planner) along the navfn plan; the benchmark only
 needs the robot to track the plan faithfully, so this is the classic pure pursuit (Coulter, CMU-RI-TR-92-01):
 steer along the circular arc through the point one lookahead distance further along the path, turning in place
-first when that point is far off the heading. It reads poses only (no physics), so any simulator can drive it.
+first when that point is far off the heading. Pure pursuit cuts inside a bend and swings wide after it; with
+``max_shortcut`` the lookahead and the speed shrink where the arc to the pursued point would stray from the
+path by more than that, so a plan that hugs a door jamb at the robot's inscribed radius is tracked without
+swinging the robot into the jamb. It reads poses only (no physics), so any simulator can drive it.
 """
 
 from __future__ import annotations
@@ -26,6 +29,10 @@ class FollowerConfig:
         heading_gain: turn rate per heading error [1/s] while turning in place.
         goal_tolerance: distance [m] to the path's last point at which the path is done.
         slow_down_distance: distance [m] to the last point below which the speed limit falls linearly to 0.
+        max_shortcut: largest distance [m] the arc to the pursued point may stray from the path (its bulge off
+            the chord plus the chord's distance to the path vertices it spans); the lookahead is halved, at
+            most ``SHORTCUT_HALVINGS`` times, until it holds, and the speed limit with it, so the robot can
+            turn where the path bends (None: the classic fixed lookahead and speed).
     """
 
     lookahead: float = 0.3
@@ -35,12 +42,19 @@ class FollowerConfig:
     heading_gain: float = 3.0
     goal_tolerance: float = 0.1
     slow_down_distance: float = 0.4
+    max_shortcut: float | None = None
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
             v = getattr(self, name)
+            if v is None and name == "max_shortcut":
+                continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"FollowerConfig.{name} must be a finite number > 0, got {v!r}")
+
+
+SHORTCUT_HALVINGS = 3
+"""How often ``max_shortcut`` may halve the lookahead (to an eighth of it: 5 cm for 0.4 m)."""
 
 
 class PathFollower:
@@ -105,6 +119,34 @@ class PathFollower:
         j = int(np.argmin(d))
         self._progress = max(self._progress, float(self._arc[lo + j] + t[j] * self._seg_len[lo + j]))
 
+    def _pursued_point(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        """The point one lookahead along the path and the share of ``lookahead`` used: ``max_shortcut``
+        halves it until the arc to the pursued point keeps to the path."""
+        cfg = self.config
+        share = 1.0
+        for _ in range(SHORTCUT_HALVINGS if cfg.max_shortcut is not None else 0):
+            s_end = self._progress + share * cfg.lookahead
+            target = self._point_at(s_end)
+            if self._shortcut(xy, yaw, target, s_end) <= cfg.max_shortcut:
+                return target, share
+            share *= 0.5
+        return self._point_at(self._progress + share * cfg.lookahead), share
+
+    def _shortcut(self, xy: np.ndarray, yaw: float, target: np.ndarray, s_end: float) -> float:
+        """How far [m] the pure-pursuit arc from ``xy`` (heading ``yaw``) to ``target`` may stray from the path
+        vertices up to arc length ``s_end``: the arc's bulge off its chord, ``(L / 2) tan(alpha / 2)``, plus
+        the largest distance from the chord to those vertices (0 when the path runs straight ahead)."""
+        ab = target - xy
+        chord = math.hypot(*ab)
+        alpha = abs(math.remainder(math.atan2(ab[1], ab[0]) - yaw, math.tau))
+        bulge = 0.5 * chord * math.tan(min(alpha, math.radians(89.0)) / 2.0)
+        inside = (self._arc > self._progress) & (self._arc < s_end)
+        if not inside.any():
+            return bulge
+        vertices = self.path[inside]
+        t = np.clip((vertices - xy) @ ab / max(chord * chord, 1e-300), 0.0, 1.0)
+        return bulge + float(np.hypot(*(xy + t[:, None] * ab - vertices).T).max())
+
     def command(self, pose: np.ndarray) -> tuple[float, float]:
         """Commands ``(v [m/s], w [rad/s])`` for ``pose = (x [m], y [m], yaw [rad])``; (0, 0) once done."""
         x, y, yaw = (float(v) for v in pose)
@@ -113,7 +155,7 @@ class PathFollower:
         cfg = self.config
         xy = np.array([x, y])
         self._update_progress(xy)
-        target = self._point_at(self._progress + cfg.lookahead)
+        target, share = self._pursued_point(xy, yaw)
         dx, dy = target[0] - x, target[1] - y
         c, s = math.cos(yaw), math.sin(yaw)
         lx, ly = c * dx + s * dy, -s * dx + c * dy
@@ -122,7 +164,7 @@ class PathFollower:
             w = cfg.heading_gain * alpha
             return 0.0, max(-cfg.max_angular_speed, min(cfg.max_angular_speed, w))
         to_goal = math.dist((x, y), self.path[-1])
-        v = cfg.max_linear_speed * min(1.0, to_goal / cfg.slow_down_distance)
+        v = cfg.max_linear_speed * min(1.0, to_goal / cfg.slow_down_distance) * share
         curvature = 2.0 * ly / max(lx * lx + ly * ly, 1e-12)
         w = v * curvature
         if abs(w) > cfg.max_angular_speed:
