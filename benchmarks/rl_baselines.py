@@ -49,11 +49,12 @@ CONFIGS = {
 STEPS_PER_UPDATE = 2048
 
 
-def hyperparameters(n_envs: int) -> dict:
+def hyperparameters(n_envs: int, ent_coef: float = 0.0) -> dict:
     """PPO: 2,048 env steps per update (``n_steps`` = 2048 / ``n_envs``, 128 with the default 16 robots), 5
     epochs of minibatches of 512, SB3's default 64 x 64 MLPs (and NatureCNN for the map image); everything
-    else SB3's defaults (lr 3e-4, gamma 0.99, GAE 0.95, clip 0.2)."""
-    return {"n_steps": STEPS_PER_UPDATE // n_envs, "batch_size": 512, "n_epochs": 5, "net_arch": [64, 64]}
+    else SB3's defaults (lr 3e-4, gamma 0.99, GAE 0.95, clip 0.2, no entropy bonus unless ``ent_coef``)."""
+    hp = {"n_steps": STEPS_PER_UPDATE // n_envs, "batch_size": 512, "n_epochs": 5, "net_arch": [64, 64]}
+    return hp | ({"ent_coef": ent_coef} if ent_coef else {})
 
 
 EVAL_SEED = 50_000
@@ -81,7 +82,7 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
         eval_every=250_000,
         eval_episodes=40,
         checkpoint_every=1_000_000,
-        hyperparameters=hyperparameters(args.n_envs),
+        hyperparameters=hyperparameters(args.n_envs, args.ent_coef),
         tensorboard=False,
     )
     trained = train(config, run_dir, progress=False, time_limit_s=60.0 * args.minutes)
@@ -234,6 +235,7 @@ def main() -> None:
     p.add_argument(
         "--threads", type=int, default=1, help="threads of the rollouts' lidar/network and the updates"
     )
+    p.add_argument("--ent-coef", type=float, default=0.0, help="PPO's entropy bonus (default 0: none)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
     p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
@@ -257,7 +259,7 @@ def main() -> None:
         cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
                "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
                "--steps", str(args.steps), "--processes", str(args.processes), "--n-envs", str(args.n_envs),
-               "--threads", str(args.threads),
+               "--threads", str(args.threads), "--ent-coef", str(args.ent_coef),
                "--eval-worlds", *args.eval_worlds]  # fmt: skip
         done = subprocess.run(
             cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
@@ -282,7 +284,7 @@ def main() -> None:
         "seeds": args.seeds,
         "episodes_per_floor": args.episodes,
         "eval_seed": EVAL_SEED,
-        "hyperparameters": hyperparameters(args.n_envs),
+        "hyperparameters": hyperparameters(args.n_envs, args.ent_coef),
         "n_envs": args.n_envs,
         "threads": args.threads,
         "pooled": rows,
