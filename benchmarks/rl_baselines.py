@@ -68,6 +68,8 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
 
     torch.set_num_threads(1)
     env_kwargs, map_wrapper = CONFIGS[name]
+    if args.weights is not None and env_kwargs.get("uncertainty") not in (None, "oracle"):
+        env_kwargs = {**env_kwargs, "weights": str(args.weights)}
     run_dir = args.out / "runs" / f"{name}_seed{seed}"
     config = TrainConfig(
         env_id=args.train_env,
@@ -235,6 +237,9 @@ def main() -> None:
     p.add_argument(
         "--threads", type=int, default=1, help="threads of the rollouts' lidar/network and the updates"
     )
+    p.add_argument(
+        "--weights", type=Path, help="folder of retrained weights files (default: the shipped ones)"
+    )
     p.add_argument("--ent-coef", type=float, default=0.0, help="PPO's entropy bonus (default 0: none)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=int, default=60, help="evaluation episodes per held-out floor")
@@ -260,6 +265,7 @@ def main() -> None:
                "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
                "--steps", str(args.steps), "--processes", str(args.processes), "--n-envs", str(args.n_envs),
                "--threads", str(args.threads), "--ent-coef", str(args.ent_coef),
+               *(["--weights", str(args.weights)] if args.weights is not None else []),
                "--eval-worlds", *args.eval_worlds]  # fmt: skip
         done = subprocess.run(
             cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False

@@ -79,3 +79,37 @@ def test_channels_are_the_estimator_output(choice):
             np.testing.assert_allclose(obs["uncertainty"], np.clip(u_hat, 0, est.max_range), atol=1e-6)
     finally:
         env.close()
+
+
+def test_weights_folder_replaces_the_shipped_estimator_in_single_and_vector_envs(tmp_path):
+    """``weights=`` loads ``<uncertainty>.pt`` from the folder (e.g. retrained weights), in every robot of a
+    native vector env too; a folder without the file, or weights without a learned uncertainty, fail at once."""
+    import torch
+
+    from uncertnav_env.models import WeightsFileError
+
+    est = load_estimator("laplace")
+    with torch.no_grad():
+        for p in est.networks["u"].parameters():
+            p.mul_(0.5)  # another U: other u-hat, the same H
+    est.save(tmp_path / "laplace.pt")
+    mine = load_estimator("laplace", tmp_path)
+    env = gym.make(ENV_ID, uncertainty="laplace", weights=tmp_path)
+    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", uncertainty="laplace",
+                        weights=str(tmp_path))  # fmt: skip
+    try:
+        obs, _ = env.reset(seed=5)
+        y_hat, u_hat = mine.predict(obs["laser"])
+        np.testing.assert_allclose(obs["uncertainty"], np.clip(u_hat, 0, mine.max_range), atol=1e-6)
+        assert not np.allclose(obs["uncertainty"], np.clip(est.predict(obs["laser"])[1], 0, est.max_range))
+        vobs, _ = venv.reset(seed=5)
+        np.testing.assert_allclose(
+            vobs["uncertainty"], np.clip(mine.predict(vobs["laser"])[1], 0, mine.max_range), atol=1e-6
+        )
+    finally:
+        env.close()
+        venv.close()
+    with pytest.raises(WeightsFileError, match="gaussian.pt"):
+        gym.make(ENV_ID, uncertainty="gaussian", weights=tmp_path)
+    with pytest.raises(ValueError, match="weights"):
+        gym.make(ENV_ID, uncertainty=None, weights=tmp_path)

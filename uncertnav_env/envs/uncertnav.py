@@ -168,6 +168,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
       use in the process that steps the env and run on one torch thread (safe in forked workers); MC Dropout
       draws its masks from ``self.np_random``. ``"oracle"``: the true distance y with u-hat = 0.05 m (an upper
       bound, beyond the paper).
+    * ``weights``: a folder of weights files (``<uncertainty>.pt``, e.g. from ``uncertnav-train``) to use
+      instead of the shipped ones (default ``None``: the shipped weights).
     * ``collision``: ``"terminate"`` or ``"continue"``.
     * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
     * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
@@ -202,6 +204,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         lidar: LidarConfig | None = None,
         robot: RobotConfig | None = None,
         uncertainty: Literal["laplace", "gaussian", "mc_dropout", "laplace+", "gaussian+"] | None = None,
+        weights: str | os.PathLike[str] | None = None,
         collision: Literal["terminate", "continue"] = "terminate",
         action: Literal["normalized", "velocity"] = "normalized",
         task: Literal["goals", "random"] = "goals",
@@ -260,10 +263,17 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
         self._build(*(self._pool.floor(0) if self._pool else (self.world,)))
         self._estimator = None
+        self.weights = None if weights is None else os.fspath(weights)
+        if weights is not None and uncertainty in (None, ORACLE):
+            raise ValueError(
+                f"UncertNavEnv: weights={self.weights!r} needs a learned uncertainty, got {uncertainty!r}"
+            )
         if uncertainty not in (None, ORACLE):
             from uncertnav_env.models import weights_path
 
-            weights_path(uncertainty)  # fail now on missing weights; load on first use (fork safety)
+            weights_path(
+                uncertainty, self.weights
+            )  # fail now on missing weights; load on first use (fork safety)
         self._init_spaces()
         self._goal = np.zeros(2)
         self._goal_distance = 0.0
@@ -361,7 +371,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self._estimator is None and self.uncertainty not in (None, ORACLE):
             from uncertnav_env.models import load_estimator
 
-            est = load_estimator(self.uncertainty, threads=1)
+            est = load_estimator(self.uncertainty, self.weights, threads=1)
             cfg = self.lidar_config
             if est.n_beams != cfg.n_beams or not math.isclose(est.max_range, cfg.max_range):
                 raise ValueError(
