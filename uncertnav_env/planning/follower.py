@@ -11,6 +11,7 @@ swinging the robot into the jamb. It reads poses only (no physics), so any simul
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -55,6 +56,7 @@ class FollowerConfig:
 
 SHORTCUT_HALVINGS = 3
 """How often ``max_shortcut`` may halve the lookahead (to an eighth of it: 5 cm for 0.4 m)."""
+_MAX_BULGE_ANGLE = math.radians(89.0)
 
 
 class PathFollower:
@@ -76,6 +78,7 @@ class PathFollower:
         seg = np.diff(self.path, axis=0)
         self._seg_len = np.hypot(seg[:, 0], seg[:, 1])
         self._arc = np.concatenate([[0.0], np.cumsum(self._seg_len)])
+        self._arc_list, self._vertices = self._arc.tolist(), [tuple(v) for v in self.path.tolist()]
         self._progress = 0.0
 
     @property
@@ -97,7 +100,7 @@ class PathFollower:
 
     def _point_at(self, s: float) -> np.ndarray:
         s = min(max(s, 0.0), self.length)
-        i = min(int(np.searchsorted(self._arc, s, side="right")) - 1, len(self._seg_len) - 1)
+        i = min(bisect.bisect_right(self._arc_list, s) - 1, len(self._seg_len) - 1)
         if i < 0:
             return self.path[0]
         t = (s - self._arc[i]) / self._seg_len[i]
@@ -136,16 +139,21 @@ class PathFollower:
         """How far [m] the pure-pursuit arc from ``xy`` (heading ``yaw``) to ``target`` may stray from the path
         vertices up to arc length ``s_end``: the arc's bulge off its chord, ``(L / 2) tan(alpha / 2)``, plus
         the largest distance from the chord to those vertices (0 when the path runs straight ahead)."""
-        ab = target - xy
-        chord = math.hypot(*ab)
-        alpha = abs(math.remainder(math.atan2(ab[1], ab[0]) - yaw, math.tau))
-        bulge = 0.5 * chord * math.tan(min(alpha, math.radians(89.0)) / 2.0)
-        inside = (self._arc > self._progress) & (self._arc < s_end)
-        if not inside.any():
+        dx, dy = float(target[0] - xy[0]), float(target[1] - xy[1])
+        chord2 = dx * dx + dy * dy
+        alpha = abs(math.remainder(math.atan2(dy, dx) - yaw, math.tau))
+        bulge = 0.5 * math.sqrt(chord2) * math.tan(min(alpha, _MAX_BULGE_ANGLE) / 2.0)
+        if bulge > self.config.max_shortcut:
             return bulge
-        vertices = self.path[inside]
-        t = np.clip((vertices - xy) @ ab / max(chord * chord, 1e-300), 0.0, 1.0)
-        return bulge + float(np.hypot(*(xy + t[:, None] * ab - vertices).T).max())
+        # a few vertices per lookahead: plain Python beats numpy's per-call overhead here
+        lo = bisect.bisect_right(self._arc_list, self._progress)
+        hi = bisect.bisect_left(self._arc_list, s_end)
+        x0, y0, worst = float(xy[0]), float(xy[1]), 0.0
+        for vx, vy in self._vertices[lo:hi]:
+            rx, ry = vx - x0, vy - y0
+            t = min(max((rx * dx + ry * dy) / max(chord2, 1e-300), 0.0), 1.0)
+            worst = max(worst, (rx - t * dx) ** 2 + (ry - t * dy) ** 2)
+        return bulge + math.sqrt(worst)
 
     def command(self, pose: np.ndarray) -> tuple[float, float]:
         """Commands ``(v [m/s], w [rad/s])`` for ``pose = (x [m], y [m], yaw [rad])``; (0, 0) once done."""
