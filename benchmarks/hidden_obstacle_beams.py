@@ -1,0 +1,119 @@
+"""Which invisible obstacles a distance network pulls the laser in front of, obstacle by obstacle (beyond the paper).
+
+For every beam of the validation recordings whose true distance y lies more than ``--gap`` in front of the laser
+return x (the laser passes what stops the robot: a pane, a table top, a shelf board), the beam's true end point
+``pose + y (cos, sin)`` is matched to the nearest collidable solid of the recorded world. Per obstacle it then
+reports how many such beams there are and, for each estimator, the share it pulls in at all (``x - y_hat > gap``)
+and the share it misses: ``y_hat > y + tolerance``, the beam's estimate runs through the obstacle and votes
+for free space there, and the mean of Algorithm 1's vote on the cell half a map cell behind the true surface
+(log-odds per beam before alpha, ``loglikelihood.invisible_evidence``, with the estimator's u-hat): an obstacle
+whose mean vote is negative is one the map is unlikely to make lethal (docs/design.md section 4).
+
+    python benchmarks/hidden_obstacle_beams.py --out benchmarks/results/hidden_obstacle_beams.json
+
+Needs ``uncertnav-collect`` first (``data/val2f.npz``, ``data/val3f.npz``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from loglikelihood import invisible_evidence  # the sibling benchmark (run from the repository root)
+
+ESTIMATORS = ("laplace", "laplace+")
+SETS = {"val2f": "university_floor", "val3f": "office_floor3"}
+
+
+def beam_obstacles(
+    world, pose: np.ndarray, y: np.ndarray, angles: np.ndarray, mask: np.ndarray, robot_height
+):
+    """Obstacle index and part of the solid nearest to each masked beam's true end point, and that distance [m]."""
+    import shapely
+
+    solids = [s for s in world.solids if s.collidable(robot_height)]
+    tree = shapely.STRtree([shapely.Polygon(s.polygon) for s in solids])
+    scan, beam = np.nonzero(mask)
+    heading = pose[scan, 2] + angles[beam]
+    ends = pose[scan, :2] + y[scan, beam, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    (_, nearest), dist = tree.query_nearest(shapely.points(ends), return_distance=True, all_matches=False)
+    obstacle = np.array([solids[k].obstacle for k in nearest])
+    part = np.array([f"{solids[k].material} {solids[k].part}" for k in nearest])
+    return obstacle, part, dist
+
+
+def per_obstacle(set_name: str, data_dir: Path, gap: float, tolerance: float, min_beams: int) -> dict:
+    from uncertnav_env.data import load_dataset
+    from uncertnav_env.lidar import LidarConfig
+    from uncertnav_env.models import load_estimator
+    from uncertnav_env.physics import RobotConfig
+    from uncertnav_env.world import load_world
+
+    data = load_dataset(data_dir / f"{set_name}.npz")
+    meta = data.metadata
+    world = load_world(SETS[set_name])
+    lidar = LidarConfig(**{k: v for k, v in meta["lidar"].items() if k in LidarConfig.__dataclass_fields__})
+    robot = RobotConfig(**{k: v for k, v in meta["robot"].items() if k in RobotConfig.__dataclass_fields__})
+    hidden = (data.x - data.y) > gap
+    obstacle, part, dist = beam_obstacles(world, data.pose, data.y, lidar.beam_angles, hidden, robot.height)
+    y_hidden, x_hidden = data.y[hidden], data.x[hidden]
+    shares = {}
+    for name in ESTIMATORS:
+        est = load_estimator(name, threads=2)
+        y_hat, u_hat = (a[hidden] for a in est.predict(data.x))
+        shares[name] = (
+            (x_hidden - y_hat) > gap,
+            y_hat > y_hidden + tolerance,
+            (y_hat, u_hat, est.distribution),
+        )
+    rows = []
+    for k in np.unique(obstacle):
+        sel = obstacle == k
+        if sel.sum() < min_beams:
+            continue
+        parts, counts = np.unique(part[sel], return_counts=True)
+        row = {"obstacle": int(k), "part": str(parts[np.argmax(counts)]), "beams": int(sel.sum())}
+        for name, (pulled, missed, (y_hat, u_hat, spline)) in shares.items():
+            row[f"{name}_pulled_in"] = float(pulled[sel].mean())
+            row[f"{name}_missed"] = float(missed[sel].mean())
+            vote = invisible_evidence(spline, y_hat[sel], u_hat[sel], y_hidden[sel])
+            row[f"{name}_vote_mean"] = vote["invisible_evidence_mean"]
+        rows.append(row)
+    rows.sort(key=lambda r: r["laplace+_vote_mean"])
+    return {
+        "world": SETS[set_name],
+        "scans": len(data),
+        "hidden_beams": int(hidden.sum()),
+        "matched_within_5cm": float((dist <= 0.05).mean()),
+        "obstacles": rows,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data-dir", type=Path, default=Path("data"))
+    p.add_argument("--gap", type=float, default=0.3, help="x - y [m] above which a beam passes an obstacle")
+    p.add_argument("--tolerance", type=float, default=0.1, help="y_hat - y [m] above which a beam misses")
+    p.add_argument("--min-beams", type=int, default=50, help="obstacles with fewer hidden beams are left out")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results/hidden_obstacle_beams.json"))
+    args = p.parse_args()
+    t0 = time.perf_counter()
+    sets = {s: per_obstacle(s, args.data_dir, args.gap, args.tolerance, args.min_beams) for s in SETS}
+    from uncertnav_env.atomic import atomic_write_text
+
+    out = {"benchmark": "hidden_obstacle_beams", "gap_m": args.gap, "tolerance_m": args.tolerance,
+           "estimators": list(ESTIMATORS), "sets": sets, "wall_s": time.perf_counter() - t0}  # fmt: skip
+    atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+    for s, r in sets.items():
+        print(f"{s} ({r['world']}): {r['hidden_beams']} hidden beams, {r['matched_within_5cm']:.1%} matched")
+        for row in r["obstacles"]:
+            print(f"  obstacles[{row['obstacle']}] {row['part']:<14} {row['beams']:>6} beams  "
+                  + "  ".join(f"{n}: pulled {row[f'{n}_pulled_in']:.0%}, missed {row[f'{n}_missed']:.0%}, vote {row[f'{n}_vote_mean']:+.2f}"
+                              for n in ESTIMATORS))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
