@@ -55,8 +55,7 @@ def per_obstacle(set_name: str, data_dir: Path, gap: float, tolerance: float, mi
     data = load_dataset(data_dir / f"{set_name}.npz")
     meta = data.metadata
     world = load_world(SETS[set_name])
-    lidar = LidarConfig(**{k: v for k, v in meta["lidar"].items() if k in LidarConfig.__dataclass_fields__})
-    robot = RobotConfig(**{k: v for k, v in meta["robot"].items() if k in RobotConfig.__dataclass_fields__})
+    lidar, robot = LidarConfig(**meta["lidar"]), RobotConfig(**meta["robot"])
     hidden = (data.x - data.y) > gap
     obstacle, part, dist = beam_obstacles(world, data.pose, data.y, lidar.beam_angles, hidden, robot.height)
     y_hidden, x_hidden = data.y[hidden], data.x[hidden]

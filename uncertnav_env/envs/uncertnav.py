@@ -271,9 +271,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if uncertainty not in (None, ORACLE):
             from uncertnav_env.models import weights_path
 
-            weights_path(
-                uncertainty, self.weights
-            )  # fail now on missing weights; load on first use (fork safety)
+            # fail now on missing weights; load on first use (fork safety)
+            weights_path(uncertainty, self.weights)
         self._init_spaces()
         self._goal = np.zeros(2)
         self._goal_distance = 0.0

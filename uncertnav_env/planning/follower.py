@@ -78,7 +78,7 @@ class PathFollower:
         seg = np.diff(self.path, axis=0)
         self._seg_len = np.hypot(seg[:, 0], seg[:, 1])
         self._arc = np.concatenate([[0.0], np.cumsum(self._seg_len)])
-        self._arc_list, self._vertices = self._arc.tolist(), [tuple(v) for v in self.path.tolist()]
+        self._arc_list, self._vertices = self._arc.tolist(), self.path.tolist()
         self._progress = 0.0
 
     @property
@@ -148,10 +148,10 @@ class PathFollower:
         # a few vertices per lookahead: plain Python beats numpy's per-call overhead here
         lo = bisect.bisect_right(self._arc_list, self._progress)
         hi = bisect.bisect_left(self._arc_list, s_end)
-        x0, y0, worst = float(xy[0]), float(xy[1]), 0.0
+        x0, y0, worst, denom = float(xy[0]), float(xy[1]), 0.0, max(chord2, 1e-300)
         for vx, vy in self._vertices[lo:hi]:
             rx, ry = vx - x0, vy - y0
-            t = min(max((rx * dx + ry * dy) / max(chord2, 1e-300), 0.0), 1.0)
+            t = min(max((rx * dx + ry * dy) / denom, 0.0), 1.0)
             worst = max(worst, (rx - t * dx) ** 2 + (ry - t * dy) ** 2)
         return bulge + math.sqrt(worst)
 
