@@ -7,7 +7,14 @@ reports how many such beams there are and, for each estimator, the share it pull
 and the share it misses: ``y_hat > y + tolerance``, the beam's estimate runs through the obstacle and votes
 for free space there, and the mean of Algorithm 1's vote on the cell half a map cell behind the true surface
 (log-odds per beam before alpha, ``loglikelihood.invisible_evidence``, with the estimator's u-hat): an obstacle
-whose mean vote is negative is one the map is unlikely to make lethal (docs/design.md section 4).
+whose mean vote is negative is one the map is unlikely to make lethal (docs/design.md section 4). The vote
+is broken down by what the estimate does on the beam: it stops ``short`` of the surface (more than the
+tolerance in front), ``hit`` (within the tolerance), a ``miss`` the scale covers (beyond the tolerance, the
+cell less than 4 u-hat in front of it) and a ``far_miss`` (the free clamp); per class its share of the beams
+and its mean vote.
+
+Two kinds of scans: the validation recordings (Val2F, Val3F), and the benchmark's seed-0 mapping run of each
+built-in floor (the scans its maps are built from, ``uncertnav-benchmark --world W``).
 
     python benchmarks/hidden_obstacle_beams.py --out benchmarks/results/hidden_obstacle_beams.json
 
@@ -22,10 +29,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from loglikelihood import invisible_evidence  # the sibling benchmark (run from the repository root)
+from loglikelihood import surface_votes  # the sibling benchmark (run from the repository root)
 
 ESTIMATORS = ("laplace", "laplace+")
 SETS = {"val2f": "university_floor", "val3f": "office_floor3"}
+MAPPING_RUNS = ("university_floor", "office_floor3")
 
 
 def beam_obstacles(
@@ -45,24 +53,37 @@ def beam_obstacles(
     return obstacle, part, dist
 
 
-def per_obstacle(set_name: str, data_dir: Path, gap: float, tolerance: float, min_beams: int) -> dict:
-    from uncertnav_env.data import load_dataset
-    from uncertnav_env.lidar import LidarConfig
-    from uncertnav_env.models import load_estimator
-    from uncertnav_env.physics import RobotConfig
-    from uncertnav_env.world import load_world
+def vote_breakdown(
+    spline: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray, tolerance: float
+) -> dict:
+    """Mean surface vote (:func:`loglikelihood.surface_votes`) and, per outcome (``short``, ``hit``, ``miss``,
+    ``far_miss``), ``[share of the beams, mean vote]``."""
+    t, vote, support = surface_votes(spline, y_hat, u_hat, y)
+    err = y_hat - y
+    classes = {
+        "short": err < -tolerance,
+        "hit": np.abs(err) <= tolerance,
+        "miss": (err > tolerance) & (t > -support),
+        "far_miss": (err > tolerance) & (t <= -support),
+    }
+    out = {"vote_mean": float(vote.mean())}
+    for name, sel in classes.items():
+        out[name] = [float(sel.mean()), float(vote[sel].mean()) if sel.any() else None]
+    return out
 
-    data = load_dataset(data_dir / f"{set_name}.npz")
-    meta = data.metadata
-    world = load_world(SETS[set_name])
-    lidar, robot = LidarConfig(**meta["lidar"]), RobotConfig(**meta["robot"])
-    hidden = (data.x - data.y) > gap
-    obstacle, part, dist = beam_obstacles(world, data.pose, data.y, lidar.beam_angles, hidden, robot.height)
-    y_hidden, x_hidden = data.y[hidden], data.x[hidden]
+
+def per_obstacle(world, scans, gap: float, tolerance: float, min_beams: int) -> dict:
+    """The per-obstacle table of ``scans`` ``(pose (M, 3), x (M, N), y (M, N), lidar, robot)`` in ``world``."""
+    from uncertnav_env.models import load_estimator
+
+    pose, x, y, lidar, robot = scans
+    hidden = (x - y) > gap
+    obstacle, part, dist = beam_obstacles(world, pose, y, lidar.beam_angles, hidden, robot.height)
+    y_hidden, x_hidden = y[hidden], x[hidden]
     shares = {}
     for name in ESTIMATORS:
         est = load_estimator(name, threads=2)
-        y_hat, u_hat = (a[hidden] for a in est.predict(data.x))
+        y_hat, u_hat = (a[hidden] for a in est.predict(x))
         shares[name] = (
             (x_hidden - y_hat) > gap,
             y_hat > y_hidden + tolerance,
@@ -78,17 +99,48 @@ def per_obstacle(set_name: str, data_dir: Path, gap: float, tolerance: float, mi
         for name, (pulled, missed, (y_hat, u_hat, spline)) in shares.items():
             row[f"{name}_pulled_in"] = float(pulled[sel].mean())
             row[f"{name}_missed"] = float(missed[sel].mean())
-            vote = invisible_evidence(spline, y_hat[sel], u_hat[sel], y_hidden[sel])
-            row[f"{name}_vote_mean"] = vote["invisible_evidence_mean"]
+            votes = vote_breakdown(spline, y_hat[sel], u_hat[sel], y_hidden[sel], tolerance)
+            row[f"{name}_vote_mean"] = votes.pop("vote_mean")
+            row[f"{name}_votes"] = votes
         rows.append(row)
     rows.sort(key=lambda r: r["laplace+_vote_mean"])
     return {
-        "world": SETS[set_name],
-        "scans": len(data),
+        "world": world.name,
+        "scans": len(pose),
         "hidden_beams": int(hidden.sum()),
         "matched_within_5cm": float((dist <= 0.05).mean()),
         "obstacles": rows,
     }
+
+
+def recording(set_name: str, data_dir: Path):
+    """World and scans of a validation recording."""
+    from uncertnav_env.data import load_dataset
+    from uncertnav_env.lidar import LidarConfig
+    from uncertnav_env.physics import RobotConfig
+    from uncertnav_env.world import load_world
+
+    data = load_dataset(data_dir / f"{set_name}.npz")
+    meta = data.metadata
+    scans = (data.pose, data.x, data.y, LidarConfig(**meta["lidar"]), RobotConfig(**meta["robot"]))
+    return load_world(SETS[set_name]), scans
+
+
+def mapping_run(world_name: str):
+    """World and scans of the collision benchmark's seed-0 mapping run on a built-in floor."""
+    from uncertnav_env.collision import BenchmarkConfig
+    from uncertnav_env.collision.mapping_run import record_mapping_run
+    from uncertnav_env.lidar import Lidar, LidarConfig
+    from uncertnav_env.mapping import GridSpec
+    from uncertnav_env.physics import RobotConfig
+    from uncertnav_env.world import load_world
+
+    config, world = BenchmarkConfig(), load_world(world_name)
+    robot = RobotConfig(radius=config.costmap.robot_radius)
+    lidar = Lidar(world, LidarConfig(), robot_height=robot.height)
+    grid = GridSpec.around(world.bounds, config.resolution, margin=1.0)
+    run = record_mapping_run(world, lidar, robot, grid, config, np.random.default_rng(0))
+    return world, (run.poses, run.x, run.y, lidar.config, robot)
 
 
 def main() -> None:
@@ -100,7 +152,12 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/hidden_obstacle_beams.json"))
     args = p.parse_args()
     t0 = time.perf_counter()
-    sets = {s: per_obstacle(s, args.data_dir, args.gap, args.tolerance, args.min_beams) for s in SETS}
+    sources = {s: (recording, s, args.data_dir) for s in SETS}
+    sources |= {f"mapping_run_{w}": (mapping_run, w) for w in MAPPING_RUNS}
+    sets = {}
+    for key, (load, *where) in sources.items():
+        world, scans = load(*where)
+        sets[key] = per_obstacle(world, scans, args.gap, args.tolerance, args.min_beams)
     from uncertnav_env.atomic import atomic_write_text
 
     out = {"benchmark": "hidden_obstacle_beams", "gap_m": args.gap, "tolerance_m": args.tolerance,

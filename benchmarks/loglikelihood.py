@@ -119,17 +119,26 @@ def model_figures(
     return out
 
 
-def invisible_evidence(spline: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray) -> dict:
-    """Algorithm 1's vote, per invisible beam, on the cell half a map cell behind the true surface y (see the
-    module docstring): log-odds before alpha, with the benchmark's map resolution and the map's clamp."""
+def surface_votes(
+    spline: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Algorithm 1's vote of each beam on the cell half a map cell behind its true surface y: the normalised
+    distance ``t`` of that cell from y-hat, the vote (log-odds before alpha, with the benchmark's map
+    resolution and the map's clamp) and the spline's support (``t <= -support``: the free clamp)."""
     resolution = BenchmarkConfig().resolution
     umap = UncertaintyMap(GridSpec((0.0, 0.0), resolution, (1, 1)), alpha=1.0, model=spline)
     t = (y + resolution / 2 - y_hat) / u_hat
-    vote = umap.beam_log_odds(t)
+    return t, umap.beam_log_odds(t), umap.spline.support
+
+
+def invisible_evidence(spline: str, y_hat: np.ndarray, u_hat: np.ndarray, y: np.ndarray) -> dict:
+    """Algorithm 1's vote, per invisible beam, on the cell half a map cell behind the true surface y (see the
+    module docstring and :func:`surface_votes`): its mean, and the shares of positive and free-clamped votes."""
+    t, vote, support = surface_votes(spline, y_hat, u_hat, y)
     return {
         "invisible_evidence_mean": float(vote.mean()),
         "invisible_evidence_positive_fraction": float(np.mean(vote > 0)),
-        "invisible_evidence_free_clamped_fraction": float(np.mean(t <= -umap.spline.support)),
+        "invisible_evidence_free_clamped_fraction": float(np.mean(t <= -support)),
     }
 
 

@@ -263,6 +263,37 @@ def test_diverse_furniture_backs_onto_its_wall_flush_or_up_to_the_wall_gap():
     assert max(against) > 0.2 and min(against) < 0.1
 
 
+def test_crowded_doors_get_furniture_partly_in_front_and_stay_passable():
+    """A crowded door gets a table, bench or shelf inside its room, ``wall_gap`` off the door's wall and partly
+    in front of the door; the repair step keeps every door passable (all anchors reachable)."""
+    from dataclasses import replace
+
+    from uncertnav_env.worldgen import _connect, _Furnisher, _Plan, _Structure
+
+    config = replace(DIVERSE_OFFICE, crowded_door_probability=0.5)
+    low, high = config.wall_gap
+    half_wall = config.wall_thickness / 2
+    crowding, kinds = 0, set()
+    for seed in range(2):
+        rng, plan = np.random.default_rng(seed), _Plan()
+        _Structure(rng, config, plan).build()
+        furnisher = _Furnisher(rng, config, plan)
+        furnisher.build()
+        _, reach = _connect(plan, furnisher, "crowded")
+        rows, cols = reach.cell(np.asarray(plan.anchors)).T
+        assert reach.reached[rows, cols].all()
+        assert plan.crowded_doors
+        for d0, d1, y, side in plan.crowded_doors:
+            for piece in plan.pieces:
+                x0, y0, x1, y1 = piece.box
+                gap = (y0 - y) if side > 0 else (y - y1)
+                cover = min(x1, d1) - max(x0, d0)
+                if low - 1e-9 <= gap - half_wall <= high + 1e-9 and 0 < cover < d1 - d0:
+                    crowding += 1
+                    kinds.add(piece.kind)
+    assert crowding >= 4 and kinds == {"shelf", "table", "bench"}
+
+
 def test_wall_gap_the_robot_could_enter_is_a_clear_error():
     with pytest.raises(ValueError, match="wall_gap"):
         OfficeGenConfig(wall_gap=(0.05, 0.5))

@@ -125,6 +125,10 @@ class OfficeGenConfig:
     behind it; beams through a table or shelf end on the wall this far behind it)."""
     free_shelf_probability: float = 0.0
     """An open shelf stands free in its room, a room divider with a passage all round (else against a wall)."""
+    crowded_door_probability: float = 0.0
+    """A room's door is crowded: a table, bench or open shelf stands along its wall inside the room, partly in
+    front of it (a shelf off the wall half-hiding the door: beams through the door pass between its posts),
+    as long as the door stays passable (else furniture keeps 0.3 m beside the door and 1.3 m in front)."""
     metal_cabinet_probability: float = 0.5
     """A cabinet or clutter box is metal (else wood)."""
     n_goals: int = 15
@@ -252,6 +256,9 @@ _GLASS_DOOR_EXTRA = 0.06
 """Extra door gap [m] in glass: the end mullions stand in the gap."""
 _DOOR_KEEPOUT = (0.3, 1.3)
 """Furniture-free margin [m] beside a door and depth on both sides of it."""
+_CROWDING_KINDS = ("shelf", "table", "bench")
+_CROWD_COVER = (0.1, 0.6)
+"""Share of a crowded door's width that its piece of furniture stands in front of."""
 _BACK_TO_BACK = 1.6
 """A middle band deeper than this many times the largest room depth holds two rows of rooms."""
 _JITTER = 0.5
@@ -303,6 +310,8 @@ class _Plan:
     regions: list[_Region] = field(default_factory=list)
     keepouts: list[tuple[float, float, float, float]] = field(default_factory=list)
     anchors: list[tuple[float, float]] = field(default_factory=list)
+    crowded_doors: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """``(x0, x1, y, room_side)`` of the doors without a keep-out (``crowded_door_probability``)."""
     pieces: list[_Piece] = field(default_factory=list)
     start: tuple[float, float] = (0.0, 0.0)
     width: float = 0.0
@@ -430,8 +439,11 @@ class _Structure(_Draws):
         glass = self.glass_style() if kind == "glass" else None
         self.partition(kind, (x0, y), (d0, y), glass)
         self.partition(kind, (d0 + dw, y), (x1, y), glass)
-        side, deep = _DOOR_KEEPOUT
-        self.plan.keepouts.append((d0 - side, y - deep, d0 + dw + side, y + deep))
+        if self.chance(self.cfg.crowded_door_probability):
+            self.plan.crowded_doors.append((d0, d0 + dw, y, room_side))
+        else:
+            side, deep = _DOOR_KEEPOUT
+            self.plan.keepouts.append((d0 - side, y - deep, d0 + dw + side, y + deep))
         self.plan.anchors += [(d0 + dw / 2, y + _ANCHOR_OFFSET), (d0 + dw / 2, y - _ANCHOR_OFFSET)]
 
     def split(self, xa: float, xb: float) -> list[float]:
@@ -665,8 +677,34 @@ class _Furnisher(_Draws):
                 return _Piece(kind, self.entry(kind, box, (cx, cy), (length, width), along_x), box)
         return None
 
+    def crowd(self, door: tuple[float, float, float, float]) -> _Piece | None:
+        """A table, bench or open shelf inside the room of a crowded ``door``, along its wall and
+        ``wall_gap`` off it, in front of ``_CROWD_COVER`` of the door's width from one side (``None`` where
+        it does not fit)."""
+        d0, d1, y, room_side = door
+        px, py = (d0 + d1) / 2, y + room_side * _ANCHOR_OFFSET
+        region = next(
+            (r for r in self.plan.regions if r.box[0] <= px <= r.box[2] and r.box[1] <= py <= r.box[3]), None
+        )
+        if region is None or region.kind == "corridor":
+            return None
+        kind = _CROWDING_KINDS[int(self.rng.integers(len(_CROWDING_KINDS)))]
+        length, width = self.footprint(kind)
+        cover = self.u(_CROWD_COVER) * (d1 - d0)
+        gap = self.opt(self.cfg.wall_gap)
+        cy = region.box[1] + gap + width / 2 if room_side > 0 else region.box[3] - gap - width / 2
+        x0 = d0 + cover - length if self.rng.random() < 0.5 else d1 - cover
+        box = (x0, cy - width / 2, x0 + length, cy + width / 2)
+        if not self.fits(box, region):
+            return None
+        return _Piece(kind, self.entry(kind, box, (x0 + length / 2, cy), (length, width), True), box)
+
     def build(self) -> None:
         cfg, rng = self.cfg, self.rng
+        for door in self.plan.crowded_doors:
+            piece = self.crowd(door)
+            if piece is not None:
+                self.plan.pieces.append(piece)
         kinds = (
             ["table"] * self.count(cfg.tables)
             + ["bench"] * self.count(cfg.benches)
