@@ -195,9 +195,13 @@ def test_weights_with_the_wrong_distance_network_are_refused(tmp_path):
 
 @pytest.mark.parametrize("name", ["hallucination+", "laplace+", "gaussian+"])
 def test_shipped_h_plus_weights_load(name):
+    from uncertnav_env.training import H_PLUS_QUANTILE
+
     est = load_estimator(name)
     assert est.name == name and type(est.networks["h"]) is HallucinationPlusNet
     assert est.metadata["training"]["train_seconds"] <= 30 * 60
+    h_meta = est.metadata if name == "hallucination+" else est.metadata["hallucination"]["metadata"]
+    assert h_meta["config"]["quantile"] == H_PLUS_QUANTILE  # the shipped H+ is what uncertnav-train makes
 
 
 def test_dropout_rate_and_scaling():

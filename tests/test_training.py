@@ -63,12 +63,14 @@ def test_h_plus_loss_is_the_pinball_loss_of_its_quantile():
     assert float(estimates[int(np.argmin(losses))]) == pytest.approx(0.24, abs=0.011)
 
 
-def test_h_plus_defaults_to_the_vote_balance_quantile():
+def test_h_plus_defaults_to_about_half_the_vote_balance_quantile():
     from uncertnav_env.mapping.uncertainty_map import vote_balance_quantile
+    from uncertnav_env.training import H_PLUS_QUANTILE
 
     q = vote_balance_quantile()
     assert q == pytest.approx(np.log(3) / (np.log(3) + np.log(0.97 / 0.03)))
-    assert MODEL_DEFAULTS["hallucination+"].quantile == q and MODEL_DEFAULTS["hallucination"].quantile == 0.5
+    assert MODEL_DEFAULTS["hallucination+"].quantile == H_PLUS_QUANTILE == pytest.approx(q / 2, abs=0.001)
+    assert MODEL_DEFAULTS["hallucination"].quantile == 0.5
     assert vote_balance_quantile((0.1, 0.9)) > q  # a milder free vote tolerates more misses
     for bad in (0.0, 1.0, 1.5):
         with pytest.raises(ValueError, match="TrainConfig.quantile"):

@@ -7,10 +7,10 @@
 ``hallucination``   H (docs/design.md section 2): RMSLE on values scaled by the max range, target ``min(x, y)``,
                     random mirror flip (p = 0.5), Adam lr 1e-3, batch 32.
 ``mc_dropout``      H_D: the same with dropout 0.5 after every hidden convolutional layer (paper IV-B).
-``hallucination+``  H+ (beyond the paper, docs/design.md "H+"): pinball loss of the 0.240-quantile of ``y``
-                    (scaled; :func:`~uncertnav_env.mapping.uncertainty_map.vote_balance_quantile`: H+ pulls a
-                    beam in once an obstacle the laser misses is that likely), mirror flip, Adam lr 1e-3,
-                    batch 64, learning rate x 0.3 after 2 epochs without hold-out improvement, 2 threads.
+``hallucination+``  H+ (beyond the paper, docs/design.md "H+"): pinball loss of the 0.12-quantile of ``y``
+                    (scaled; :data:`H_PLUS_QUANTILE`: H+ pulls a beam in once an obstacle the laser misses is
+                    that likely), mirror flip, Adam lr 1e-3, batch 64, learning rate x 0.3 after 2 epochs
+                    without hold-out improvement, 2 threads.
 ``gaussian``        U (paper III-B): input ``[x, H(x)]`` of the trained H (``...+``: of H+), negative
 ``laplace``         log-likelihood of eq. 3 (resp. eq. 4) of ``H(x)`` centred on the true ``y``. The file
 ``gaussian+``       bundles that H, so H and U always travel together. Trained to convergence: Adam lr 1e-3,
@@ -50,7 +50,6 @@ import torch
 from torch import nn
 
 from uncertnav_env.data import ScanDataset, check_fields, load_dataset
-from uncertnav_env.mapping.uncertainty_map import vote_balance_quantile
 from uncertnav_env.models.distributions import get_distribution
 from uncertnav_env.models.estimators import (
     WEIGHTS_DIR,
@@ -119,6 +118,13 @@ _CONVERGE = {
     "patience": 5,
     "max_minutes": 25.0,
 }
+H_PLUS_QUANTILE = 0.12
+"""The quantile of the true distance that H+ estimates (docs/design.md section 3.1): about half of
+:func:`~uncertnav_env.mapping.uncertainty_map.vote_balance_quantile` (0.240). That balance counts an estimate that
+stops at an obstacle as the peak vote ``log 3``, but at the surface itself eq. 7's occupancy is 0.5: an estimate
+there adds almost nothing to the cell behind it, and a thin obstacle gains evidence only from the estimates
+that stop short of it (measured by ``benchmarks/hidden_obstacle_beams.py``). Besides 0.240 the only value tried,
+chosen before its benchmarks ran."""
 MODEL_DEFAULTS: dict[str, TrainConfig] = {
     "hallucination": TrainConfig(max_minutes=7.0),
     "mc_dropout": TrainConfig(max_minutes=7.0),
@@ -129,7 +135,7 @@ MODEL_DEFAULTS: dict[str, TrainConfig] = {
         epochs=100,
         patience=5,
         max_minutes=28.0,
-        quantile=vote_balance_quantile(),
+        quantile=H_PLUS_QUANTILE,
         threads=2,
     ),
     **{
