@@ -72,17 +72,15 @@ def vote_breakdown(
     return out
 
 
-def per_obstacle(world, scans, gap: float, tolerance: float, min_beams: int) -> dict:
-    """The per-obstacle table of ``scans`` ``(pose (M, 3), x (M, N), y (M, N), lidar, robot)`` in ``world``."""
-    from uncertnav_env.models import load_estimator
-
+def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, min_beams: int) -> dict:
+    """The per-obstacle table of ``scans`` ``(pose (M, 3), x (M, N), y (M, N), lidar, robot)`` in ``world``
+    for ``estimators`` (name -> loaded estimator)."""
     pose, x, y, lidar, robot = scans
     hidden = (x - y) > gap
     obstacle, part, dist = beam_obstacles(world, pose, y, lidar.beam_angles, hidden, robot.height)
     y_hidden, x_hidden = y[hidden], x[hidden]
     shares = {}
-    for name in ESTIMATORS:
-        est = load_estimator(name, threads=2)
+    for name, est in estimators.items():
         y_hat, u_hat = (a[hidden] for a in est.predict(x))
         shares[name] = (
             (x_hidden - y_hat) > gap,
@@ -154,10 +152,13 @@ def main() -> None:
     t0 = time.perf_counter()
     sources = {s: (recording, s, args.data_dir) for s in SETS}
     sources |= {f"mapping_run_{w}": (mapping_run, w) for w in MAPPING_RUNS}
+    from uncertnav_env.models import load_estimator
+
+    estimators = {name: load_estimator(name, threads=2) for name in ESTIMATORS}
     sets = {}
     for key, (load, *where) in sources.items():
         world, scans = load(*where)
-        sets[key] = per_obstacle(world, scans, args.gap, args.tolerance, args.min_beams)
+        sets[key] = per_obstacle(world, scans, estimators, args.gap, args.tolerance, args.min_beams)
     from uncertnav_env.atomic import atomic_write_text
 
     out = {"benchmark": "hidden_obstacle_beams", "gap_m": args.gap, "tolerance_m": args.tolerance,

@@ -291,6 +291,10 @@ class _Region:
     kind: str
     box: tuple[float, float, float, float]
 
+    def contains(self, x: float, y: float) -> bool:
+        x0, y0, x1, y1 = self.box
+        return x0 <= x <= x1 and y0 <= y <= y1
+
 
 @dataclass
 class _Piece:
@@ -683,9 +687,7 @@ class _Furnisher(_Draws):
         it does not fit)."""
         d0, d1, y, room_side = door
         px, py = (d0 + d1) / 2, y + room_side * _ANCHOR_OFFSET
-        region = next(
-            (r for r in self.plan.regions if r.box[0] <= px <= r.box[2] and r.box[1] <= py <= r.box[3]), None
-        )
+        region = next((r for r in self.plan.regions if r.contains(px, py)), None)
         if region is None or region.kind == "corridor":
             return None
         kind = _CROWDING_KINDS[int(self.rng.integers(len(_CROWDING_KINDS)))]
@@ -788,9 +790,7 @@ def _pick_goals(
     goals = []
     for k, i in enumerate(chosen):
         x, y = xy[i]
-        region = next(
-            (g.name for g in plan.regions if g.box[0] <= x <= g.box[2] and g.box[1] <= y <= g.box[3]), "floor"
-        )
+        region = next((g.name for g in plan.regions if g.contains(x, y)), "floor")
         goals.append({"name": f"g{k:02d}_{region}", "xy": [_r(x), _r(y)]})
     return goals
 
