@@ -39,7 +39,7 @@ from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.mapping.rosmap import write_ros_map
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear
-from uncertnav_env.world import World, available_worlds, load_world, save_world
+from uncertnav_env.world import World, available_worlds, load_world, save_world, solid_footprints
 from uncertnav_env.world_from_map import from_ros_map, synthetic_slam_maps
 
 TARGETS = {"lidar_rays_per_s": 2e6, "speedup_vs_naive_pymunk": 5.0, "env_steps_per_s": 1e4, "reset_ms": 20.0}
@@ -115,7 +115,7 @@ def timed_rate(run: Callable[[], int], repeats: int, min_seconds: float) -> dict
 
 def free_poses(world: World, n: int, rng: np.random.Generator, clearance: float) -> np.ndarray:
     """``n`` poses uniformly in the world's bounds, at least ``clearance`` [m] from every collidable solid."""
-    footprints = shapely.STRtree(shapely.polygons([s.polygon for s in world.collidable_solids(1.2)]))
+    footprints = shapely.STRtree(solid_footprints(world.collidable_solids(1.2)))
     x0, y0, x1, y1 = world.bounds
     poses = []
     while len(poses) < n:

@@ -48,6 +48,26 @@ def test_throughput_runs_end_to_end_and_judges_every_target(tmp_path, capsys):
     )
     assert {"lidar", "scaling", "big_worlds", "env", "step_variants", "targets"} <= set(result)
     assert [row["world"] for row in result["big_worlds"]] == ["map_12k"]
-    assert set(bench.TARGETS) <= set(result["targets"]) and "map_12k_load_s" in result["targets"]
-    for judged in result["targets"].values():
-        assert isinstance(judged["met"], bool) and judged.get("measured", judged.get("measured_best")) > 0
+    lidar, env, big = result["lidar"], result["env"], result["big_worlds"][0]
+    expected = {  # target -> (the figure it judges, from its own section of the JSON; the documented target)
+        "lidar_rays_per_s": (lidar["ours_native_rays_per_s_per_pose_calls"]["median"], 2e6),
+        "speedup_vs_naive_pymunk": (lidar["speedup_per_pose_calls"], 5.0),
+        "env_steps_per_s": (env["steps_per_s"]["median"], 1e4),
+        "reset_ms": (env["reset_ms"]["median"], 20.0),
+        "map_12k_load_s": (big["load_world_s"]["best"], 2.0),
+        "map_12k_scan_us": (big["scan_us_per_pose"]["best"], 60.0),
+        "map_12k_env_steps_per_s": (big["env"]["steps_per_s"]["best"], 12000.0),
+    }
+    at_most = {"reset_ms", "map_12k_load_s", "map_12k_scan_us"}  # times; the rest are rates
+    on_cpu = {  # the best run over CPU time, reported beside each big-world figure
+        "map_12k_load_s": big["load_world_s"]["best_cpu"],
+        "map_12k_scan_us": big["scan_us_per_pose"]["best_cpu"],
+        "map_12k_env_steps_per_s": big["env"]["steps_per_s"]["best_cpu"],
+    }
+    assert set(result["targets"]) == set(expected)
+    for name, (value, target) in expected.items():
+        judged = result["targets"][name]
+        assert judged.get("measured", judged.get("measured_best")) == value > 0, name
+        assert judged["target"] == target, name
+        assert judged["met"] is (value <= target if name in at_most else value >= target), name
+        assert judged.get("measured_best_cpu_time") == on_cpu.get(name), name

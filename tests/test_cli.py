@@ -126,4 +126,4 @@ def test_too_few_mc_dropout_passes_fail_before_the_mapping_run(tmp_path, capsys)
     out = tmp_path / "out"
     argv = ["--world", "teaching_room", "--mc-dropout-passes", "1", "--out", str(out)]
     assert benchmark_main(argv) == 2
-    assert "mc_dropout_passes must be >= 2, got 1" in _error(capsys) and not out.exists()
+    assert "--mc-dropout-passes 1: must be 2 to" in _error(capsys) and not out.exists()

@@ -164,7 +164,11 @@ def test_benchmark_end_to_end_table_matches_csv_and_json(teaching_run, capsys):
     first = lines[: lines.index("")]  # the results table; the coverage and per-obstacle tables follow
     table = [line for line in first if line.startswith("| ")][1:]  # rows below the header
     assert [r["key"] for r in rows] == [m.key for m in ex.ALL_METHODS]
-    assert json.loads((teaching_run / "results.json").read_text())["meta"]["config"]["mc_dropout_passes"] == 8
+    meta = json.loads((teaching_run / "results.json").read_text())["meta"]
+    assert meta["config"]["mc_dropout_passes"] == 8
+    learned = {f"{m.estimator}.pt" for m in ex.ALL_METHODS if m.estimator not in (None, "oracle")}
+    assert learned and set(meta["provenance"]["weights"]) == learned  # every weights file the maps used
+    assert meta["provenance"]["commit"] and meta["provenance"]["version"]
     assert len(csv_rows) == len(rows) == len(table)
     for r, c, line in zip(rows, csv_rows, table, strict=True):
         cells = [x.strip() for x in line.strip("|").split("|")]
@@ -453,14 +457,14 @@ def test_external_goals_must_lie_in_known_free_reachable_space(teaching_run, tmp
         _external(teaching_run, tmp_path, slam=negated)
 
 
-def test_trips_without_a_plan_are_a_column_a_warning_and_exit_3(teaching_run, tmp_path, capsys):
+def test_trips_without_a_plan_are_a_column_a_warning_and_exit_0(teaching_run, tmp_path, capsys):
     from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
 
     maps = teaching_run / "maps"
     grid = read_ros_map(maps / "slam.yaml").grid
     write_ros_map(tmp_path / "wall.yaml", RosMap.from_ros_values(np.full(grid.shape, 100, np.int8), grid))
     args = external_args(maps, "--trips", 6, "--uncertainty-map", f"wall={tmp_path / 'wall.yaml'}")
-    assert benchmark_main(args + ["--out", str(tmp_path / "a")]) == 3
+    assert benchmark_main(args + ["--out", str(tmp_path / "a")]) == 0  # the wall map's result, not an error
     err = capsys.readouterr().err
     assert "warning: 6 of 6 trips (100.0%) on wall (external map) have no plan" in err
     rows = {r["key"]: r for r in json.loads((tmp_path / "a" / "results.json").read_text())["rows"]}
@@ -469,7 +473,6 @@ def test_trips_without_a_plan_are_a_column_a_warning_and_exit_3(teaching_run, tm
     assert "| wall | external map | 0 | 0.00% |" in table and "**Warning:** 6 of 6 trips" in table
     with open(tmp_path / "a" / "results.csv") as fh:
         assert [r["no_plan"] for r in csv.DictReader(fh)] == ["0", "6"]
-    assert benchmark_main(args + ["--out", str(tmp_path / "b"), "--allow-no-plan"]) == 0
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -522,7 +525,7 @@ def test_a_second_run_on_the_same_folder_fails_clearly(tmp_path):
         proc = subprocess.run(
             [sys.executable, "-c", probe, str(out)], capture_output=True, text=True, timeout=120
         )
-        assert proc.returncode != 0 and "ResultFolderLocked" in proc.stderr
+        assert proc.returncode != 0 and "OutputLocked" in proc.stderr
     _write_run(out, "after")  # released
 
 

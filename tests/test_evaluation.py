@@ -159,11 +159,21 @@ def test_command_line(tmp_path, capsys):
     assert "env_kwargs: unknown option" in capsys.readouterr().err
 
 
-def test_module_runs_standalone():
+def test_module_runs_standalone(monkeypatch):
+    """``python -m uncertnav_env.evaluation --help`` exits 0 and prints the parser's help, which lists every
+    option of the parser and every baseline policy."""
+    from uncertnav_env.baselines import BASELINES
+    from uncertnav_env.evaluation import _parser
+
+    monkeypatch.setenv("COLUMNS", "100")  # the same wrapping here and in the subprocess
     out = subprocess.run(
         [sys.executable, "-m", "uncertnav_env.evaluation", "--help"],
         capture_output=True,
         text=True,
         timeout=60,
     )
-    assert out.returncode == 0 and "--policy" in out.stdout
+    parser = _parser()
+    assert out.returncode == 0 and out.stdout == parser.format_help(), out.stderr
+    listed = [s for a in parser._actions for s in a.option_strings] + sorted(BASELINES)
+    assert [s for s in listed if s not in out.stdout] == []
+    assert {"--policy", "--env", "--world", "--env-kwarg", "--episodes", "--seed", "--out"} <= set(listed)

@@ -61,6 +61,7 @@ def test_run_writes_its_files(run):
         assert json.loads((run / "eval" / f"{name}.json").read_text())["summary"]["episodes"] == 2
     result = json.loads((run / "train.json").read_text())
     assert result["steps"] == 128 and result["env_steps_per_s"] > 0
+    assert result["provenance"]["package"] == "uncertnav_env" and "commit" in result["provenance"]
 
 
 def test_observation_normalisation_follows_the_config(run, tmp_path):
@@ -127,11 +128,12 @@ def test_missing_or_corrupt_checkpoint_names_the_file(run, tmp_path):
     (ckpt / "model.zip").write_bytes(b"not a zip")
     with pytest.raises(CheckpointError, match="step_000000128/model.zip is not a readable SB3 ppo model"):
         load_policy(out)
-    (ckpt / "vecnormalize.pkl").write_bytes(b"\x80\x04junk")
-    with pytest.raises(CheckpointError, match="vecnormalize.pkl is corrupt"):
+    (out / "checkpoints" / "step_000000064" / "vecnormalize.pkl").write_bytes(b"\x80\x04junk")
+    (out / "checkpoints" / "latest.json").write_text('{"checkpoint": "step_000000064", "step": 64}')
+    with pytest.raises(CheckpointError, match="vecnormalize.pkl is corrupt"):  # resumable: not finished
         train(None, out, resume=True, progress=False)
     (out / "checkpoints" / "latest.json").write_text("{")
-    with pytest.raises(CheckpointError, match="latest.json is not valid JSON"):
+    with pytest.raises(CheckpointError, match="latest.json: not valid JSON"):
         load_policy(out)
     with pytest.raises(CheckpointError, match="config.json does not exist"):
         train(None, tmp_path / "empty", resume=True)
@@ -155,24 +157,57 @@ def test_bad_options_name_the_argument(tmp_path):
 
 
 def test_sac_runs(tmp_path):
-    sac = {"buffer_size": 500, "learning_starts": 32, "batch_size": 16, "net_arch": [16]}
-    result = train(
-        tiny(algo="sac", total_steps=64, n_envs=1, eval_every=0, checkpoint_every=0, hyperparameters=sac),
-        tmp_path / "sac",
-        progress=False,
-    )
-    assert result["steps"] == 64
-    assert np.isfinite(result["final_evaluation"]["return"]["mean"])
+    """SAC takes one gradient step per transition after ``learning_starts``, which moves its actor away from
+    the initialisation (that of a run with no gradient step); the saved policy acts as the trained one did:
+    re-evaluating the loaded run repeats the final evaluation (made in memory) exactly."""
+    import torch
+
+    def sac_run(name: str, learning_starts: int) -> dict:
+        hp = {"buffer_size": 500, "learning_starts": learning_starts, "batch_size": 16, "net_arch": [16]}
+        config = tiny(
+            algo="sac", total_steps=64, n_envs=1, eval_every=0, checkpoint_every=0, hyperparameters=hp
+        )
+        return train(config, tmp_path / name, progress=False)
+
+    result = sac_run("sac", 32)
+    assert result["steps"] == 64 and np.isfinite(result["final_evaluation"]["return"]["mean"])
+    policy = load_policy(tmp_path / "sac")
+    assert policy.model.num_timesteps == 64 and policy.model._n_updates == 64 - 32
+    final = json.loads((tmp_path / "sac" / "eval" / "final.json").read_text())
+    again = evaluate_run(tmp_path / "sac", episodes=2).to_dict()
+    assert json.loads(json.dumps(again["episodes"])) == final["episodes"]
+    sac_run("untrained", 64)  # the same seed and networks, no gradient step
+    untrained = load_policy(tmp_path / "untrained").model
+    assert untrained._n_updates == 0
+    trained_w = torch.nn.utils.parameters_to_vector(policy.model.actor.parameters())
+    untrained_w = torch.nn.utils.parameters_to_vector(untrained.actor.parameters())
+    assert trained_w.shape == untrained_w.shape and not torch.equal(trained_w, untrained_w)
 
 
-def test_command_line_help():
-    out = subprocess.run(
-        [sys.executable, "-m", "uncertnav_env.rl", "train", "--help"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert out.returncode == 0 and "--resume" in out.stdout
+def test_command_line_help(monkeypatch):
+    """``python -m uncertnav_env.rl [train|eval] --help`` exits 0 and prints the parser's help, which lists
+    every subcommand and option of the parser."""
+    import argparse
+
+    from uncertnav_env.rl import _parser
+
+    monkeypatch.setenv("COLUMNS", "100")  # the same wrapping here and in the subprocess
+    parser = _parser()
+    (commands,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(commands.choices) == {"train", "eval"}
+    for argv, sub in [([], parser), *(([name], p) for name, p in commands.choices.items())]:
+        out = subprocess.run(
+            [sys.executable, "-m", "uncertnav_env.rl", *argv, "--help"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert out.returncode == 0 and out.stdout == sub.format_help(), out.stderr
+        listed = [s for a in sub._actions for s in a.option_strings]
+        listed += [a.dest for a in sub._actions if not a.option_strings and a is not commands]
+        listed += [c.help for c in commands._choices_actions] if sub is parser else []
+        assert [s for s in listed if s not in out.stdout] == [], argv
+    assert "--resume" in commands.choices["train"].format_help()
 
 
 def test_time_limit_stops_early_and_resumes(tmp_path):
@@ -182,7 +217,12 @@ def test_time_limit_stops_early_and_resumes(tmp_path):
     assert train(None, out, resume=True, progress=False)["stopped"] == "total_steps"
 
 
-def test_map_wrapper_runs_in_training_and_evaluation(tmp_path):
+def test_map_wrapper_runs_in_training_and_evaluation(tmp_path, monkeypatch):
+    """Training and evaluation both feed the robot's own online map: robot i's crop in the training env is the
+    one the single-env wrapper of evaluation builds with seed + i; it holds free (< 128) and occupied (> 128)
+    cells around the robot, 128 where unseen, and fills in as the robot drives; the policy is evaluated on it."""
+    import uncertnav_env.rl as rl
+
     config = tiny(
         env_id="UncertNavRoomTask-v0",
         env_kwargs={"uncertainty": "oracle", "max_episode_steps": 20},
@@ -191,11 +231,43 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path):
         eval_every=0,
         checkpoint_every=0,
     )
+
+    def known(crop: np.ndarray) -> int:
+        return int(np.count_nonzero(crop != 128))
+
+    def alone(seed: int) -> np.ndarray:
+        env, _ = rl.make_evaluation_env(config)
+        crop = env.reset(seed=seed)[0]["map"]
+        env.close()
+        return crop
+
+    venv = make_training_env(config)
+    first = venv.reset()["map"]
+    assert first.shape == (2, 1, 36, 36) and first.dtype == np.uint8
+    for i, crop in enumerate(first):
+        np.testing.assert_array_equal(crop, alone(config.seed + i))
+        assert (crop < 128).any() and (crop > 128).any() and (crop == 128).any()
+        rows, cols = np.nonzero(crop[0] != 128)
+        assert rows.min() < 18 < rows.max() and cols.min() < 18 < cols.max()  # the robot at the centre
+    for _ in range(5):
+        obs = venv.step(np.array([[1.0, 0.3], [0.5, -0.5]], np.float32))[0]
+    venv.close()
+    assert all(known(now) > known(before) for now, before in zip(obs["map"], first, strict=True))
+
     result = train(config, tmp_path / "run", progress=False)
     assert result["steps"] >= 64
-    policy = load_policy(tmp_path / "run")
-    assert policy.model.observation_space["map"].shape == (1, 36, 36)
-    assert evaluate_run(tmp_path / "run", episodes=1).to_dict()["summary"]["episodes"] == 1
+    assert load_policy(tmp_path / "run").model.observation_space["map"].shape == (1, 36, 36)
+    seen, predict = [], rl.TrainedPolicy.predict
+
+    def recording(self, obs, deterministic=True):
+        seen.append(obs["map"].copy())
+        return predict(self, obs, deterministic)
+
+    monkeypatch.setattr(rl.TrainedPolicy, "predict", recording)
+    (episode,) = evaluate_run(tmp_path / "run", episodes=1).to_dict()["episodes"]
+    assert len(seen) == episode["steps"] > 1
+    np.testing.assert_array_equal(seen[0], alone(config.eval_seed))
+    assert known(seen[-1]) > known(seen[0])
 
 
 def test_threads_reach_the_vector_env_and_each_phase(monkeypatch):

@@ -183,7 +183,7 @@ def test_origin_yaw_is_unsupported(tmp_path):
 def test_malformed_yaml_and_images(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("image: [unclosed\nresolution: 0.05\n")
-    with pytest.raises(RosMapError, match="bad.yaml: yaml: malformed YAML"):
+    with pytest.raises(RosMapError, match="bad.yaml: <yaml>: not valid YAML"):
         read_ros_map(bad)
     bad.write_text("- just\n- a list\n")
     with pytest.raises(RosMapError, match="mapping"):

@@ -168,7 +168,7 @@ def _closed_port() -> int:
 
 
 BAD = [
-    ("worlds: [teaching_room\n", "<file>", "YAML"),
+    ("worlds: [teaching_room\n", "<yaml>", "not valid YAML"),
     ("- a list\n", "<top>", "mapping"),
     ("worlds: [teaching_room]\nseeds: [0]\ntrip: 5\n", "trip", "unknown field"),
     ("seeds: [0]\n", "worlds", "missing required field"),

@@ -375,6 +375,11 @@ def test_notebook_is_stored_without_outputs():
 
 @pytest.mark.timeout(120)
 def test_notebook_runs(tmp_path, monkeypatch):
+    """The notebook runs without an error and shows what its text promises, with the route cut to 40 steps."""
+    import base64
+    import io
+    import re
+
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
     nb = nbformat.read(NOTEBOOK, as_version=4)
@@ -383,10 +388,37 @@ def test_notebook_runs(tmp_path, monkeypatch):
         nb, timeout=90, kernel_name="python3", resources={"metadata": {"path": tmp_path}}
     )
     client.execute()
-    images = sum(
-        1 for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})
-    )
-    assert images >= 3
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(c.execution_count is not None for c in code)
+    outputs = [o for c in code for o in c.outputs]
+    assert [o for o in outputs if o.output_type == "error" or o.get("name") == "stderr"] == []
+    text = "".join(o.text for o in outputs if o.output_type == "stream")
+    # 1. every beam meeting the glass head-on is seen, most of those meeting it at an angle are missed
+    pattern = r"partition (head-on|at an angle)[^:]*: +(\d+), seen by the laser: +(\d+)"
+    beams = {kind: (int(n), int(seen)) for kind, n, seen in re.findall(pattern, text)}
+    (head_on, head_on_seen), (oblique, oblique_seen) = beams["head-on"], beams["at an angle"]
+    assert head_on > 0 and head_on_seen == head_on and oblique > 0 and 2 * oblique_seen < oblique
+    # 2., 3. on the beams the laser misses, H is far closer to the truth than the laser and U is larger
+    pattern = r"(missed|seen) by the laser +: +(\d+) beams, \|x - y\| (\S+) m, \|y-hat - y\| (\S+) m, mean u-hat (\S+) m"
+    rows = {kind: [float(v) for v in values] for kind, *values in re.findall(pattern, text)}
+    (n_missed, x_error, h_error, u_missed), (n_seen, _, _, u_seen) = rows["missed"], rows["seen"]
+    assert n_missed > 0 and n_seen > 0 and h_error < x_error / 2 and u_missed > u_seen
+    # 4. the drive is cut to the budget, touches nothing, and both maps plan to the goal behind the glass
+    assert "40 steps driven, 0 contact steps" in text
+    assert re.search(r"plan on the uncertainty map: \d+ points\nplan on the SLAM map: \d+ points", text)
+    # one figure from each plotting cell: the lidar view, two scan plots, the two maps, the teaching frame
+    figures = [o.data for c in code for o in c.outputs if "image/png" in o.get("data", {})]
+    assert len(figures) == len([c for c in code if "plt." in c.source])
+    drawn = []  # axes, and the fraction of the PNG that is not white
+    for data in figures:
+        size = re.fullmatch(r"<Figure size (\d+)x(\d+) with (\d+) Axes>", data["text/plain"])
+        width, height, axes = map(int, size.groups())
+        png = Image.open(io.BytesIO(base64.b64decode(data["image/png"]))).convert("RGB")
+        assert png.width > width / 2 and png.height > height / 2
+        drawn.append((axes, float(np.mean(np.asarray(png).min(axis=-1) < 250))))
+    assert [axes for axes, _ in drawn] == [1, 1, 1, 2, 1]
+    lines, images = [drawn[i][1] for i in (1, 2)], [drawn[i][1] for i in (0, 3, 4)]
+    assert min(lines) > 0.05 and min(images) > 0.5  # rendered images and maps fill their axes
 
 
 def test_command_line_errors_name_the_option(capsys):

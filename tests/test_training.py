@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from uncertnav_env.data import DriveConfig, collect_split, load_dataset, save_dataset
+from uncertnav_env.data import VALIDATION_FLOORS, DriveConfig, collect_split, load_dataset, save_dataset
 from uncertnav_env.models import load_estimator
 from uncertnav_env.training import MODEL_DEFAULTS, TrainConfig, rmsle, split_segments, train_model
 from uncertnav_env.world import load_world
@@ -104,15 +104,34 @@ def test_loss_decreases_and_file_loads(weights, name):
         assert np.all(u_hat > 0)
 
 
+@pytest.fixture(scope="module")
+def validation_scans():
+    """200 seeded scans on each validation floor (never trained on), with their true distances."""
+    return [
+        collect_split(split, [(floor, lambda f=floor: load_world(f), 200)], seed=0)
+        for split, floor in VALIDATION_FLOORS.items()
+    ]
+
+
 @pytest.mark.parametrize(("h_name", "u_name"), [("hallucination", "laplace"), ("hallucination+", "laplace+")])
-def test_uncertainty_model_bundles_its_trained_h(weights, h_name, u_name):
-    out, meta = weights
-    h = load_estimator(h_name, weights_dir=out)
-    lap = load_estimator(u_name, weights_dir=out)
-    x = np.random.default_rng(0).uniform(0.3, 10.0, (3, 128))
-    np.testing.assert_array_equal(lap.predict(x)[0], h.predict(x)[0])
-    assert lap.metadata["hallucination"]["path"].endswith(f"{h_name}.pt")
-    assert meta[h_name]["holdout_figures"]["mae_y_hat_visible_m"] >= 0
+def test_uncertainty_model_bundles_its_trained_h(weights, validation_scans, h_name, u_name):
+    """A U model's file carries the H it was trained on: its y-hat is that H's, bit for bit, on real scans (the
+    tiny models trained here and the shipped ones). The shipped H is far closer to the truth than the laser
+    where the laser misses the obstacle (x > y + 0.05 m), and closer on all beams: on both validation sets,
+    benchmarks/results/loglikelihood.json records 0.21 (H) and 0.13-0.14 (H+) times the laser's error there."""
+    out, _ = weights
+    x = np.concatenate([data.x for data in validation_scans])
+    for weights_dir in (out, None):  # the tiny models trained here, then the shipped ones
+        h, u = (load_estimator(name, weights_dir=weights_dir) for name in (h_name, u_name))
+        np.testing.assert_array_equal(u.predict(x)[0], h.predict(x)[0])
+    assert load_estimator(u_name, weights_dir=out).metadata["hallucination"]["path"].endswith(f"{h_name}.pt")
+    shipped = load_estimator(h_name)
+    for data in validation_scans:
+        missed = data.x > data.y + 0.05
+        error, laser_error = np.abs(shipped.predict(data.x)[0] - data.y), np.abs(data.x - data.y)
+        assert 0.1 < missed.mean() < 0.9, data.metadata["worlds"]
+        assert error[missed].mean() < 0.5 * laser_error[missed].mean(), data.metadata["worlds"]
+        assert error.mean() < laser_error.mean(), data.metadata["worlds"]
 
 
 def test_learning_rate_is_cut_on_a_plateau_and_early_stopping_is_recorded(data_dir, tmp_path):

@@ -222,6 +222,7 @@ def test_one_robot_collides_and_the_other_does_not(args):
     collide_scenario(*args)
 
 
+@pytest.mark.timeout(300)
 def test_multi_process_vectorisers_with_one_robot_colliding():
     """Async (fork with channels first, in a fresh interpreter whose parent never ran torch; then spawn with
     the map wrapper) and SB3 SubprocVecEnv, all in one fresh interpreter with a hard timeout: a hang fails
@@ -242,7 +243,9 @@ def test_multi_process_vectorisers_with_one_robot_colliding():
     lines = [line.split() for line in done.stdout.splitlines() if line.startswith("started_s")]
     assert len(lines) == len(scenarios)
     fork_start = float(lines[0][3])
-    assert fork_start < 30.0  # starts at all under fork with channels; the <= 10 s target is benchmarked
+    # The docs promise the first observation about 0.3 s after construction (an idle 2-core machine); 10 s
+    # leaves room for a loaded CI machine and the subprocess's first numba and torch calls.
+    assert fork_start < 10.0
 
 
 def test_sb3_adapter_trains_ppo_with_the_map_wrapper():

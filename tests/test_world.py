@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import uncertnav_env.world as world_module
+from uncertnav_env import safe_io
 from uncertnav_env.world import (
     WORLDS_DIR,
     WorldFileError,
@@ -381,7 +382,7 @@ def test_world_and_file_size_limits(tmp_path, monkeypatch):
         tmp_path, room([], goals=[{"name": f"g{i}", "xy": [2.0 + i, 4.0]} for i in range(4)])
     )
     assert error.field_path == "goals" and "4 goals" in str(error)
-    monkeypatch.setattr(world_module, "MAX_FILE_BYTES", 100)
+    monkeypatch.setattr(safe_io, "MAX_FILE_BYTES", 100)
     error = write_and_load(tmp_path, base())
     assert error.field_path == "<file>" and "limit of 100 bytes" in str(error)
 
@@ -508,7 +509,7 @@ def test_json_files_keep_the_size_limit_and_yaml_flow_mappings_still_load(tmp_pa
     path.write_text("{format: uncertnav-world, version: 1, name: flow, start: {xy: [1, 1]}, "
                     "goals: [{name: g, xy: [9, 7]}], obstacles: [{kind: wall, points: [[0, 0], [10, 0]]}]}")  # fmt: skip
     assert load_world(path, check_reachable=False).name == "flow"  # starts with "{" but is no JSON
-    monkeypatch.setattr(world_module, "MAX_FILE_BYTES", 100)
+    monkeypatch.setattr(safe_io, "MAX_FILE_BYTES", 100)
     error = write_and_load(tmp_path, json.dumps(blocks_room(3)))
     assert error.field_path == "<file>" and "limit of 100 bytes" in str(error)
 

@@ -56,6 +56,7 @@ import scipy.ndimage
 from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.physics import Physics, RobotConfig
+from uncertnav_env.safe_io import parse_json
 from uncertnav_env.world import World, load_world
 from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office
 
@@ -433,10 +434,11 @@ def load_dataset(path: os.PathLike[str] | str) -> ScanDataset:
     missing = sorted((set(_ARRAYS) | {"metadata"}) - set(raw))
     if missing:
         raise DatasetError(path, f"missing array(s) {', '.join(missing)}")
-    try:
-        metadata = json.loads(str(raw["metadata"]))
-    except json.JSONDecodeError as exc:
-        raise DatasetError(path, f"metadata: not valid JSON ({exc})") from exc
+    metadata = parse_json(
+        str(raw["metadata"]),
+        str(path),
+        error=lambda _, __, message: DatasetError(path, f"metadata: {message}"),
+    )
     if not isinstance(metadata, dict) or metadata.get("format") != DATASET_FORMAT:
         raise DatasetError(path, f"metadata.format: expected {DATASET_FORMAT!r}")
     if metadata.get("version") != DATASET_VERSION:

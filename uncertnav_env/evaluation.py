@@ -46,10 +46,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import yaml
 
 from uncertnav_env.atomic import atomic_write_text
+from uncertnav_env.provenance import estimator_weights, provenance
+from uncertnav_env.safe_io import parse_yaml
 from uncertnav_env.stats import Z_95, wilson_interval
+from uncertnav_env.validate import is_int, short_repr
 
 DEFAULT_ENV_ID = "UncertNavTeaching-v0"
 _MAKE_KWARGS = frozenset({"max_episode_steps", "disable_env_checker"})
@@ -94,6 +96,13 @@ def check_env_options(env_id: str, env_kwargs: dict[str, Any]) -> None:
             f"env_kwargs: unknown option(s) {', '.join(map(repr, unknown))} for {env_id} "
             f"(options: {', '.join(sorted(allowed | _MAKE_KWARGS))})"
         )
+
+
+def env_provenance(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """:func:`uncertnav_env.provenance.provenance` of ``gym.make(env_id, **env_kwargs)``: the weights of its
+    uncertainty channels (the registered options, overridden by ``env_kwargs``)."""
+    kwargs = {**gym.spec(registered_id(env_id)).kwargs, **env_kwargs}
+    return provenance(estimator_weights([kwargs.get("uncertainty")], kwargs.get("weights")))
 
 
 def make_env(env_id: str = DEFAULT_ENV_ID, world: Any = None, **env_kwargs) -> gym.Env:
@@ -358,10 +367,10 @@ def evaluate_env(
 ) -> Evaluation:
     """Evaluate ``policy`` on an existing ``env`` (the registered env, possibly wrapped) for ``episodes``
     episodes; episode ``i`` resets with ``seed + i``. ``setup`` adds entries to the recorded setup."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes: expected an int >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed: expected an int, got {seed!r}")
+    if not is_int(episodes) or episodes < 1:
+        raise ValueError(f"episodes: expected an int >= 1, got {short_repr(episodes)}")
+    if not is_int(seed, numpy=True):
+        raise ValueError(f"seed: expected an int, got {short_repr(seed)}")
     act = as_action_function(policy, env, deterministic)
     base = env.unwrapped
     records = []
@@ -380,6 +389,9 @@ def evaluate_env(
         "seed": int(seed),
         "episodes": episodes,
         "deterministic": bool(deterministic),
+        "provenance": provenance(
+            estimator_weights([getattr(base, "uncertainty", None)], getattr(base, "weights", None))
+        ),
     }
     return Evaluation({**info, **(setup or {})}, tuple(records))
 
@@ -474,11 +486,8 @@ def parse_env_kwargs(items: Sequence[str], option: str = "--env-kwarg") -> dict[
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"{option}: expected KEY=VALUE, got {item!r}")
-        try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{option}: cannot read the value of {key!r}: {exc}") from exc
+            raise ValueError(f"{option}: expected KEY=VALUE, got {short_repr(item)}")
+        out[key.strip()] = parse_yaml(text, f"{option} {key.strip()}")  # errors: "OPTION KEY: <yaml>: ..."
     return out
 
 

@@ -39,6 +39,7 @@ from uncertnav_env.raycast import (
     merge_collinear,
     stack_grids,
 )
+from uncertnav_env.validate import is_int
 from uncertnav_env.world import World
 
 GRID_CELL_SIZE = 1.0
@@ -68,7 +69,7 @@ class LidarConfig:
     def __post_init__(self) -> None:
         for name in ("n_beams", "native_beams"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            if not is_int(value, numpy=True) or value < 1:
                 raise ValueError(f"LidarConfig.{name}: expected an integer >= 1, got {value!r}")
         if self.native_beams % self.n_beams:
             raise ValueError(
@@ -229,7 +230,7 @@ class LidarBatch:
     def __init__(self, threads: int | str = 1) -> None:
         if threads == "auto":
             threads = numba.config.NUMBA_NUM_THREADS
-        if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+        if not is_int(threads, numpy=True) or threads < 1:
             raise ValueError(f"LidarBatch: threads must be an integer >= 1 or 'auto', got {threads!r}")
         self.threads = min(int(threads), numba.config.NUMBA_NUM_THREADS)
         self._unique: list[Lidar] = []  # kept alive, so their ids stay unique

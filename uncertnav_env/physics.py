@@ -35,6 +35,13 @@ from uncertnav_env.world import World
 MAX_SUBSTEP_TRAVEL = 0.02
 """Largest distance [m] the robot may move in one substep at top speed (the default substeps obey it)."""
 
+DT_RANGE = (1e-3, 1.0)
+"""Allowed duration [s] of one step (``dt``): a control period of 1 ms to 1 s (a 2D lidar scans at 5-40 Hz)."""
+
+MAX_SUBSTEPS = 1_000
+"""Most Pymunk substeps per step (a few ms of work): the default count for ``dt`` at the robot's top speed, or an
+explicit ``substeps``, beyond this is refused instead of stalling every step."""
+
 _ROBOT, _OBSTACLE = 1, 2
 """Collision types and filter categories of robot and obstacles (only robot-obstacle pairs collide)."""
 
@@ -109,26 +116,44 @@ def _convex_pieces(polygon: np.ndarray) -> list[list[tuple[float, float]]]:
     return [pts]
 
 
+def check_dt(dt: object, owner: str) -> float:
+    """``dt`` [s] as a float when it is a number within :data:`DT_RANGE`, else ``ValueError`` naming ``owner``,
+    the value and the range."""
+    lo, hi = DT_RANGE
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not lo <= dt <= hi:  # NaN fails too
+        raise ValueError(f"{owner}: dt must be a number of seconds in [{lo:g}, {hi:g}], got {dt!r}")
+    return float(dt)
+
+
 class Physics:
     """Pymunk simulation of one robot in ``world`` (see the module docstring).
 
     Args:
         world: the floor; its collidable solids become static shapes.
         robot: the robot's size and speed limits.
-        dt: duration of one :meth:`step` [s].
-        substeps: Pymunk steps per :meth:`step`; default: the fewest that keep the travel per substep at top
-            speed within :data:`MAX_SUBSTEP_TRAVEL`. More than a quarter radius per substep is refused.
+        dt: duration of one :meth:`step` [s], within :data:`DT_RANGE`.
+        substeps: Pymunk steps per :meth:`step`, at most :data:`MAX_SUBSTEPS`; default: the fewest that keep the
+            travel per substep at top speed within :data:`MAX_SUBSTEP_TRAVEL`. More than a quarter radius per
+            substep is refused.
     """
 
     def __init__(
         self, world: World, robot: RobotConfig = RobotConfig(), dt: float = 0.1, substeps: int | None = None
     ):
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"Physics: dt must be a positive number of seconds, got {dt!r}")
+        dt = check_dt(dt, "Physics")
         if substeps is None:
-            substeps = max(1, math.ceil(robot.max_linear_speed * dt / MAX_SUBSTEP_TRAVEL - 1e-9))
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"Physics: substeps must be a positive integer, got {substeps!r}")
+            needed = robot.max_linear_speed * dt / MAX_SUBSTEP_TRAVEL - 1e-9
+            if needed > MAX_SUBSTEPS:
+                raise ValueError(
+                    f"Physics: dt={dt} s at max_linear_speed={robot.max_linear_speed} m/s needs {needed:.3g} "
+                    f"substeps of {MAX_SUBSTEP_TRAVEL} m, more than MAX_SUBSTEPS={MAX_SUBSTEPS}: use a shorter "
+                    f"dt or a slower robot"
+                )
+            substeps = max(1, math.ceil(needed))
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"Physics: substeps must be an integer in [1, {MAX_SUBSTEPS}] (MAX_SUBSTEPS), got {substeps!r}"
+            )
         travel = robot.max_linear_speed * dt / substeps
         if travel > robot.radius / 4:
             raise ValueError(

@@ -32,7 +32,7 @@ import shapely
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.ground_truth import rasterize_solids
 from uncertnav_env.physics import RobotConfig
-from uncertnav_env.world import World, WorldFileError
+from uncertnav_env.world import World, WorldFileError, solid_footprints
 
 _ROBOT = RobotConfig()
 _SNAP_CELLS = 2
@@ -178,7 +178,7 @@ def reachability(
     origin = (x0 - margin, y0 - margin)
     grid = GridSpec(origin, resolution, (rows, cols))
     free = ~rasterize_solids(world.collidable_solids(robot_height), grid, grow=robot_radius, cells="centres")
-    tree = shapely.STRtree(shapely.polygons([s.polygon for s in world.collidable_solids(robot_height)]))
+    tree = shapely.STRtree(solid_footprints(world.collidable_solids(robot_height)))
     probe = Reachability(
         origin, resolution, free, free, np.zeros(0, dtype=bool), False, False, robot_radius, tree
     )

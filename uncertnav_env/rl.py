@@ -13,10 +13,15 @@ A run folder holds::
     train.json                    steps, wall time, env-steps/s, final evaluation summary
 
 Every file is written atomically (:mod:`uncertnav_env.atomic`), and a checkpoint's files before the
-``latest.json`` that names it, so an interrupted run resumes from its last complete checkpoint. ``--resume``
-continues a run to the same ``total_steps``; it is seeded (``seed + steps done``) but does not replay the
-uninterrupted run bit for bit (the rollout in progress and the random-generator states are not saved). SAC's
-replay buffer is not checkpointed (it is large): a resumed SAC run refills it.
+``latest.json`` that names it, so an interrupted run resumes from its last complete checkpoint (Ctrl-C says
+where it is and exits 130). The folder is locked while a training runs (``.<name>.lock`` beside it,
+:mod:`uncertnav_env.outpaths`): a second training into it fails at once. A new run needs an empty or new
+folder; a folder holding anything but the files above is refused, as is ``--resume`` of a finished run.
+
+``--resume`` continues a run to the same ``total_steps`` (from step 0 if it stopped before its first
+checkpoint); it is seeded (``seed + steps done``) but does not replay the uninterrupted run bit for bit
+(the rollout in progress and the random-generator states are not saved). SAC's replay buffer is not
+checkpointed (it is large): a resumed SAC run refills it.
 
 Requires stable-baselines3 (``pip install -e ".[rl]"``; TensorBoard logs need the ``tensorboard`` package of
 that extra, and are skipped with a warning without it).
@@ -25,19 +30,22 @@ that extra, and are skipped with a warning without it).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import io
 import json
 import math
 import os
 import pickle
+import re
 import shutil
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -49,6 +57,7 @@ from uncertnav_env.evaluation import (
     add_evaluation_arguments,
     check_env_options,
     csv_text,
+    env_provenance,
     evaluate,
     evaluate_env,
     make_env,
@@ -56,18 +65,105 @@ from uncertnav_env.evaluation import (
     report,
     to_jsonable,
 )
+from uncertnav_env.outpaths import OutputLock, check_entries, check_file, check_folder
+from uncertnav_env.safe_io import read_json_file
+from uncertnav_env.validate import is_int
+
+RUN_ENTRIES = frozenset(
+    {"config.json", "checkpoints", "logs", "eval", "evaluations.json", "evaluations.csv", "train.json"}
+)
+"""What a run folder holds (module docstring); a folder with anything else is not trained into."""
+RUN_FILES = "uncertnav-rl run files"
+_CHECKPOINT_NAME = re.compile(r"step_\d{9,}")
 
 # ---------------------------------------------------------------------------------------------------------
 # Hyper-parameters
 
 
+class HyperparameterError(ValueError):
+    """A bad hyper-parameter: ``key`` names it, ``reason`` says what is wrong with its value (the message:
+    ``hyperparameters: KEY: REASON`` unless ``message`` is given)."""
+
+    def __init__(self, key: str, reason: str, message: str | None = None):
+        self.key, self.reason = key, reason
+        super().__init__(message or f"hyperparameters: {key}: {reason}")
+
+
+_Check = Callable[[Any], str | None]
+"""A hyper-parameter's check: None for a good value, else why it is not."""
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _got(value: Any) -> str:
+    """``got VALUE``, with a hint for a number that YAML read as text (``1e-3`` needs a dot: ``1.0e-3``)."""
+    hint = ""
+    if isinstance(value, str):
+        with contextlib.suppress(ValueError):
+            float(value)
+            hint = " (YAML reads it as text: write a number like 1.0e-3)"
+    return f"got {value!r}{hint}"
+
+
+def _integer(low: int, *also: int) -> _Check:
+    """An integer >= ``low`` (or one of ``also``)."""
+    wanted = f"an integer >= {low}" + "".join(f" or {a}" for a in also)
+
+    def check(value: Any) -> str | None:
+        ok = isinstance(value, int) and not isinstance(value, bool) and (value >= low or value in also)
+        return None if ok else f"expected {wanted}, {_got(value)}"
+
+    return check
+
+
+def _number(low: float, high: float = math.inf, *, above: bool = True) -> _Check:
+    """A finite number in ``(low, high]`` (``[low, high]`` unless ``above``)."""
+    if high == math.inf:
+        wanted = f"a finite number {'>' if above else '>='} {low:g}"
+    else:
+        wanted = f"a number in {'(' if above else '['}{low:g}, {high:g}]"
+
+    def check(value: Any) -> str | None:
+        ok = _is_number(value) and (value > low if above else value >= low) and value <= high
+        return None if ok else f"expected {wanted}, {_got(value)}"
+
+    return check
+
+
+def _layers(value: Any) -> str | None:
+    ok = isinstance(value, list | tuple) and all(_integer(1)(v) is None for v in value)
+    return None if ok else f"expected a list of layer widths (integers >= 1) like [64, 64], {_got(value)}"
+
+
+def _sac_ent_coef(value: Any) -> str | None:
+    """SB3's SAC ``ent_coef``: a number >= 0, ``"auto"`` (learned) or ``"auto_X"`` (learned from X > 0)."""
+    if isinstance(value, str) and value.startswith("auto"):
+        start = value.removeprefix("auto")
+        with contextlib.suppress(ValueError):
+            if start == "" or (start.startswith("_") and float(start[1:]) > 0):
+                return None
+    elif _number(0.0, above=False)(value) is None:
+        return None
+    return f"expected a number >= 0, 'auto' or 'auto_X' (X > 0: the initial value), {_got(value)}"
+
+
 @dataclass(frozen=True)
 class SB3Params:
     """What the hyper-parameters of every algorithm share; a subclass adds its own fields, ending with
-    ``net_arch: tuple[int, ...]`` (the hidden layers of its networks)."""
+    ``net_arch: tuple[int, ...]`` (the hidden layers of its networks), and the check of each field in
+    ``CHECKS`` (types and ranges: a bad value is a :class:`HyperparameterError` before any training)."""
 
     learning_rate: float = 3e-4
     """Adam step size of every network (SB3's default for PPO and SAC)."""
+    CHECKS: ClassVar[dict[str, _Check]] = {"learning_rate": _number(0.0)}
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            reason = self.CHECKS[f.name](getattr(self, f.name))
+            if reason is not None:
+                raise HyperparameterError(f.name, reason)
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The algorithm's keyword arguments: the fields, with ``net_arch`` in ``policy_kwargs``."""
@@ -98,6 +194,19 @@ class PPOParams(SB3Params):
     max_grad_norm: float = 0.5
     net_arch: tuple[int, ...] = (64, 64)
     """Hidden layers of the policy and value MLPs (separate networks; SB3's default)."""
+    CHECKS: ClassVar[dict[str, _Check]] = {
+        **SB3Params.CHECKS,
+        "n_steps": _integer(1),  # and n_steps * n_envs > 1: TrainConfig checks it
+        "batch_size": _integer(2),  # SB3's PPO needs minibatches of 2 or more
+        "n_epochs": _integer(1),
+        "gamma": _number(0.0, 1.0),
+        "gae_lambda": _number(0.0, 1.0),
+        "clip_range": _number(0.0),
+        "ent_coef": _number(0.0, above=False),
+        "vf_coef": _number(0.0, above=False),
+        "max_grad_norm": _number(0.0),
+        "net_arch": _layers,
+    }
 
 
 @dataclass(frozen=True)
@@ -115,6 +224,18 @@ class SACParams(SB3Params):
     gradient_steps: int = -1
     ent_coef: str | float = "auto"
     net_arch: tuple[int, ...] = (256, 256)
+    CHECKS: ClassVar[dict[str, _Check]] = {
+        **SB3Params.CHECKS,
+        "buffer_size": _integer(1),
+        "learning_starts": _integer(0),
+        "batch_size": _integer(1),
+        "tau": _number(0.0, 1.0),
+        "gamma": _number(0.0, 1.0),
+        "train_freq": _integer(1),
+        "gradient_steps": _integer(1, -1),
+        "ent_coef": _sac_ent_coef,
+        "net_arch": _layers,
+    }
 
 
 ALGORITHMS: dict[str, type[SB3Params]] = {"ppo": PPOParams, "sac": SACParams}
@@ -194,20 +315,26 @@ class TrainConfig:
             _int(name, getattr(self, name), 0)
         _int("seed", self.seed, 0)
         _int("eval_seed", self.eval_seed, 0)
-        self.params()  # unknown or ill-typed hyper-parameters fail here
+        params = self.params()  # unknown, ill-typed or out-of-range hyper-parameters fail here
+        if isinstance(params, PPOParams) and params.n_steps * self.n_envs < 2:
+            product = f"{params.n_steps} * {self.n_envs}"
+            raise HyperparameterError("n_steps", f"n_steps * n_envs must be > 1 (SB3's PPO), got {product}")
 
     def params(self) -> SB3Params:
-        """The algorithm's hyper-parameters with :attr:`hyperparameters` applied."""
+        """The algorithm's hyper-parameters with :attr:`hyperparameters` applied (:class:`HyperparameterError`
+        for an unknown or bad one)."""
         cls = ALGORITHMS[self.algo]
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(self.hyperparameters) - names)
         if unknown:
-            raise ValueError(
+            raise HyperparameterError(
+                unknown[0],
+                f"unknown {self.algo} hyper-parameter (known: {', '.join(sorted(names))})",
                 f"hyperparameters: unknown {self.algo} hyper-parameter(s) {', '.join(map(repr, unknown))} "
-                f"(known: {', '.join(sorted(names))})"
+                f"(known: {', '.join(sorted(names))})",
             )
         hp = dict(self.hyperparameters)
-        if "net_arch" in hp:
+        if isinstance(hp.get("net_arch"), list):
             hp["net_arch"] = tuple(hp["net_arch"])
         return cls(**hp)
 
@@ -224,7 +351,7 @@ class TrainConfig:
 
 
 def _int(name: str, value: Any, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+    if not is_int(value) or value < low:
         raise ValueError(f"{name}: expected an int >= {low}, got {value!r}")
 
 
@@ -317,10 +444,9 @@ class TrainedPolicy:
 def _read_json(path: Path, what: str) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"{what}: {path} does not exist")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{what}: {path} is not valid JSON ({exc})") from exc
+    data = read_json_file(
+        path, error=lambda source, _, message: CheckpointError(f"{what}: {source}: {message}")
+    )
     if not isinstance(data, dict):
         raise CheckpointError(f"{what}: {path} is not a JSON object")
     return data
@@ -337,7 +463,12 @@ def checkpoint_dir(path: str | os.PathLike[str]) -> Path:
     name = _read_json(latest, "checkpoint").get("checkpoint")
     if not isinstance(name, str):
         raise CheckpointError(f"checkpoint: {latest} has no 'checkpoint' entry")
-    return latest.parent / name
+    folder = latest.parent / name
+    if not _CHECKPOINT_NAME.fullmatch(name) or folder.resolve().parent != latest.parent.resolve():
+        raise CheckpointError(
+            f"checkpoint: {latest} names {name!r}, not a checkpoint folder (step_NNNNNNNNN) inside {latest.parent}"
+        )
+    return folder
 
 
 def load_checkpoint(path: str | os.PathLike[str], venv=None, device: str = "cpu"):
@@ -428,7 +559,11 @@ class _Run:
         atomic_write_text(folder / "state.json", json.dumps(to_jsonable(state), indent=1) + "\n")
         latest = self.out / "checkpoints" / "latest.json"
         atomic_write_text(latest, json.dumps({"checkpoint": folder.name, "step": step}) + "\n")
-        old = sorted(p for p in latest.parent.glob("step_*") if p.is_dir() and p != folder)
+        old = sorted(
+            p
+            for p in latest.parent.iterdir()
+            if _CHECKPOINT_NAME.fullmatch(p.name) and p.is_dir() and not p.is_symlink() and p != folder
+        )
         for stale in old[: max(0, len(old) - (self.config.keep_checkpoints - 1))]:
             shutil.rmtree(stale, ignore_errors=True)
         self.overhead_s += time.perf_counter() - t0
@@ -488,6 +623,8 @@ def _callback(run: _Run, progress: bool, deadline: float):
     class RunCallback(BaseCallback):
         """Progress bar, periodic evaluation and checkpoints at multiples of their intervals."""
 
+        pbar = None
+
         def _on_training_start(self) -> None:
             from tqdm import tqdm
 
@@ -519,7 +656,8 @@ def _callback(run: _Run, progress: bool, deadline: float):
             return time.perf_counter() < deadline  # False stops the training (time limit)
 
         def _on_training_end(self) -> None:
-            self.pbar.close()
+            if self.pbar is not None:
+                self.pbar.close()
 
     return RunCallback()
 
@@ -529,8 +667,11 @@ def _next_multiple(done: int, every: int) -> int | float:
 
 
 def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[TrainConfig, Path | None]:
-    """The run's config and, for a resume, its checkpoint folder (checked against ``config``)."""
+    """The run's config and, for a resume, its checkpoint folder (checked against ``config``; None: the run
+    stopped before its first checkpoint and starts again from step 0). A new run needs an empty or new folder
+    (one with ``config.json`` or ``checkpoints/`` is a run); a resume, a run short of its ``total_steps``."""
     config_path = out / "config.json"
+    check_entries(out, RUN_ENTRIES, RUN_FILES)
     if resume:
         saved = TrainConfig.from_dict(_read_json(config_path, "--resume"), str(config_path))
         if config is not None and config != saved:
@@ -539,13 +680,25 @@ def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[Tr
                 f"--resume: {', '.join(diff)} differ(s) from the run's {config_path} (a resume continues the same "
                 "run; start a new one in another folder)"
             )
-        return saved, checkpoint_dir(out)
+        if not (out / "checkpoints").exists():
+            return saved, None
+        folder = checkpoint_dir(out)
+        step = _read_json(folder / "state.json", "checkpoint").get("step")
+        if isinstance(step, int) and step >= saved.total_steps:
+            raise ValueError(
+                f"--resume: {out} is a finished run ({step} of {saved.total_steps} env steps in {folder.name}); "
+                "nothing to resume, nothing changed"
+            )
+        return saved, folder
     if config is None:
         raise ValueError("config: a new run needs a TrainConfig")
-    if (out / "checkpoints" / "latest.json").exists():
+    held = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if {"config.json", "checkpoints"} & set(held):
         raise ValueError(
-            f"out: {out} already holds a run (resume it with --resume, or choose another folder)"
+            f"--out {out}: already holds a run (resume it with --resume, or choose another folder)"
         )
+    if held:
+        raise ValueError(f"--out {out}: holds {', '.join(held)}; a new run needs an empty or new folder")
     return config, None
 
 
@@ -587,7 +740,7 @@ def _set_logger(model, config: TrainConfig, out: Path) -> None:
         else:
             warnings.warn(
                 "uncertnav-rl: tensorboard is not installed (pip install -e '.[rl]'): CSV logs only",
-                stacklevel=3,
+                stacklevel=4,
             )
     parts = sorted((out / "logs").glob("part_*")) if (out / "logs").is_dir() else []
     model.set_logger(configure(str(out / "logs" / f"part_{len(parts)}"), formats))
@@ -610,11 +763,23 @@ def train(
     naming the option for unknown env options or hyper-parameters.
 
     ``time_limit_s`` [s] stops the training early (then final evaluation and checkpoint as usual; ``train.json``
-    says ``"stopped": "time_limit"``, and ``--resume`` continues to ``total_steps``)."""
+    says ``"stopped": "time_limit"``, and ``--resume`` continues to ``total_steps``).
+
+    ``out_dir`` is locked for the whole training (:class:`~uncertnav_env.outpaths.OutputLock`: a second one
+    raises :class:`~uncertnav_env.outpaths.OutputLocked`); its parent folder must exist, and a folder holding
+    anything but run files is refused (:class:`~uncertnav_env.outpaths.OutputPathError`)."""
+    out = check_folder(out_dir, RUN_ENTRIES, RUN_FILES)
+    with OutputLock(out, "uncertnav-rl train"):
+        return _train(config, out, resume, progress, time_limit_s)
+
+
+def _train(
+    config: TrainConfig | None, out: Path, resume: bool, progress: bool, time_limit_s: float | None
+) -> dict[str, Any]:
+    """:func:`train` in the locked run folder ``out``."""
     import numba
     import torch
 
-    out = Path(out_dir)
     config, folder = _run_config(config, out, resume)
     torch.set_num_threads(config.torch_threads)
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
@@ -623,15 +788,13 @@ def train(
     _set_logger(model, config, out)
     run = _Run(out, config, evaluations)
     start_step, t0 = model.num_timesteps, time.perf_counter()
+    callback = _callback(run, progress, t0 + (math.inf if time_limit_s is None else time_limit_s))
     try:
         remaining = config.total_steps - model.num_timesteps
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=[
-                    _callback(run, progress, t0 + (math.inf if time_limit_s is None else time_limit_s)),
-                    phase_threads_callback(config.torch_threads),
-                ],
+                callback=[callback, phase_threads_callback(config.torch_threads)],
                 reset_num_timesteps=folder is None,
                 log_interval=1,
             )
@@ -641,6 +804,7 @@ def train(
         final = run.evaluate(model, vec_normalize, step, final=True)
         run.checkpoint(model, vec_normalize, step)
     finally:
+        callback.on_training_end()  # the progress bar ends before any message, also after Ctrl-C
         run.close()
         model.get_env().close()
     result = {
@@ -652,6 +816,7 @@ def train(
         "training_s_this_session": learn_s,
         "env_steps_per_s": (step - start_step) / learn_s if learn_s > 0 else None,
         "final_evaluation": final.summary(),
+        "provenance": env_provenance(config.env_id, _env_kwargs(config)),
     }
     atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
     return result
@@ -730,7 +895,8 @@ def _parser() -> argparse.ArgumentParser:
     for option, (_, kind, text) in _TRAIN_OPTIONS.items():
         t.add_argument(option, type=kind, help=text)
     t.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
-                   help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128)")  # fmt: skip
+                   help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128); types and ranges "
+                   "are checked before anything is written")  # fmt: skip
     t.add_argument("--no-normalize", action="store_true", help="no VecNormalize (reward normalisation)")
     t.add_argument("--normalize-obs", action="store_true", help="running observation normalisation too")
     t.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
@@ -769,21 +935,34 @@ def _train_config(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
+def _named_by_hp(exc: HyperparameterError, items: list[str]) -> ValueError:
+    """``exc`` as ``--hp KEY=VALUE: reason`` when a ``--hp`` item gave the value (the last such item wins)."""
+    given = [item for item in items if item.partition("=")[0].strip() == exc.key]
+    return ValueError(f"--hp {given[-1]}: {exc.reason}") if given else exc
+
+
 def main(argv: list[str] | None = None) -> int:
     p = _parser()
     args = p.parse_args(argv)
     try:
         if args.command == "train":
             given = _train_config(args)
-            if args.resume:
-                saved = TrainConfig.from_dict(_read_json(args.out / "config.json", "--resume"))
-                config = replace(saved, **given)
-            else:
-                config = TrainConfig(**given)
+            try:  # before anything is written: a bad hyper-parameter names its --hp option
+                if args.resume:
+                    saved = TrainConfig.from_dict(_read_json(args.out / "config.json", "--resume"))
+                    config = replace(saved, **given)
+                else:
+                    config = TrainConfig(**given)
+            except HyperparameterError as exc:
+                raise _named_by_hp(exc, args.hp) from None
             limit = None if args.time_limit is None else 60.0 * args.time_limit
-            result = train(
-                config, args.out, resume=args.resume, progress=not args.no_progress, time_limit_s=limit
-            )
+            try:
+                result = train(
+                    config, args.out, resume=args.resume, progress=not args.no_progress, time_limit_s=limit
+                )
+            except KeyboardInterrupt:
+                print(f"uncertnav-rl: {_interrupted(args.out)}", file=sys.stderr)
+                return 130
             s = result["final_evaluation"]
             print(
                 f"{result['steps']} steps ({result['env_steps_per_s'] or 0:.0f} env-steps/s of training this session); final "
@@ -791,33 +970,48 @@ def main(argv: list[str] | None = None) -> int:
                 f"run folder {args.out}"
             )
             return 0
-        kwargs = parse_env_kwargs(args.env_kwarg) if args.env_kwarg else None
-        if args.policy is not None:
-            result = evaluate(
-                args.policy,
-                args.env or DEFAULT_ENV_ID,
-                world=args.world,
-                env_kwargs=kwargs,
-                episodes=args.episodes,
-                seed=0 if args.seed is None else args.seed,
-                deterministic=not args.stochastic,
-                progress=sys.stderr.isatty(),
-            )
-        else:
-            result = evaluate_run(
-                args.run,
-                env_id=args.env,
-                world=args.world,
-                env_kwargs=kwargs,
-                episodes=args.episodes,
-                seed=args.seed,
-                deterministic=not args.stochastic,
-                progress=sys.stderr.isatty(),
-            )
-    except (ValueError, TypeError) as exc:
+        out = None if args.out is None else check_file(args.out)  # a file prefix: OUT.json, OUT.csv, ...
+        with contextlib.nullcontext() if out is None else OutputLock(out, "uncertnav-rl eval"):
+            kwargs = parse_env_kwargs(args.env_kwarg) if args.env_kwarg else None
+            if args.policy is not None:
+                result = evaluate(
+                    args.policy,
+                    args.env or DEFAULT_ENV_ID,
+                    world=args.world,
+                    env_kwargs=kwargs,
+                    episodes=args.episodes,
+                    seed=0 if args.seed is None else args.seed,
+                    deterministic=not args.stochastic,
+                    progress=sys.stderr.isatty(),
+                )
+            else:
+                result = evaluate_run(
+                    args.run,
+                    env_id=args.env,
+                    world=args.world,
+                    env_kwargs=kwargs,
+                    episodes=args.episodes,
+                    seed=args.seed,
+                    deterministic=not args.stochastic,
+                    progress=sys.stderr.isatty(),
+                )
+            report(result, out)
+    except (ValueError, TypeError, OSError) as exc:
         p.error(str(exc))
-    report(result, args.out)
     return 0
+
+
+def _interrupted(out: Path) -> str:
+    """What ``uncertnav-rl train`` says when Ctrl-C stops it: where the last checkpoint is, how to go on."""
+    if not (out / "config.json").is_file():
+        return f"interrupted before the run began; nothing written to {out}"
+    resume = f"`uncertnav-rl train --out {out} --resume`"
+    try:
+        folder = checkpoint_dir(out)
+        step = _read_json(folder / "state.json", "checkpoint")["step"]
+    except (CheckpointError, KeyError):
+        return f"interrupted before the first checkpoint; {resume} starts the run again from step 0"
+    return f"interrupted; last checkpoint {folder} (step {step}); continue with {resume}"
 
 
 if __name__ == "__main__":

@@ -26,6 +26,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from uncertnav_env.atomic import publish, temp_path
+
 VIDEO_FORMATS = ("mp4", "gif")
 
 
@@ -53,8 +55,11 @@ def video_format(path: str | os.PathLike[str]) -> str:
 class VideoWriter:
     """Streams ``(H, W, 3)`` uint8 frames of one size into ``path`` (.mp4 or .gif) at ``fps`` frames/s.
 
-    MP4 frames are padded by one pixel row/column where a side is odd (H.264 in yuv420p needs even sides).
-    Use as a context manager, or call :meth:`close`.
+    The video is written under a temporary name beside ``path`` (:func:`uncertnav_env.atomic.temp_path`) and
+    renamed to ``path`` by :meth:`close`, so a killed recording never leaves a partial or empty file under the
+    final name; without frames nothing is written. MP4 frames are padded by one pixel row/column where a side
+    is odd (H.264 in yuv420p needs even sides). Use as a context manager (an error discards the video), or
+    call :meth:`close`.
     """
 
     def __init__(self, path: str | os.PathLike[str], fps: float = 10.0):
@@ -65,13 +70,18 @@ class VideoWriter:
         self.fps = float(fps)
         imageio = import_imageio()
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if self.format == "gif":
-            self._writer = imageio.get_writer(self.path, mode="I", duration=1000.0 / self.fps, loop=0)
-        else:
-            self._writer = imageio.get_writer(
-                self.path, fps=self.fps, codec="libx264", pixelformat="yuv420p", macro_block_size=1,
-                ffmpeg_log_level="error", quality=7, output_params=["-preset", "veryfast"],
-            )  # fmt: skip
+        self._tmp = temp_path(self.path, self.path.suffix)  # the writers pick the format by the suffix
+        try:
+            if self.format == "gif":
+                self._writer = imageio.get_writer(self._tmp, mode="I", duration=1000.0 / self.fps, loop=0)
+            else:
+                self._writer = imageio.get_writer(
+                    self._tmp, fps=self.fps, codec="libx264", pixelformat="yuv420p", macro_block_size=1,
+                    ffmpeg_log_level="error", quality=7, output_params=["-preset", "veryfast"],
+                )  # fmt: skip
+        except BaseException:
+            self._tmp.unlink(missing_ok=True)
+            raise
         self.frames = 0
         """Frames written so far."""
         self._shape: tuple[int, ...] | None = None
@@ -90,15 +100,32 @@ class VideoWriter:
         self.frames += 1
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        """Finish the video and rename it to :attr:`path` (nothing is written without frames)."""
+        self._finish(keep=True)
+
+    def discard(self) -> None:
+        """Stop writing and remove the unfinished video; :attr:`path` stays as it was."""
+        self._finish(keep=False)
+
+    def _finish(self, keep: bool) -> None:
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+            if keep and self.frames:
+                publish(self._tmp, self.path)
+        finally:
+            self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.discard()
 
 
 def write_video(path: str | os.PathLike[str], frames: Iterable[np.ndarray], fps: float = 10.0) -> int:

@@ -21,8 +21,6 @@ import importlib.resources
 import json
 import math
 import os
-import reprlib
-from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -33,6 +31,9 @@ import shapely
 import yaml
 
 from uncertnav_env.atomic import atomic_write_text
+from uncertnav_env.safe_io import read_yaml_file
+from uncertnav_env.validate import is_int
+from uncertnav_env.validate import short_repr as _short
 
 WORLD_FORMAT = "uncertnav-world"
 WORLD_FORMAT_VERSION = 1
@@ -43,11 +44,8 @@ GOAL_CLEARANCE = 0.2
 """Minimum distance [m] from a goal or the start to any solid (a robot of radius 0.18 m must fit there)."""
 
 # Limits that keep a hostile or mistaken file from hanging the loader or exhausting memory; each one raises a
-# WorldFileError that names the file and the field.
-MAX_FILE_BYTES = 16 * 2**20
-"""Largest world or goals file read [bytes] (16 MiB; a 50,000-block world file is about 5 MiB)."""
-MAX_YAML_NODES = 2_000_000
-"""Most YAML nodes a file may hold once its aliases are expanded (stops "billion laughs" alias bombs)."""
+# WorldFileError that names the file and the field. The file's size and YAML alias expansion are limited by the
+# reader (uncertnav_env.safe_io).
 MAX_SOLIDS = 500_000
 """Most solids in one world."""
 MAX_PIECES = 10_000
@@ -186,7 +184,7 @@ class _Fields:
 
     def __init__(self, data: Any, source: str, where: str):
         if not isinstance(data, Mapping):
-            raise WorldFileError(source, where or "<top>", f"expected a mapping, got {data!r}")
+            raise WorldFileError(source, where or "<top>", f"expected a mapping, got {_short(data)}")
         self.data, self.source, self.where, self.used = data, source, where, set()
 
     def error(self, key: str, message: str) -> WorldFileError:
@@ -223,8 +221,8 @@ def _positive(f: _Fields, key: str, v: Any) -> float:
 
 
 def _count(f: _Fields, key: str, v: Any) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-        raise f.error(key, f"expected a whole number >= 1, got {v!r}")
+    if not is_int(v) or v < 1:
+        raise f.error(key, f"expected a whole number >= 1, got {_short(v)}")
     return v
 
 
@@ -236,7 +234,7 @@ def _description(f: _Fields, key: str, v: Any) -> str:
 
 def _text(f: _Fields, key: str, v: Any) -> str:
     if not isinstance(v, str) or not v.strip():
-        raise f.error(key, f"expected a non-empty string, got {v!r}")
+        raise f.error(key, f"expected a non-empty string, got {_short(v)}")
     return v
 
 
@@ -289,14 +287,6 @@ def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) 
     if len(v) < min_n:
         raise f.error(key, f"expected at least {min_n} points, got {len(v)}")
     return np.asarray(v, dtype=np.float64).reshape(-1, 2)
-
-
-def _short(v: Any, limit: int = 200) -> str:
-    """``repr(v)`` cut to ``limit`` characters (an error message must not print a whole list)."""
-    shortener = reprlib.Repr()
-    shortener.maxlevel, shortener.maxlist, shortener.maxstring = 3, 8, limit
-    text = shortener.repr(v)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _point(f: _Fields, key: str, v: Any) -> np.ndarray:
@@ -536,11 +526,11 @@ def load_goals(path: str | os.PathLike[str]) -> tuple[Goal, ...]:
     """Read a goals file: YAML ``{format: uncertnav-goals, version: 1, goals: [{name, xy: [x, y]}, ...]}``
     (positions in the map frame [m]); for benchmarks on external maps."""
     path = Path(path)
-    top = _Fields(read_yaml_file(path), str(path), "")
+    top = _Fields(read_yaml_file(path, error=WorldFileError), str(path), "")
     if (fmt := top.get("format")) != "uncertnav-goals":
-        raise top.error("format", f"expected 'uncertnav-goals', got {fmt!r}")
-    if (version := top.get("version")) != 1:
-        raise top.error("version", f"unsupported version {version!r} (this package reads 1)")
+        raise top.error("format", f"expected 'uncertnav-goals', got {_short(fmt)}")
+    if not is_int(version := top.get("version")) or version != 1:
+        raise top.error("version", f"unsupported version {_short(version)} (this package reads 1)")
     goals = _goals(top)
     top.finish()
     return tuple(goals)
@@ -551,11 +541,11 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
     top = _Fields(data, source, "")
     fmt = top.get("format")
     if fmt != WORLD_FORMAT:
-        raise top.error("format", f"expected {WORLD_FORMAT!r}, got {fmt!r}")
+        raise top.error("format", f"expected {WORLD_FORMAT!r}, got {_short(fmt)}")
     version = top.get("version")
-    if version != WORLD_FORMAT_VERSION:
+    if not is_int(version) or version != WORLD_FORMAT_VERSION:
         raise top.error(
-            "version", f"unsupported version {version!r} (this package reads {WORLD_FORMAT_VERSION})"
+            "version", f"unsupported version {_short(version)} (this package reads {WORLD_FORMAT_VERSION})"
         )
     name = top.get("name", kind=_text)
     description = top.get("description", "", _description)
@@ -630,6 +620,17 @@ def solid_bounds(solids: Iterable[Solid]) -> np.ndarray:
     return out
 
 
+def solid_footprints(solids: Iterable[Solid]) -> np.ndarray:
+    """The footprints of ``solids`` as an ``(S,)`` array of shapely polygons [m], whatever their vertex counts
+    (blocks may be triangles or L shapes beside the rectangles)."""
+    polygons = [s.polygon for s in solids]
+    if not polygons:
+        return np.empty(0, dtype=object)
+    sizes = [len(p) for p in polygons]
+    rings = shapely.linearrings(np.concatenate(polygons), indices=np.repeat(np.arange(len(polygons)), sizes))
+    return shapely.polygons(rings)
+
+
 def _check_extent(solids: list[Solid], source: str, where: str) -> None:
     """Every built solid lies within :data:`MAX_COORDINATE` (sizes and thicknesses can push it out)."""
     for s in solids:
@@ -653,7 +654,8 @@ def load_world(name_or_path: str | os.PathLike[str], *, check_reachable: bool = 
 
     Raises :class:`TypeError` for a value that is neither, :class:`FileNotFoundError` for a name that is
     neither a file nor a built-in world, and :class:`WorldFileError` for a file that cannot be read or is
-    malformed (the limits :data:`MAX_FILE_BYTES` ... :data:`MAX_COORDINATE` included)."""
+    malformed (the limits :data:`MAX_SOLIDS` ... :data:`MAX_COORDINATE` and the reading limits of
+    :mod:`uncertnav_env.safe_io` included)."""
     if not isinstance(name_or_path, str | os.PathLike):
         raise TypeError(
             f"world: expected a built-in world name, a world-file path or a World, got "
@@ -661,14 +663,16 @@ def load_world(name_or_path: str | os.PathLike[str], *, check_reachable: bool = 
         )
     path = Path(name_or_path)
     if path.exists():
-        return _reachable(world_from_dict(read_yaml_file(path), source=str(path)), check_reachable)
+        data = read_yaml_file(path, error=WorldFileError)
+        return _reachable(world_from_dict(data, source=str(path)), check_reachable)
     builtin = WORLDS_DIR / f"{path}.yaml"
     if not builtin.is_file():
         raise FileNotFoundError(
             f"no world file {str(name_or_path)!r} and no built-in world of that name "
             f"(built-in: {', '.join(available_worlds())})"
         )
-    return _reachable(world_from_dict(read_yaml_file(builtin), source=str(builtin)), check_reachable)
+    data = read_yaml_file(builtin, error=WorldFileError)
+    return _reachable(world_from_dict(data, source=str(builtin)), check_reachable)
 
 
 def _reachable(world: World, check: bool) -> World:
@@ -677,119 +681,6 @@ def _reachable(world: World, check: bool) -> World:
 
         check_reachable(world)
     return world
-
-
-def read_yaml_file(path: Any) -> Any:
-    """Parse a YAML file (a path or an :mod:`importlib.resources` file) within the loader's limits.
-
-    A file whose text is a JSON document (what :func:`save_world` writes for big worlds) is read with the
-    :mod:`json` parser: JSON is a subset of YAML, has no aliases, and a 12k-solid world parses in 0.05 s instead
-    of seconds. Errors are :class:`WorldFileError` naming the file: not a readable file, larger than
-    :data:`MAX_FILE_BYTES`, not UTF-8 text, not valid YAML, or aliases that expand to more than
-    :data:`MAX_YAML_NODES` nodes."""
-    source = str(path)
-    if isinstance(path, Path) and path.is_dir():
-        raise WorldFileError(source, "<file>", "is a directory, not a YAML file")
-    try:
-        size = path.stat().st_size if isinstance(path, Path) else None
-        if size is not None and size > MAX_FILE_BYTES:
-            raise WorldFileError(
-                source, "<file>", f"{size} bytes, larger than the limit of {MAX_FILE_BYTES} bytes"
-            )
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise WorldFileError(source, "<file>", f"cannot read: {exc.strerror or exc}") from exc
-    if len(raw) > MAX_FILE_BYTES:
-        raise WorldFileError(source, "<file>", f"larger than the limit of {MAX_FILE_BYTES} bytes")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise WorldFileError(
-            source,
-            "<file>",
-            f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); YAML files must be UTF-8",
-        ) from exc
-    if text.lstrip()[:1] == "{":  # a JSON document is YAML too; json reads it 50 times faster (big worlds)
-        try:
-            return json.loads(text)
-        except RecursionError as exc:
-            raise WorldFileError(source, "<yaml>", "nested too deeply") from exc
-        except ValueError:
-            pass  # a YAML flow mapping, not JSON: the YAML parser reads it (or names the error)
-    loader = _YamlLoader(text)
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        if "*" in text:  # an alias needs a "*": files without one cannot expand
-            _check_expansion(node, source)
-        return loader.construct_document(node)
-    except yaml.YAMLError as exc:
-        raise WorldFileError(source, "<yaml>", f"not valid YAML: {exc}") from exc
-    except RecursionError as exc:
-        raise WorldFileError(source, "<yaml>", "nested too deeply") from exc
-    finally:
-        loader.dispose()
-
-
-_YamlLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
-def _check_expansion(root: yaml.Node, source: str) -> None:
-    """Raise a :class:`WorldFileError` when the YAML node graph rooted at ``root`` expands (aliases copied out)
-    to more than :data:`MAX_YAML_NODES` nodes, or refers to itself; runs in time linear in the distinct nodes."""
-
-    def labelled(node: yaml.Node) -> list[tuple[str, yaml.Node]]:
-        if isinstance(node, yaml.MappingNode):
-            return [
-                (str(k.value) if isinstance(k, yaml.ScalarNode) else "<key>", c)
-                for k, v in node.value
-                for c in (k, v)
-            ]
-        return (
-            [(f"[{i}]", v) for i, v in enumerate(node.value)] if isinstance(node, yaml.SequenceNode) else []
-        )
-
-    def children(node: yaml.Node) -> list[yaml.Node]:
-        if isinstance(node, yaml.MappingNode):
-            return [c for kv in node.value for c in kv]
-        return node.value if isinstance(node, yaml.SequenceNode) else []
-
-    sizes: dict[int, int] = {}
-    refs: Counter[int] = Counter()
-    open_nodes: set[int] = set()
-    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
-    while stack:
-        node, finished = stack.pop()
-        if finished:
-            open_nodes.discard(id(node))
-            sizes[id(node)] = 1 + sum(sizes[id(c)] for c in children(node))
-            continue
-        if id(node) in sizes:
-            continue
-        if id(node) in open_nodes:
-            line = node.start_mark.line + 1 if node.start_mark else "?"
-            raise WorldFileError(source, "<yaml>", f"an alias refers to the node containing it (line {line})")
-        open_nodes.add(id(node))
-        stack.append((node, True))
-        for child in children(node):
-            refs[id(child)] += 1
-            stack.append((child, False))
-    if sizes[id(root)] <= MAX_YAML_NODES:
-        return
-    path, node = "", root
-    while True:
-        label, child = max(labelled(node), key=lambda lc: sizes[id(lc[1])])
-        path += label if label.startswith("[") or not path else f".{label}"
-        if refs[id(child)] > 1 or sizes[id(child)] <= MAX_YAML_NODES:
-            break
-        node = child
-    raise WorldFileError(
-        source,
-        path or "<yaml>",
-        f"YAML aliases expand to {sizes[id(root)]:.3g} nodes, more than the limit of {MAX_YAML_NODES}",
-    )
 
 
 JSON_SAVE_OBSTACLES = 1_000

@@ -24,7 +24,14 @@ import scipy.ndimage
 import shapely
 
 from uncertnav_env.reachability import Reachability, reachability  # noqa: F401 (re-exported)
-from uncertnav_env.world import SHELF_DEFAULTS, WORLD_FORMAT, WORLD_FORMAT_VERSION, World, world_from_dict
+from uncertnav_env.world import (
+    SHELF_DEFAULTS,
+    WORLD_FORMAT,
+    WORLD_FORMAT_VERSION,
+    World,
+    solid_footprints,
+    world_from_dict,
+)
 
 Range = tuple[float, float]
 
@@ -776,7 +783,7 @@ def _pick_goals(
     xy = np.column_stack(
         [reach.origin[0] + (c + 0.5) * cfg.resolution, reach.origin[1] + (r + 0.5) * cfg.resolution]
     )
-    tree = shapely.STRtree(shapely.polygons([s.polygon for s in world.solids]))
+    tree = shapely.STRtree(solid_footprints(world.solids))
     hits = tree.query(shapely.points(xy), predicate="dwithin", distance=cfg.goal_clearance)
     xy = np.delete(xy, np.unique(hits[0]), axis=0)
     xy = xy[np.hypot(*(xy - plan.start).T) >= _GOAL_START_GAP]

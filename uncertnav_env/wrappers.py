@@ -26,6 +26,7 @@ from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import SplineModel
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
 from uncertnav_env.models.registry import ESTIMATORS
+from uncertnav_env.validate import is_int
 from uncertnav_env.world import World
 
 SPLINE_OF = {name: kind.spline for name, kind in ESTIMATORS.items() if kind.spline} | {"oracle": "laplace"}
@@ -63,7 +64,7 @@ class MapConfig:
         if "map" in observation_space.spaces:
             raise ValueError("UncertaintyMapWrapper: the env already has a 'map' observation")
         size = kwargs["crop_size"]
-        if isinstance(size, bool) or not isinstance(size, int | np.integer) or size < 1:
+        if not is_int(size, numpy=True) or size < 1:
             raise ValueError(f"UncertaintyMapWrapper: crop_size must be an integer >= 1, got {size!r}")
         max_range = base.lidar_config.max_range
         resolution = float(kwargs["resolution"])

@@ -27,12 +27,17 @@ The same evaluation runs on externally supplied ROS maps (:func:`run_external_be
 from uncertnav_env.collision.config import (
     ALL_METHODS,
     EXTRA_METHODS,
+    MAX_GENERATED_FLOORS,
+    MAX_MC_DROPOUT_PASSES,
+    METHODS,
     PAPER_METHODS,
     PAPER_TABLE_II,
     PLUS_METHODS,
     PROCEDURAL,
     BenchmarkConfig,
+    BenchmarkConfigError,
     MapMethod,
+    check_weights,
 )
 from uncertnav_env.collision.outdir import ResultFolder, ResultFolderError, ResultFolderLocked
 from uncertnav_env.collision.report import (
@@ -41,7 +46,7 @@ from uncertnav_env.collision.report import (
     format_report,
     format_table,
     no_plan_warnings,
-    too_many_without_plan,
+    slam_rows_without_plan,
 )
 from uncertnav_env.collision.run import run_benchmark, run_external_benchmark
 from uncertnav_env.collision.scenario import Scenario, external_scenario
@@ -60,6 +65,9 @@ from uncertnav_env.collision.viewpoints import ViewpointConfig
 __all__ = [
     "ALL_METHODS",
     "EXTRA_METHODS",
+    "MAX_GENERATED_FLOORS",
+    "MAX_MC_DROPOUT_PASSES",
+    "METHODS",
     "PLUS_METHODS",
     "PROCEDURAL",
     "ViewpointConfig",
@@ -71,6 +79,7 @@ __all__ = [
     "PAPER_METHODS",
     "PAPER_TABLE_II",
     "BenchmarkConfig",
+    "BenchmarkConfigError",
     "MapMethod",
     "ResultFolder",
     "ResultFolderError",
@@ -78,6 +87,7 @@ __all__ = [
     "Scenario",
     "densify",
     "external_scenario",
+    "check_weights",
     "format_table",
     "no_plan_warnings",
     "paper_trip_sequence",
@@ -85,7 +95,7 @@ __all__ = [
     "path_length",
     "run_benchmark",
     "run_external_benchmark",
-    "too_many_without_plan",
+    "slam_rows_without_plan",
     "trip_sequence",
     "wilson_interval",
 ]

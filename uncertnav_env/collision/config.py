@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +29,11 @@ class MapMethod:
     fixed_scale: float | None = None
     scale_factor: float = 1.0
 
+    @property
+    def description(self) -> str:
+        """The row's Map and Model columns, e.g. ``"Ours, Laplace"`` (what ``--help`` lists per key)."""
+        return f"{self.map_label}, {self.model_label}"
+
 
 PAPER_METHODS: tuple[MapMethod, ...] = (
     MapMethod("slam", "SLAM only", "no uncertainty", None),
@@ -47,21 +54,99 @@ PLUS_METHODS: tuple[MapMethod, ...] = (
 """Beyond the paper: U on the sharper distance network H+ (the estimators ``gaussian+`` and ``laplace+``)."""
 
 
+SHIPPED_WEIGHTS = Path(__file__).resolve().parent.parent / "models" / "weights"
+"""The folder of the weights files that come with the package (``<estimator>.pt``; known without torch)."""
+
+
 def _shipped(name: str) -> bool:
     """Whether the package ships weights for estimator ``name`` (checked without importing torch)."""
-    return (Path(__file__).resolve().parent.parent / "models" / "weights" / f"{name}.pt").is_file()
+    return (SHIPPED_WEIGHTS / f"{name}.pt").is_file()
 
 
-ALL_METHODS: tuple[MapMethod, ...] = (
-    PAPER_METHODS + EXTRA_METHODS + tuple(m for m in PLUS_METHODS if _shipped(m.estimator))
+METHODS: dict[str, MapMethod] = {m.key: m for m in PAPER_METHODS + EXTRA_METHODS + PLUS_METHODS}
+"""The registry of map methods by key: every name ``uncertnav-benchmark --methods`` and a sweep file's
+``methods`` accept (``--help`` lists them with :attr:`MapMethod.description`)."""
+ALL_METHODS: tuple[MapMethod, ...] = tuple(
+    m for m in METHODS.values() if m not in PLUS_METHODS or _shipped(m.estimator)
 )
-"""Every built-in map: the paper's four, hallucinated-only and oracle, and the H+ maps whose weights ship."""
+"""The benchmark's default maps: the paper's four, hallucinated-only and oracle, and the H+ maps whose weights
+ship."""
 PAPER_TABLE_II = {"slam": (23, 5.75), "mc_dropout": (76, 19.0), "gaussian": (71, 17.75), "laplace": (0, 0.0)}
 """The paper's Table II: collisions of 400 trips and percentage, per map."""
 
 
 PROCEDURAL = "procedural"
 """``BenchmarkConfig.world`` value: ``floors`` generated floors of ``floor_seed``, never seen in training."""
+MAX_GENERATED_FLOORS = 1000
+"""Most generated floors of one benchmark (``floors``) or sweep (``procedural:N``): each floor is a mapping
+run of about a minute per seed, so 1000 floors are already a day's work."""
+MAX_MC_DROPOUT_PASSES = 1000
+"""Most stochastic passes per scan of the MC Dropout map (20 times the paper's 50; cost grows linearly)."""
+
+
+class BenchmarkConfigError(ValueError):
+    """A bad benchmark setting: ``field`` names the :class:`BenchmarkConfig` attribute (``seeds[1]`` for an
+    entry), ``reason`` says what is wrong with its value; the message is ``BenchmarkConfig.FIELD: REASON``."""
+
+    def __init__(self, field: str, reason: str):
+        self.field, self.reason = field, reason
+        super().__init__(f"BenchmarkConfig.{field}: {reason}")
+
+
+def check_pose_noise(xy: float, yaw: float) -> None:
+    """Raise :class:`BenchmarkConfigError` unless ``xy`` [m] and ``yaw`` [rad] are pose-noise stds: finite
+    and >= 0 (NaN would silently apply no noise and make results.json invalid JSON)."""
+    for name, value, what in (
+        ("pose_noise_xy", xy, "the xy std [m]"),
+        ("pose_noise_yaw", yaw, "the yaw std [rad]"),
+    ):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not (math.isfinite(value) and value >= 0)
+        ):
+            raise BenchmarkConfigError(name, f"{what} must be a finite number >= 0, got {value!r}")
+
+
+def check_seeds(seeds: Sequence[int], trip_order: str = "uniform") -> None:
+    """Raise :class:`BenchmarkConfigError` unless ``seeds`` are integers >= 0 that give distinct runs: runs
+    are pooled as independent, so no seed may repeat, and with the ``"paper"`` trip order not both 0 and 1
+    (glibc's ``srand(0)`` seeds 1: the same trip sequence)."""
+    if not seeds:
+        raise BenchmarkConfigError("seeds", "must name at least one seed")
+    first: dict[int, int] = {}  # trip sequence -> its first seed
+    for i, seed in enumerate(seeds):
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise BenchmarkConfigError(f"seeds[{i}]", f"expected an integer >= 0, got {seed!r}")
+        sequence = 1 if trip_order == "paper" and seed == 0 else seed
+        if sequence in first:
+            reason = f"duplicate seed {seed}"
+            if first[sequence] != seed:
+                reason = (
+                    f"seeds {first[sequence]} and {seed} give the same trip order 'paper' "
+                    "(glibc's srand(0) seeds 1)"
+                )
+            raise BenchmarkConfigError(
+                f"seeds[{i}]",
+                f"{reason}; each seed is one run and runs are pooled as independent, so a repeated "
+                "run would count the same trips twice",
+            )
+        first[sequence] = seed
+
+
+def check_weights(methods: Sequence[MapMethod], weights_dir: str | None) -> None:
+    """Raise :class:`BenchmarkConfigError` (field ``weights_dir``) unless the weights folder (None: the
+    shipped weights) holds ``<estimator>.pt`` for every learned estimator of ``methods``."""
+    folder = SHIPPED_WEIGHTS if weights_dir is None else Path(weights_dir)
+    if not folder.is_dir():
+        raise BenchmarkConfigError("weights_dir", f"no folder {str(folder)!r}")
+    needed = {m.estimator: m.key for m in methods if m.estimator not in (None, "oracle")}
+    missing = [
+        f"{name}.pt (method {key!r})" for name, key in needed.items() if not (folder / f"{name}.pt").is_file()
+    ]
+    if missing:
+        where = "the shipped weights" if weights_dir is None else repr(str(folder))
+        raise BenchmarkConfigError("weights_dir", f"no {', '.join(missing)} in {where}")
 
 
 @dataclass(frozen=True)
@@ -73,21 +158,24 @@ class BenchmarkConfig:
             procedural floor seed ``floor_seed`` (floor ``k``: ``generate_office(default_rng([floor_seed, k]))``,
             the env's convention; seeds below the data collector's ``TRAIN_FLOOR_SEED_BASE`` are never trained
             on), each with its own mapping run, pooled.
-        floors / floor_seed: see ``world``.
+        floors / floor_seed: see ``world`` (1 to :data:`MAX_GENERATED_FLOORS` floors).
         trips: goal-to-goal trips per map [count] (paper: 400).
-        seeds: one full run (mapping run, maps, trips) per seed.
+        seeds: one full run (mapping run, maps, trips) per seed; runs are pooled as independent, so seeds may
+            not repeat, nor (with ``trip_order="paper"``) be both 0 and 1 (:func:`check_seeds`).
         resolution: map cell size [m] (paper: 0.05).
         alpha: Algorithm 1's correlation factor (paper: 0.01).
-        scan_period: time between recorded scans in the mapping run [s].
-        tour_speed: top speed of the mapping run [m/s].
+        scan_period: time between recorded scans in the mapping run [s] (finite, > 0).
+        tour_speed: top speed of the mapping run [m/s] (finite, > 0).
         pose_noise_xy / pose_noise_yaw: std of odometry-like pose noise on the mapping poses [m] / [rad]
-            (0: known poses, like the paper's amcl-registered poses).
+            (0: known poses, like the paper's amcl-registered poses; finite, >= 0).
         slam_thresholds: (occupied, free) thresholds of the trinary SLAM map (ROS map_saver: 0.65 / 0.196).
         uncertainty_thresholds: (occupied, free) of the scale-mode uncertainty maps (paper: 0.75 / 0.02).
         costmap: robot radius, inflation radius, cost scaling (paper: 0.18 / 0.4 / 5.0).
-        weights_dir: folder of the networks' weights files (None: the shipped weights).
+        weights_dir: folder of the networks' weights files (None: the shipped weights); checked by
+            :func:`check_weights` when the benchmark starts.
         mc_dropout_passes: stochastic passes per scan of the MC Dropout map (None: the weights file's, 50 as
-            in the paper); fewer passes give a noisier u-hat at proportionally less cost.
+            in the paper; 2 to :data:`MAX_MC_DROPOUT_PASSES`); fewer passes give a noisier u-hat at
+            proportionally less cost.
         drive: also drive every distinct plan in Pymunk (score (c)).
         drive_speed: top speed of the pure-pursuit follower when driving the plans [m/s].
         methods: the maps to compare (default :data:`ALL_METHODS`: the paper's four, hallucinated-only, oracle,
@@ -98,8 +186,6 @@ class BenchmarkConfig:
         allow_unreachable: exclude goals the robot cannot reach (with a warning) instead of failing.
         viewpoints: how the mapping run plans its viewpoints after the goal tour
             (:class:`~uncertnav_env.collision.viewpoints.ViewpointConfig`; ``rounds=0``: the goal tour alone).
-        max_no_plan_pct: share of trips without a plan [%] on any map above which the run counts as failed
-            (the CLI exits 3 unless ``--allow-no-plan``).
     """
 
     world: str = "university_floor"
@@ -123,33 +209,28 @@ class BenchmarkConfig:
     methods: tuple[MapMethod, ...] = ALL_METHODS
     trip_order: str = "uniform"
     allow_unreachable: bool = False
-    max_no_plan_pct: float = 5.0
     viewpoints: ViewpointConfig = field(default_factory=ViewpointConfig)
 
     def __post_init__(self) -> None:
         if self.trip_order not in ("uniform", "paper"):
-            raise ValueError(
-                f"BenchmarkConfig.trip_order must be 'uniform' or 'paper', got {self.trip_order!r}"
-            )
-        if not 0.0 <= self.max_no_plan_pct <= 100.0:
-            raise ValueError(
-                f"BenchmarkConfig.max_no_plan_pct must be in [0, 100], got {self.max_no_plan_pct!r}"
-            )
-        if self.floors < 1 or self.floor_seed < 0:
-            raise ValueError(
-                f"BenchmarkConfig: floors must be >= 1 and floor_seed >= 0, got {self.floors}, {self.floor_seed}"
-            )
-        if self.mc_dropout_passes is not None and self.mc_dropout_passes < 2:
-            raise ValueError(
-                f"BenchmarkConfig.mc_dropout_passes must be >= 2, got {self.mc_dropout_passes!r}"
+            raise BenchmarkConfigError("trip_order", f"must be 'uniform' or 'paper', got {self.trip_order!r}")
+        if not 1 <= self.floors <= MAX_GENERATED_FLOORS:
+            raise BenchmarkConfigError("floors", f"must be 1 to {MAX_GENERATED_FLOORS}, got {self.floors}")
+        if self.floor_seed < 0:
+            raise BenchmarkConfigError("floor_seed", f"must be >= 0, got {self.floor_seed}")
+        passes = self.mc_dropout_passes
+        if passes is not None and not 2 <= passes <= MAX_MC_DROPOUT_PASSES:
+            raise BenchmarkConfigError(
+                "mc_dropout_passes", f"must be 2 to {MAX_MC_DROPOUT_PASSES}, got {passes!r}"
             )
         if self.trips < 1:
-            raise ValueError(f"BenchmarkConfig.trips must be >= 1, got {self.trips}")
-        if not self.seeds:
-            raise ValueError("BenchmarkConfig.seeds must name at least one seed")
+            raise BenchmarkConfigError("trips", f"must be >= 1, got {self.trips}")
+        check_seeds(self.seeds, self.trip_order)
         for name in ("resolution", "alpha", "scan_period", "tour_speed"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"BenchmarkConfig.{name} must be > 0, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise BenchmarkConfigError(name, f"must be a finite number > 0, got {value!r}")
+        check_pose_noise(self.pose_noise_xy, self.pose_noise_yaw)
         keys = [m.key for m in self.methods]
         if "slam" not in keys or len(set(keys)) != len(keys):
-            raise ValueError(f"BenchmarkConfig.methods must include 'slam' and have unique keys, got {keys}")
+            raise BenchmarkConfigError("methods", f"must include 'slam' and have unique keys, got {keys}")

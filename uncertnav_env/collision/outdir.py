@@ -1,18 +1,21 @@
 """The result folder of one benchmark run: written whole into a staging folder beside it, then swapped in at
-once, and locked against a second run writing the same folder.
+once, and locked against a second run writing the same folder (the output convention of
+:mod:`uncertnav_env.outpaths`).
 
 A run that dies at any moment (an exception, Ctrl-C, SIGKILL, a power cut) leaves the folder as the previous run
 left it, never a mix of two runs: every file of the new run (results.json/.csv, table.md, the figures, maps/)
 goes into ``.<name>.staging-*`` and the two folders are exchanged by one ``renameat2(RENAME_EXCHANGE)`` system
-call (Linux; elsewhere two renames, between which the folder is briefly absent, never mixed). Leftover staging
-folders of a killed run are removed by the next run.
+call (Linux; elsewhere two renames, between which the folder is briefly absent, never mixed).
 
-The lock is an advisory ``flock`` on ``.<name>.lock`` beside the folder, held from the start of the run (before
-the mapping run) to the swap; the kernel releases it when its process dies, so a killed run never leaves a stale
-lock. A second run on the same folder fails at once with :class:`ResultFolderLocked`.
+The lock is :class:`~uncertnav_env.outpaths.OutputLock` on ``.<name>.lock`` beside the folder, held from the
+start of the run (before the mapping run) to the swap; the kernel releases it when its process dies, so a
+killed run never leaves a stale lock. A second run on the same folder fails at once with
+:class:`ResultFolderLocked`. The lock file names the run's staging folder, so the next run removes exactly the
+staging (and half-swapped ``.old-``) folder of a killed one, nothing found by a name pattern.
 
-Only a folder that holds nothing but benchmark results is replaced, so ``--out`` pointed at a folder of other
-files fails with :class:`ResultFolderError` instead of deleting them.
+Only a folder that holds nothing but benchmark results (:data:`RESULT_ENTRIES`; hidden names count too) is
+replaced, so ``--out`` pointed at a folder of other files fails with :class:`ResultFolderError` instead of
+deleting them.
 """
 
 from __future__ import annotations
@@ -20,29 +23,29 @@ from __future__ import annotations
 import ctypes
 import errno
 import os
+import secrets
 import shutil
-import tempfile
 from pathlib import Path
+
+from uncertnav_env.outpaths import OutputLock, OutputLocked, OutputPathError, check_entries, check_folder
 
 RESULT_ENTRIES = frozenset(
     {"results.json", "results.csv", "obstacles.csv", "table.md", "fig6_maps.png", "fig7_paths.png", "maps"}
 )
 """What a result folder holds; a folder with anything else is not replaced."""
+RESULTS = "benchmark results"
 _AT_FDCWD, _RENAME_EXCHANGE = -100, 2
 
-
-class ResultFolderError(OSError):
-    """The result folder cannot be used (a file, foreign files inside, or locked)."""
-
-
-class ResultFolderLocked(ResultFolderError):
-    """Another run holds the result folder's lock."""
+ResultFolderError = OutputPathError
+"""The result folder cannot be used (a file, foreign files inside, or locked)."""
+ResultFolderLocked = OutputLocked
+"""Another run holds the result folder's lock."""
 
 
 class ResultFolder:
     """Context manager: lock ``out``, give a fresh :attr:`staging` folder to write into, and on
     :meth:`commit` swap it in as ``out``. Leaving without a commit discards the staging folder and keeps
-    ``out`` as it was; the lock is released either way.
+    ``out`` as it was; the lock is released either way. The parent folders of ``out`` are created.
 
     Example::
 
@@ -53,20 +56,24 @@ class ResultFolder:
 
     def __init__(self, out: str | os.PathLike[str]):
         self.out = Path(out)
-        self.lock_path = self.out.with_name(f".{self.out.name}.lock")
         self.staging: Path | None = None
-        self._lock_fd: int | None = None
+        self._lock: OutputLock | None = None
 
     def __enter__(self) -> ResultFolder:
-        _check_replaceable(self.out)
-        self.out.parent.mkdir(parents=True, exist_ok=True)
-        self._lock_fd = _acquire(self.lock_path, self.out)
+        check_folder(self.out, RESULT_ENTRIES, RESULTS, default=True)
+        lock = OutputLock(self.out, "uncertnav-benchmark run").__enter__()
+        self._lock = lock
         try:
-            for kind in ("staging", "old"):  # left by a killed run: we hold the lock
-                for stale in self.out.parent.glob(f".{self.out.name}.{kind}-*"):
-                    shutil.rmtree(stale, ignore_errors=True)
-            self.staging = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.staging-", dir=self.out.parent))
-            os.chmod(self.staging, 0o777 & ~_umask())
+            check_entries(self.out, RESULT_ENTRIES, RESULTS)  # again, now that no other run writes it
+            for name in lock.stale:  # the staging folder of a run killed while holding this lock
+                if name.startswith(f".{self.out.name}.staging-") and Path(name).name == name:
+                    for stale in (name, name.replace(".staging-", ".old-", 1)):
+                        if (self.out.parent / stale).is_dir() and not (self.out.parent / stale).is_symlink():
+                            shutil.rmtree(self.out.parent / stale, ignore_errors=True)
+            staging = self.out.with_name(f".{self.out.name}.staging-{secrets.token_hex(4)}")
+            lock.record(staging.name)  # before it exists: a kill from here on leaves it named in the lock
+            os.mkdir(staging)
+            self.staging = staging
         except BaseException:
             self._release()
             raise
@@ -76,13 +83,13 @@ class ResultFolder:
         """Swap the staging folder in as ``out`` (atomically where the OS can exchange two folders)."""
         if self.staging is None:
             raise ResultFolderError(f"{self.out}: nothing staged to commit")
-        _check_replaceable(self.out)
+        check_folder(self.out, RESULT_ENTRIES, RESULTS, default=True)
         if not self.out.exists():
             os.rename(self.staging, self.out)
         elif _exchange(self.staging, self.out):
             shutil.rmtree(self.staging)  # now the previous run's folder
         else:
-            old = self.staging.with_name(self.staging.name.replace(".staging-", ".old-"))
+            old = self.staging.with_name(self.staging.name.replace(".staging-", ".old-", 1))
             os.rename(self.out, old)
             os.rename(self.staging, self.out)
             shutil.rmtree(old)
@@ -102,12 +109,9 @@ class ResultFolder:
         self._release()
 
     def _release(self) -> None:
-        if self._lock_fd is not None:
-            try:
-                self.lock_path.unlink(missing_ok=True)  # while still held: see _acquire
-            finally:
-                os.close(self._lock_fd)  # releases the flock
-                self._lock_fd = None
+        if self._lock is not None:
+            self._lock.__exit__(None, None, None)
+            self._lock = None
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -121,53 +125,6 @@ def _fsync_folder(folder: Path) -> None:
     except OSError:
         pass
     finally:
-        os.close(fd)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _check_replaceable(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise ResultFolderError(f"{out}: exists and is not a folder; give --out a folder")
-    if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in RESULT_ENTRIES and p.name[0] != ".")
-        if foreign:
-            raise ResultFolderError(
-                f"{out}: holds files that are not benchmark results ({', '.join(foreign[:5])}"
-                f"{', ...' if len(foreign) > 5 else ''}); a run replaces the whole folder, so choose an empty "
-                "or new folder"
-            )
-
-
-def _acquire(lock_path: Path, out: Path) -> int:
-    """An open descriptor holding the exclusive flock of ``lock_path`` (created if needed).
-
-    The holder deletes the lock file before releasing it, so after locking we check that the path still names
-    the file we locked (else a releaser deleted it in between, and we retry on the new file)."""
-    import fcntl
-
-    while True:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise ResultFolderLocked(
-                f"{out}: another uncertnav-benchmark run is writing this folder (lock {lock_path}); wait for "
-                "it to finish or choose another --out"
-            ) from None
-        try:
-            same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-            return fd
         os.close(fd)
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
-from uncertnav_env.collision.config import BenchmarkConfig, MapMethod
+from uncertnav_env.collision.config import MapMethod
 from uncertnav_env.collision.scenario import Scenario, write_scenario_maps
 from uncertnav_env.collision.trips import TripResult
 
@@ -41,9 +41,10 @@ def no_plan_warnings(rows: Sequence[dict]) -> list[str]:
     ]
 
 
-def too_many_without_plan(rows: Sequence[dict], config: BenchmarkConfig) -> bool:
-    """Whether any row has more than ``config.max_no_plan_pct`` [%] of its trips without a plan."""
-    return any(r["no_plan_pct"] > config.max_no_plan_pct for r in rows)
+def slam_rows_without_plan(rows: Sequence[dict]) -> list[dict]:
+    """The SLAM-only rows with trips that got no plan: a start and goal without a path on the SLAM map itself,
+    which no method's result can explain (the other maps' trips without a plan are their result: failures)."""
+    return [r for r in rows if r["key"] == "slam" and r["no_plan"] > 0]
 
 
 def format_table(rows: Sequence[dict]) -> str:

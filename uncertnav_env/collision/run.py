@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from uncertnav_env.collision.config import PROCEDURAL, BenchmarkConfig
+from uncertnav_env.collision.config import PROCEDURAL, BenchmarkConfig, check_weights
 from uncertnav_env.collision.mapping_run import simulator_scenario
 from uncertnav_env.collision.outdir import ResultFolder
 from uncertnav_env.collision.report import write_outputs
 from uncertnav_env.collision.scenario import external_scenario
 from uncertnav_env.collision.trips import evaluate, obstacle_breakdown, pool_seeds
 from uncertnav_env.physics import Physics, RobotConfig
+from uncertnav_env.provenance import estimator_weights, provenance
 from uncertnav_env.reachability import (
     check_reachable,
     reachability,
@@ -46,7 +47,9 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
 
     One run (mapping run, maps, trips) per world and seed: ``config.world``, or ``config.floors`` generated floors
     (:func:`benchmark_worlds`); with several runs, rows pooled over all of them follow (``seed: "all"``).
-    ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`)."""
+    ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`). A weights
+    file the methods need but ``config.weights_dir`` lacks is an error before anything runs."""
+    check_weights(config.methods, config.weights_dir)
     with ResultFolder(out_dir) as folder:
         t_start = time.perf_counter()
         worlds = benchmark_worlds(config)
@@ -95,6 +98,9 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
             "coverage": coverage,
             "stage_seconds": timer.seconds,
             "wall_time_s": time.perf_counter() - t_start,
+            "provenance": provenance(
+                estimator_weights([m.estimator for m in config.methods], config.weights_dir)
+            ),
         }
         staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips,
                                breakdown=breakdown, write_maps=len(runs) == 1)  # fmt: skip
@@ -179,6 +185,7 @@ def run_external_benchmark(
             "config": _jsonable(asdict(config)),
             "world": scenario.name,
             "wall_time_s": time.perf_counter() - t_start,
+            "provenance": provenance(),
         }
         staged = write_outputs(folder.staging, rows, meta, scenario, methods, plans, trips, breakdown=breakdown,
                                write_maps=False)  # fmt: skip

@@ -39,7 +39,7 @@ from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import spline_for
 from uncertnav_env.raycast import build_segment_grid, cast_scan, stack_grids
 from uncertnav_env.reachability import Reachability
-from uncertnav_env.world import World
+from uncertnav_env.world import World, solid_footprints
 
 _INSIDE = 0.01
 """Depth [m] inside the solid at which a face point is looked up in a raster (its cell is a solid cell)."""
@@ -147,7 +147,7 @@ def solid_faces(
         obs.append(np.full(len(p), s.obstacle, np.int64))
         inv.append(np.full(len(p), s.specular or not s.visible_at(lidar_height), bool))
     points, normals = np.vstack(pts), np.vstack(nrm)
-    tree = shapely.STRtree(shapely.polygons([s.polygon for s in solids]))
+    tree = shapely.STRtree(solid_footprints(solids))
     front = shapely.points(points + _OUTSIDE * normals)
     covered = np.zeros(len(points), dtype=bool)
     covered[tree.query(front, predicate="intersects")[0]] = True

@@ -36,6 +36,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uncertnav_env.envs.vector import UncertNavVectorEnv
+from uncertnav_env.validate import is_int
 
 
 class SB3VecEnv(VecEnv):
@@ -192,7 +193,7 @@ class SB3ProcessVecEnv(VecEnv):
         start_method: str | None = None,
         **kwargs: Any,
     ):
-        if isinstance(processes, bool) or not isinstance(processes, int) or not 1 <= processes <= num_envs:
+        if not is_int(processes) or not 1 <= processes <= num_envs:
             raise ValueError(
                 f"SB3ProcessVecEnv: processes must be an integer in [1, num_envs={num_envs}], got {processes!r}"
             )

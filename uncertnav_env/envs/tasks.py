@@ -18,7 +18,7 @@ from scipy.ndimage import distance_transform_edt
 
 from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE
 from uncertnav_env.planning.navfn import COST_NEUTRAL, potential
-from uncertnav_env.reachability import reachability
+from uncertnav_env.reachability import Reachability, reachability
 from uncertnav_env.world import World
 
 SAMPLE_RESOLUTION = 0.1
@@ -206,6 +206,15 @@ class Curriculum:
         if len(self._results) == self._results.maxlen and np.mean(self._results) >= self.threshold:
             self.upper = min(self.hi, self.upper + self.increment)
             self._results.clear()
+
+
+@lru_cache(maxsize=4)
+def robot_reachability(world: World, robot_radius: float, robot_height: float) -> Reachability:
+    """Where a robot of ``robot_radius`` [m] and ``robot_height`` [m] can drive from the world's start: the
+    :func:`~uncertnav_env.reachability.reachability` raster (0.05 m) that loading a world file checks its goals
+    on; what reset options are checked against. Cached per world (the robots of a vector env share it; about
+    50 ms for a university floor)."""
+    return reachability(world, robot_radius, robot_height=robot_height)
 
 
 def seen_free_space(world: World, lidar_height: float, robot) -> FreeSpace:

@@ -16,11 +16,12 @@ from uncertnav_env.envs.tasks import (
     FreeSpace,
     GoalField,
     floor_pool,
+    robot_reachability,
     seen_free_space,
 )
 from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
-from uncertnav_env.physics import Collision, Physics, RobotConfig
+from uncertnav_env.physics import Collision, Physics, RobotConfig, check_dt
 from uncertnav_env.render import Renderer, Window
 from uncertnav_env.world import World, load_world
 
@@ -70,8 +71,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | 0   | linear speed v (body frame)    | [-1, 1]    | [-1.0, 1.0] m/s (``robot``)    |
     | 1   | turn rate w (counter-clockwise)| [-1, 1]    | [-2.0, 2.0] rad/s (``robot``)  |
 
-    Out-of-range actions are clipped to the box; NaN or infinite actions raise ``ValueError``. Each action is
-    held for ``dt`` = 0.1 s (5 physics substeps of at most 2 cm each).
+    Out-of-range actions are clipped to the box; anything but two finite real numbers (ints or floats: no
+    bools, complex numbers or strings; no NaN or infinity) raises ``ValueError`` (:func:`check_actions`, the
+    vector env's check too). Each action is held for ``dt`` = 0.1 s (5 physics substeps of at most 2 cm each).
 
     ## Observation Space
 
@@ -178,12 +180,18 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``observation``: ``"metres"`` or ``"unit"`` (see Observation Space); ``max_goal_distance`` [m]: D
       (default the floor's diagonal; the task presets fix it at 32 m so that one policy reads every world alike).
     * ``reward``: ``"dense"`` or ``"sparse"``; ``progress``: ``"euclidean"`` or ``"geodesic"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
-      ``success_reward``, ``collision_penalty``, ``time_penalty`` (see Rewards).
+      ``success_reward``, ``collision_penalty``, ``time_penalty`` (see Rewards). ``dt`` lies in [0.001, 1] s
+      (:data:`~uncertnav_env.physics.DT_RANGE`; at most :data:`~uncertnav_env.physics.MAX_SUBSTEPS` physics
+      substeps per step), else ``ValueError``.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (pygame window; install the
       ``human`` extra).
 
     Reset options: ``start`` = (x [m], y [m], yaw [rad]); ``goal`` = a goal name of the world or
-    (x [m], y [m]). Both must leave room for the robot (else ``ValueError``).
+    (x [m], y [m]). A start or goal position must lie within the world's bounds, keep the robot's radius from
+    every solid and be reachable from the world's start (the checks a world file's goals pass), else
+    ``ValueError`` naming the option and the value; on a fixed world before the reset changes anything
+    (:meth:`check_options`). A reset that fails once it has begun (a procedural floor's places) leaves the
+    env needing a reset: :meth:`step` raises ``RuntimeError("step: reset failed; call reset")``.
 
     Vector envs: ``gymnasium.make_vec(id, N, vectorization_mode="vector_entry_point")`` steps N robots with one
     lidar call and one network forward (:mod:`uncertnav_env.envs.vector`); ``"sync"``/``"async"`` (fork or
@@ -254,7 +262,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._waypoint_cells = 0 if self.waypoint is None else round(self.waypoint / SAMPLE_RESOLUTION)
         self.waypoint_map = waypoint_map
         self._plan: tuple[World, FreeSpace] | None = None  # the world and free space the waypoints use
-        self.dt = float(dt)
+        self.dt = check_dt(dt, "UncertNavEnv")
         self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
         self.progress_mode = progress
@@ -283,6 +291,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
         self._last: dict[str, np.ndarray] = {}
         self._window: Window | None = None
+        self._reset_failed = False
+        """Whether the last reset raised after it began changing the state (then :meth:`step` raises)."""
 
     def _init_world(self, world, procedural_floors, floor_seed, max_goal_distance) -> None:
         """The world (or the procedural floor pool) and the observed goal-distance bound D."""
@@ -425,16 +435,19 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return obs, reward, terminated, False, info
 
     def begin_reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
-        """Everything :meth:`reset` does before the scan: seed, world, start, goal, physics."""
+        """Everything :meth:`reset` does before the scan: seed, world, start, goal, physics.
+
+        Bad options raise ``ValueError`` before anything changes on a fixed world (:meth:`check_options`); on
+        a procedural world the places are checked on the floor this reset draws, and if they fail there (or
+        anything else fails once the reset has begun) :meth:`step` raises until a reset succeeds."""
+        start, goal = _parse_options(options)
+        if not self.procedural:
+            goal = self._check_places(start, goal)
+        self._reset_failed = True
         super().reset(seed=seed)
-        options = {} if options is None else options
-        if not isinstance(options, dict):
-            raise ValueError(f"reset: options must be a dict, got {type(options).__name__}")
-        unknown = set(options) - _OPTION_KEYS
-        if unknown:
-            raise ValueError(f"reset: unknown option(s) {sorted(unknown)} (allowed: start, goal)")
         if self.curriculum is not None and self._step_result is not None:
             self.curriculum.record(self._success)
+            self._step_result = None
         if self._pool is not None:
             i = self._pool_floor = int(self.np_random.integers(self._pool.count))
             if i not in self._pool_physics:  # this env's Pymunk space of floor i, built once (about 10 ms)
@@ -451,21 +464,15 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 self._renderer = None
         elif self.procedural:
             self._build(self._generate(self.np_random))
-        if "start" in options:
-            start = options["start"]
-        elif self.task == "random":
-            start = self.free_space.sample_start(self.np_random)
-        else:
-            start = self.world.start
-        start = np.asarray(start, dtype=np.float64)
-        if start.shape != (3,) or not np.all(np.isfinite(start)):
-            raise ValueError(
-                f"reset: options['start'] must be finite (x [m], y [m], yaw [rad]), got {start!r}"
+        if self.procedural:
+            goal = self._check_places(start, goal)
+        if start is None:
+            start = (
+                self.free_space.sample_start(self.np_random)
+                if self.task == "random"
+                else np.asarray(self.world.start, dtype=np.float64)
             )
-        hit = self.physics.obstacle_near(start[:2])
-        if hit is not None:
-            raise ValueError(f"reset: start {start.tolist()} overlaps obstacles[{hit.obstacle}] ({hit.part})")
-        self._goal = self._choose_goal(options.get("goal"), start)
+        self._goal = self._choose_goal(goal, start)
         self.physics.reset(start)
         pose = self.physics.pose
         self._goal_distance = math.hypot(self._goal[0] - pose[0], self._goal[1] - pose[1])
@@ -476,19 +483,24 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._potential = self._goal_field(pose) if self.progress_mode == "geodesic" else self._goal_distance
         self._success = False
         self._step_result = None
+        self._reset_failed = False
 
-    def _choose_goal(self, goal: Any, start: np.ndarray) -> np.ndarray:
-        if goal is None and self.task == "random":
-            lo, hi = self.curriculum.band() if self.curriculum else self.goal_distance_range
-            return self.free_space.sample_goal(self.np_random, start[:2], lo, hi)
-        if goal is None:
-            points = self.world.goal_points
-            far = np.flatnonzero(np.hypot(*(points - start[:2]).T) > self.goal_tolerance)
-            if far.size == 0:
-                raise ValueError(
-                    f"reset: every goal of world {self.world.name!r} is within goal_tolerance of the start"
-                )
-            return points[far[self.np_random.integers(far.size)]].copy()
+    def check_options(self, options: dict[str, Any] | None) -> None:
+        """Raise ``ValueError`` (naming the option and the value) for reset ``options`` that :meth:`reset`
+        would refuse, without changing anything; on a procedural world only their form is checked (the floor
+        is drawn by the reset)."""
+        start, goal = _parse_options(options)
+        if not self.procedural:
+            self._check_places(start, goal)
+
+    def _check_places(self, start: np.ndarray | None, goal: str | np.ndarray | None) -> np.ndarray | None:
+        """Check the ``start`` and ``goal`` options on the current world; the goal's position [m] (None
+        without one). A name must be one of the world's goals (which its file checked); a place must lie within
+        the world's bounds, keep the robot's radius from every solid, and be reachable from the world's start
+        (:func:`~uncertnav_env.envs.tasks.robot_reachability`: the check a world file's goals pass), so that a
+        start option can reach every goal and a goal option is reachable from every start."""
+        if start is not None:
+            self._check_place("start", start, start[:2])
         if isinstance(goal, str):
             names = [g.name for g in self.world.goals]
             if goal not in names:
@@ -496,21 +508,53 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                     f"reset: unknown goal {goal!r} in world {self.world.name!r} (goals: {', '.join(names)})"
                 )
             return np.array(self.world.goals[names.index(goal)].xy, dtype=np.float64)
-        xy = np.asarray(goal, dtype=np.float64)
-        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+        if goal is not None:
+            self._check_place("goal", goal, goal)
+        return goal
+
+    def _check_place(self, key: str, value: np.ndarray, xy: np.ndarray) -> None:
+        """``options[key] = value`` puts the robot at ``xy`` [m]: within bounds, clear, reachable (else
+        ``ValueError``)."""
+        world, radius = self.world, self.robot_config.radius
+        shown = f"reset: options[{key!r}] {value.tolist()}"
+        x0, y0, x1, y1 = world.bounds
+        if not (x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1):
             raise ValueError(
-                f"reset: options['goal'] must be a goal name or finite (x [m], y [m]), got {goal!r}"
+                f"{shown} lies outside world {world.name!r} (x in [{x0:g}, {x1:g}] m, y in [{y0:g}, {y1:g}] m)"
             )
         hit = self.physics.obstacle_near(xy)
         if hit is not None:
+            why = "has no room for the robot" if key == "start" else "is unreachable"
             raise ValueError(
-                f"reset: goal {xy.tolist()} is unreachable: overlaps obstacles[{hit.obstacle}] ({hit.part})"
+                f"{shown} {why}: a robot of radius {radius} m there overlaps obstacles[{hit.obstacle}] "
+                f"({hit.part})"
             )
-        return xy
+        if not robot_reachability(world, radius, self.robot_config.height).is_reachable(xy):
+            raise ValueError(
+                f"{shown} is unreachable: a robot of radius {radius} m cannot drive there from the start of "
+                f"world {world.name!r}"
+            )
+
+    def _choose_goal(self, goal: np.ndarray | None, start: np.ndarray) -> np.ndarray:
+        """The episode's goal [m]: ``goal`` (a checked option) or one drawn for ``task``."""
+        if goal is not None:
+            return goal
+        if self.task == "random":
+            lo, hi = self.curriculum.band() if self.curriculum else self.goal_distance_range
+            return self.free_space.sample_goal(self.np_random, start[:2], lo, hi)
+        points = self.world.goal_points
+        far = np.flatnonzero(np.hypot(*(points - start[:2]).T) > self.goal_tolerance)
+        if far.size == 0:
+            raise ValueError(
+                f"reset: every goal of world {self.world.name!r} is within goal_tolerance of the start"
+            )
+        return points[far[self.np_random.integers(far.size)]].copy()
 
     def begin_step(self, action) -> None:
         """Everything :meth:`step` does before the scan: the action, the physics, the reward."""
-        v, w = _action_pair(action)
+        if self._reset_failed:
+            raise RuntimeError("step: reset failed; call reset")
+        v, w = check_actions(action, (2,)).tolist()
         (v_lo, w_lo), (v_hi, w_hi), (v_scale, w_scale) = self._action_limits
         v = min(max(v, v_lo), v_hi) * v_scale
         w = min(max(w, w_lo), w_hi) * w_scale
@@ -689,21 +733,62 @@ def _distance_band(value: Any) -> tuple[float, float]:
     return lo, hi
 
 
-def _action_pair(action: Any) -> tuple[float, float]:
-    """``action`` as two finite floats (v, w); ``ValueError`` for any other shape, type or value."""
-    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
-        v, w = action.tolist()
-    else:
+def _parse_options(options: Any) -> tuple[np.ndarray | None, str | np.ndarray | None]:
+    """The form of reset ``options`` (a dict of the known keys; start 3 and goal 2 finite real numbers, or a goal
+    name): ``(start (3,) or None, goal name, (2,) or None)`` as new float64 arrays, else ``ValueError``."""
+    options = {} if options is None else options
+    if not isinstance(options, dict):
+        raise ValueError(f"reset: options must be a dict, got {type(options).__name__}")
+    unknown = set(options) - _OPTION_KEYS
+    if unknown:
+        raise ValueError(f"reset: unknown option(s) {sorted(unknown)} (allowed: start, goal)")
+    start = goal = None
+    if "start" in options:
+        start = _real_vector(options["start"], 3, "options['start'] must be finite (x [m], y [m], yaw [rad])")
+    raw = options.get("goal")
+    if isinstance(raw, str):
+        goal = raw
+    elif raw is not None:
+        goal = _real_vector(raw, 2, "options['goal'] must be a goal name or finite (x [m], y [m])")
+    return start, goal
+
+
+def _real_vector(value: Any, n: int, what: str) -> np.ndarray:
+    """``value`` as a new float64 ``(n,)`` array of finite real numbers (ints or floats), else ``ValueError``."""
+    try:
+        a = np.array(value)
+    except (TypeError, ValueError):
+        a = None
+    flags = isinstance(value, list | tuple) and any(isinstance(v, bool | np.bool_) for v in value)
+    if a is None or flags or a.dtype.kind not in "fiu" or a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"reset: {what}, got {value!r:.80}")
+    return a.astype(np.float64)
+
+
+def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``actions`` as a float array of ``shape``: ``(2,)`` (v, w) for one robot, ``(N, 2)`` for a vector env.
+    Only finite real numbers (ints or floats) pass; bools, complex numbers, strings, other shapes and NaN or
+    infinite values raise ``ValueError``. The one action check of the single and the vector env."""
+    name = "action" if len(shape) == 1 else "actions"
+    a = actions
+    if type(a) is not np.ndarray:
         try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"step: expected an action of shape (2,) (v, w) of numbers, got {type(action).__name__} "
-                f"{action!r:.80}"
-            ) from None
-        if a.shape != (2,):
-            raise ValueError(f"step: expected an action of shape (2,) (v, w), got shape {a.shape}")
-        v, w = a.tolist()
-    if not (math.isfinite(v) and math.isfinite(w)):
-        raise ValueError(f"step: action must be finite, got {[v, w]}")
-    return v, w
+            a = np.asarray(actions)
+        except (TypeError, ValueError):  # ragged nesting
+            a = None
+    if a is None or a.dtype.kind not in "fiu":
+        kind = type(actions).__name__ if a is None else f"{type(actions).__name__} of dtype {a.dtype}"
+        raise ValueError(
+            f"step: {name} must be real numbers (int or float) shaped {shape} (v, w), got {kind} "
+            f"{actions!r:.80}"
+        )
+    if a.shape != shape:
+        raise ValueError(f"step: {name} must have shape {shape} (v, w), got shape {a.shape}")
+    if a.dtype.kind != "f":
+        a = a.astype(np.float64)
+    if not np.isfinite(a).all():
+        if a.ndim == 1:
+            raise ValueError(f"step: action must be finite, got {a.tolist()}")
+        bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+        raise ValueError(f"step: actions[{bad}] must be finite, got {a[bad].tolist()}")
+    return a

@@ -32,7 +32,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, oracle_channels
+from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, check_actions, oracle_channels
 from uncertnav_env.lidar import LidarBatch
 from uncertnav_env.world import World, load_world
 
@@ -104,6 +104,8 @@ class UncertNavVectorEnv(VectorEnv):
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs)
+        self._reset_failed = False
+        """Whether the last reset raised after it began resetting robots (then :meth:`step` raises)."""
         self.last_infos: list[dict[str, Any]] = []
         """The per-robot info dicts of the last reset or step (what :func:`batch_infos` batched)."""
         self.final_infos: dict[int, dict[str, Any]] = {}
@@ -128,18 +130,39 @@ class UncertNavVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict | Sequence | None = None
     ):
-        seeds = self._per_env("seed", seed, lambda s: None if s is None else s + np.arange(self.num_envs))
+        """Reset every robot: robot ``i`` with ``seed + i`` (or ``seed[i]``) and ``options`` (or
+        ``options[i]``).
+
+        Seeds are integers >= 0 of any size (Python integers: ``2**64 - 1 + i`` neither overflows nor wraps, as
+        in gymnasium's ``SyncVectorEnv``); anything else is a ``ValueError``. All or nothing: the seeds and
+        every robot's options (:meth:`~.uncertnav.UncertNavEnv.check_options`: on a fixed world their places
+        too) are checked before any robot changes, so a bad call raises and leaves every robot as it was. A
+        failure after that (a procedural floor's places) raises too, and :meth:`step` then raises
+        ``RuntimeError("step: reset failed; call reset")`` until a reset succeeds."""
+        seeds = self._per_env("seed", seed, lambda s: [s + i for i in range(self.num_envs)])
+        for i, s in enumerate(seeds):
+            if s is not None and (isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0):
+                raise ValueError(
+                    f"reset: seed must be None, an int >= 0 or a sequence of num_envs={self.num_envs} of those, "
+                    f"got {s!r} for robot {i}"
+                )
         per_options = self._per_env("options", options, lambda o: [o] * self.num_envs)
+        for env, o in zip(self.envs, per_options, strict=True):
+            env.check_options(o)
+        self._reset_failed = True
         for env, s, o in zip(self.envs, seeds, per_options, strict=True):
             env.begin_reset(seed=None if s is None else int(s), options=o)
         self._elapsed[:] = 0
         self._autoreset[:] = False
         obs, rows = self._observe(self._all)
         self.last_infos = rows
+        self._reset_failed = False
         return obs, self._batched(rows)
 
     def step(self, actions):
-        actions = self._check_actions(actions)
+        if self._reset_failed:
+            raise RuntimeError("step: reset failed; call reset")
+        actions = check_actions(actions, (self.num_envs, 2))
         rewards = np.zeros(self.num_envs, dtype=np.float64)
         terminated = np.zeros(self.num_envs, dtype=bool)
         for i, env in enumerate(self.envs):
@@ -216,7 +239,7 @@ class UncertNavVectorEnv(VectorEnv):
                 raise ValueError(
                     f"reset: seed must be an int, a sequence of {self.num_envs} ints or None, got {value!r}"
                 )
-            return list(broadcast(value))
+            return list(broadcast(int(value) if name == "seed" else value))
         values = list(value)
         if len(values) != self.num_envs:
             raise ValueError(
@@ -224,23 +247,6 @@ class UncertNavVectorEnv(VectorEnv):
                 f"got {len(values)}"
             )
         return values
-
-    def _check_actions(self, actions) -> np.ndarray:
-        a = np.asarray(actions)
-        if a.dtype.kind not in "fiu":
-            raise ValueError(
-                f"step: actions must be numbers shaped ({self.num_envs}, 2), got {actions!r:.80}"
-            )
-        if a.dtype.kind != "f":
-            a = a.astype(np.float64)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(
-                f"step: actions must have shape (num_envs, 2) = ({self.num_envs}, 2), got {a.shape}"
-            )
-        if not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
-            raise ValueError(f"step: actions[{int(bad[0])}] must be finite, got {a[bad[0]].tolist()}")
-        return a
 
     def render(self):
         if self.render_mode is None:

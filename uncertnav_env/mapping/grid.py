@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uncertnav_env.validate import is_int
+
 
 @dataclass(frozen=True)
 class GridSpec:
@@ -48,7 +50,7 @@ class GridSpec:
             msg = f"GridSpec.shape must be two integers (rows, cols), got {self.shape!r}"
             raise ValueError(msg) from None
         for name, v in (("rows", rows), ("cols", cols)):
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+            if not is_int(v, numpy=True) or v < 1:
                 raise ValueError(f"GridSpec.shape {name} must be an integer >= 1, got {v!r}")
         object.__setattr__(self, "origin", (ox, oy))
         object.__setattr__(self, "resolution", res)

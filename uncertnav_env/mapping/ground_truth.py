@@ -24,7 +24,7 @@ import numpy as np
 import shapely
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.world import Solid
+from uncertnav_env.world import Solid, solid_footprints
 
 CellRule = Literal["touched", "centres"]
 BUFFER_SEGMENTS = 4
@@ -41,7 +41,7 @@ def _solid_cells(
     rows, cols = grid.shape
     res = grid.resolution
     ox, oy = grid.origin
-    footprints = shapely.polygons([s.polygon for s in solids])
+    footprints = solid_footprints(solids)
     if grow > 0:
         footprints = shapely.buffer(footprints, grow, quad_segs=BUFFER_SEGMENTS)
     for k, poly in enumerate(footprints):

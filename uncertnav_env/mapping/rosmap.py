@@ -38,6 +38,8 @@ from PIL import Image, UnidentifiedImageError
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
 from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.safe_io import open_image, read_yaml_file
+from uncertnav_env.validate import short_repr
 
 MapMode = Literal["trinary", "scale", "raw"]
 MODES = ("trinary", "scale", "raw")
@@ -174,22 +176,15 @@ class RosMap:
 
 
 def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
-    """Read a map_server YAML file and its image. Raises :class:`RosMapError` naming the file and field."""
+    """Read a map_server YAML file and its image. Raises :class:`RosMapError` naming the file and field.
+
+    Both go through :mod:`uncertnav_env.safe_io`'s limits: the YAML file's size and alias expansion, and the
+    image's pixels (8192 x 8192 by default; the environment variable ``UNCERTNAV_MAX_IMAGE_PIXELS`` raises
+    it), checked from the image header before any pixel is decoded."""
     path = Path(yaml_path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as e:
-        raise RosMapError(path, "file", f"cannot read the map YAML ({e.strerror or e})") from None
-    except UnicodeDecodeError as e:
-        raise RosMapError(
-            path, "file", f"not UTF-8 text (byte at offset {e.start}); is it the image?"
-        ) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise RosMapError(path, "yaml", f"malformed YAML: {e}") from None
+    doc = read_yaml_file(path, error=RosMapError)
     if not isinstance(doc, dict):
-        raise RosMapError(path, "yaml", f"expected a mapping of map fields, got {type(doc).__name__}")
+        raise RosMapError(path, "<yaml>", f"expected a mapping of map fields, got {type(doc).__name__}")
     unknown = sorted(str(k) for k in doc if k not in _FIELDS)
     if unknown:
         raise RosMapError(path, unknown[0], f"unknown field (allowed: {', '.join(_FIELDS)})")
@@ -199,7 +194,7 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
 
     def number(key: str, value: Any) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise RosMapError(path, key, f"expected a finite number, got {value!r}")
+            raise RosMapError(path, key, f"expected a finite number, got {short_repr(value)}")
         return float(value)
 
     resolution = number("resolution", doc["resolution"])
@@ -207,7 +202,7 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         raise RosMapError(path, "resolution", f"must be > 0 [m/pixel], got {resolution!r}")
     origin = doc["origin"]
     if not isinstance(origin, list) or len(origin) != 3:
-        raise RosMapError(path, "origin", f"expected [x, y, yaw], got {origin!r}")
+        raise RosMapError(path, "origin", f"expected [x, y, yaw], got {short_repr(origin)}")
     ox, oy, yaw = (number(f"origin[{i}]", v) for i, v in enumerate(origin))
     if yaw != 0.0:
         raise RosMapError(
@@ -215,7 +210,7 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         )
     negate = doc["negate"]
     if negate not in (0, 1) or isinstance(negate, float):
-        raise RosMapError(path, "negate", f"expected 0 or 1, got {negate!r}")
+        raise RosMapError(path, "negate", f"expected 0 or 1, got {short_repr(negate)}")
     occupied = number("occupied_thresh", doc["occupied_thresh"])
     free = number("free_thresh", doc["free_thresh"])
     for key, value in (("occupied_thresh", occupied), ("free_thresh", free)):
@@ -225,10 +220,10 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         raise RosMapError(path, "free_thresh", f"must be below occupied_thresh {occupied!r}, got {free!r}")
     mode = doc.get("mode", "trinary")
     if mode not in MODES:
-        raise RosMapError(path, "mode", f"expected one of {', '.join(MODES)}, got {mode!r}")
+        raise RosMapError(path, "mode", f"expected one of {', '.join(MODES)}, got {short_repr(mode)}")
     image_name = doc["image"]
     if not isinstance(image_name, str) or not image_name.strip():
-        raise RosMapError(path, "image", f"expected an image file name, got {image_name!r}")
+        raise RosMapError(path, "image", f"expected an image file name, got {short_repr(image_name)}")
     image_path = path.parent / image_name
     pixels = _read_image(image_path, path)
     grid = GridSpec((ox, oy), resolution, pixels.shape[:2])
@@ -251,10 +246,8 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
 def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
     """The image as uint8 ``(rows, cols[, C])``, flipped to row 0 = lowest ``y``."""
     field = f"image ({image_path})"
-    if not image_path.is_file():
-        raise RosMapError(yaml_path, field, "image file not found")
     try:
-        with Image.open(image_path) as img:
+        with open_image(image_path, error=RosMapError, source=str(yaml_path), field=field) as img:
             img.load()
             if img.mode == "P":
                 img = img.convert("RGBA" if "transparency" in img.info else "RGB")
@@ -267,7 +260,7 @@ def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
             pixels = np.asarray(img, dtype=np.uint8)
     except RosMapError:
         raise
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as e:
+    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, ValueError, SyntaxError) as e:
         raise RosMapError(yaml_path, field, f"unreadable or corrupt image ({e})") from None
     return np.ascontiguousarray(pixels[::-1])
 

@@ -11,9 +11,11 @@ import argparse
 import os
 import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
+from uncertnav_env.outpaths import OutputLock, OutputPathError, check_file
 from uncertnav_env.render import import_pygame, to_surface
 from uncertnav_env.teaching.keys import COMMAND_OF, help_text
 from uncertnav_env.teaching.session import TeachConfig, TeachSession
@@ -39,11 +41,13 @@ class App:
         self.screenshot_dir = Path(screenshot_dir)
         self.lesson = lesson
         self.recorder = None
+        self.recorded = 0
+        """Frames of the video once it is written (:meth:`close`)."""
+        self.pg = import_pygame("uncertnav-teach", extra="teach")  # before the video's temporary file
         if record is not None:
             from uncertnav_env.video import VideoWriter
 
             self.recorder = VideoWriter(record, fps=min(self.fps, self.speed / session.base.dt))
-        self.pg = import_pygame("uncertnav-teach", extra="teach")
         self.screen = None
         self.shots = 0
         self._shots_pending = 0
@@ -59,6 +63,7 @@ class App:
 
     def close(self) -> None:
         if self.recorder is not None:
+            self.recorded = self.recorder.frames
             self.recorder.close()
             self.recorder = None
         if self.screen is not None:
@@ -186,13 +191,27 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.world not in (None, lesson.WORLD):
             p.error(f"--lesson {args.lesson} plays in {lesson.WORLD}, not {args.world}")
-        if args.headless:
-            t = time.perf_counter()
-            frames = lesson.record_lesson(
-                args.record, uncertainty=args.uncertainty, width=args.width, seed=args.seed
-            )
-            print(f"wrote {args.record}: {frames} frames in {time.perf_counter() - t:.1f} s")
-            return 0
+    lock = nullcontext()
+    try:  # the video appears whole under its name at the end (a temporary name beside it until then)
+        if args.record is not None:
+            lock = OutputLock(check_file(args.record, "--record"), "uncertnav-teach", "--record")
+        with lock:
+            return _play(args)
+    except OutputPathError as exc:
+        p.error(str(exc))
+
+
+def _play(args: argparse.Namespace) -> int:
+    """The window (or with ``--headless`` the lesson's video) of checked command-line arguments."""
+    if args.headless:
+        from uncertnav_env.teaching import lesson
+
+        t = time.perf_counter()
+        frames = lesson.record_lesson(
+            args.record, uncertainty=args.uncertainty, width=args.width, seed=args.seed
+        )
+        print(f"wrote {args.record}: {frames} frames in {time.perf_counter() - t:.1f} s")
+        return 0
     config = TeachConfig(
         world=args.world or "teaching_room", uncertainty=args.uncertainty, width=args.width, seed=args.seed
     )
@@ -205,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     app = App(session, args.fps, args.speed, args.screenshot_dir, args.record, script)
     code = app.run(args.max_seconds)
     if args.record is not None:
-        print(f"wrote {args.record}")
+        print(f"wrote {args.record}: {app.recorded} frames" if app.recorded else "no frames: no video")
     return code
 
 

@@ -31,6 +31,7 @@ from uncertnav_env.planning.navfn import NavfnPlanner
 from uncertnav_env.render import FrameState, Layers, Renderer
 from uncertnav_env.teaching import panel
 from uncertnav_env.teaching.keys import ANGULAR_STEP, LINEAR_STEP
+from uncertnav_env.validate import is_int
 from uncertnav_env.world import World
 from uncertnav_env.wrappers import UncertaintyMapWrapper
 
@@ -79,13 +80,9 @@ class TeachConfig:
     follower: FollowerConfig = field(default_factory=lambda: FollowerConfig(max_linear_speed=0.4))
 
     def __post_init__(self) -> None:
-        if isinstance(self.width, bool) or not isinstance(self.width, int) or self.width < 800:
+        if not is_int(self.width) or self.width < 800:
             raise ValueError(f"TeachConfig.width must be an integer >= 800 [px], got {self.width!r}")
-        if self.replan_every is not None and (
-            isinstance(self.replan_every, bool)
-            or not isinstance(self.replan_every, int)
-            or self.replan_every < 1
-        ):
+        if self.replan_every is not None and (not is_int(self.replan_every) or self.replan_every < 1):
             raise ValueError(f"TeachConfig.replan_every must be an integer >= 1, got {self.replan_every!r}")
         if self.map_resolution is not None and not (
             isinstance(self.map_resolution, int | float) and 0.01 <= self.map_resolution <= 0.5
