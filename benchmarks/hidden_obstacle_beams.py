@@ -113,10 +113,10 @@ def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, m
 
 def recording(set_name: str, data_dir: Path):
     """World and scans of a validation recording."""
-    from uncertnav_env.data import load_dataset
-    from uncertnav_env.lidar import LidarConfig
+    from uncertnav_env.estimator_training.collect import load_dataset
     from uncertnav_env.physics import RobotConfig
-    from uncertnav_env.world import load_world
+    from uncertnav_env.sensing.lidar import LidarConfig
+    from uncertnav_env.world.model import load_world
 
     data = load_dataset(data_dir / f"{set_name}.npz")
     meta = data.metadata
@@ -128,10 +128,10 @@ def mapping_run(world_name: str):
     """World and scans of the collision benchmark's seed-0 mapping run on a built-in floor."""
     from uncertnav_env.collision import BenchmarkConfig
     from uncertnav_env.collision.mapping_run import record_mapping_run
-    from uncertnav_env.lidar import Lidar, LidarConfig
     from uncertnav_env.mapping import GridSpec
     from uncertnav_env.physics import RobotConfig
-    from uncertnav_env.world import load_world
+    from uncertnav_env.sensing.lidar import Lidar, LidarConfig
+    from uncertnav_env.world.model import load_world
 
     config, world = BenchmarkConfig(), load_world(world_name)
     robot = RobotConfig(radius=config.costmap.robot_radius)

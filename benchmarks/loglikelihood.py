@@ -3,7 +3,7 @@
     python benchmarks/loglikelihood.py [--data-dir data] [--weights-dir DIR] [--out results/loglikelihood.json]
                                        [--figure results/fig5_uncertainty_vs_distance.png] [--seed 0]
 
-Reads the validation sets ``val2f.npz`` / ``val3f.npz`` written by :func:`uncertnav_env.data.collect_datasets`
+Reads the validation sets ``val2f.npz`` / ``val3f.npz`` written by :func:`uncertnav_env.estimator_training.collect.collect_datasets`
 (never used in training) and reports, per set:
 
 * Table I: the average per-beam log-likelihood ln p(y-hat | mu = y, scale = u-hat) of eq. 3 / eq. 4 in metres
@@ -45,7 +45,7 @@ import torch
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.collision import BenchmarkConfig
-from uncertnav_env.data import load_dataset
+from uncertnav_env.estimator_training.collect import load_dataset
 from uncertnav_env.mapping import GridSpec, UncertaintyMap
 from uncertnav_env.models import ESTIMATORS, get_distribution, load_estimator
 

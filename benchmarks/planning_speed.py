@@ -214,8 +214,8 @@ def csgraph_reference(costs: np.ndarray, goals: np.ndarray, trips, planner: Navf
 
 def world_case(name: str, seed: int, trips: int) -> dict:
     """The same protocol on a built-in world: every solid the robot can hit rasterised as lethal."""
-    from uncertnav_env.mapping.ground_truth import rasterize_solids
-    from uncertnav_env.world import WORLDS_DIR, load_world
+    from uncertnav_env.world.model import WORLDS_DIR, load_world
+    from uncertnav_env.world.raster import rasterize_solids
 
     world = load_world(WORLDS_DIR / f"{name}.yaml")
     grid = GridSpec.around(world.bounds, RESOLUTION, margin=1.0)

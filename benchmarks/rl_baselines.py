@@ -1,7 +1,7 @@
 """PPO baselines on uncertainty channels for RL (beyond the paper): train on generated floors, evaluate on the
 held-out built-in floors, against the go-to-goal heuristic.
 
-Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.train`` on the native vector env):
+Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.core.train`` on the native vector env):
 
 * ``laser``: laser only;
 * ``laplace``: laser + hallucinated y-hat + uncertainty u-hat (Ours-Laplace networks);
@@ -64,7 +64,7 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
     """Train one configuration (in this process) and evaluate it on the held-out floors."""
     import torch
 
-    from uncertnav_env.rl import TrainConfig, evaluate_run, train
+    from uncertnav_env.rl.core import TrainConfig, evaluate_run, train
 
     torch.set_num_threads(1)
     env_kwargs, map_wrapper = CONFIGS[name]

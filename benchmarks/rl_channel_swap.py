@@ -25,7 +25,7 @@ SHIPPED = "shipped"
 
 def evaluate_with(run: Path, weights: str, world: str, episodes: int, seed: int) -> dict:
     """The run's policy on ``episodes`` tasks of ``world`` with the channels of ``weights``."""
-    from uncertnav_env.rl import TrainConfig, evaluate_run
+    from uncertnav_env.rl.core import TrainConfig, evaluate_run
 
     config = TrainConfig.from_dict(json.loads((run / "config.json").read_text()))
     kwargs = dict(config.env_kwargs)

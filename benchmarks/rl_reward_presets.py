@@ -1,4 +1,4 @@
-"""Which reward settings does PPO learn the room-level preset with? One seeded PPO run (``uncertnav_env.rl``
+"""Which reward settings does PPO learn the room-level preset with? One seeded PPO run (``uncertnav_env.rl.core``
 defaults: 16 robots, rewards normalised, observations not) on ``UncertNavRoomTask-v0`` per reward variant, then
 a deterministic and a stochastic evaluation on 100 seeded tasks of the preset (collisions end the episode there
 whatever the training reward; the same tasks for every variant).
@@ -40,7 +40,7 @@ EVAL_EPISODES = 100
 
 
 def run(variant: str, uncertainty: str | None, steps: int, seed: int) -> dict:
-    from uncertnav_env.rl import TrainConfig, evaluate_run, train
+    from uncertnav_env.rl.core import TrainConfig, evaluate_run, train
 
     kwargs = dict(VARIANTS[variant]) | ({"uncertainty": uncertainty} if uncertainty else {})
     config = TrainConfig(env_id=ENV_ID, env_kwargs=kwargs, total_steps=steps, seed=seed, eval_every=0,

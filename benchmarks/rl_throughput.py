@@ -36,7 +36,7 @@ def ppo_steps_per_s(venv, n_envs: int, steps: int, seed: int, threads: int = 1) 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from uncertnav_env.rl import PPOParams, phase_threads_callback
+    from uncertnav_env.rl.core import PPOParams, phase_threads_callback
 
     venv = VecNormalize(venv, norm_obs=False)
     params = PPOParams().sb3_kwargs() | {"n_steps": 2048 // n_envs}

@@ -29,7 +29,14 @@ from pathlib import Path
 
 import yaml
 
-from uncertnav_env.sweep import RayExecutor, SerialExecutor, load_sweep, outcome, ray_available, run_sweep
+from uncertnav_env.sweep.core import (
+    RayExecutor,
+    SerialExecutor,
+    load_sweep,
+    outcome,
+    ray_available,
+    run_sweep,
+)
 
 DEFAULT_OUT = Path("benchmarks/results/sweep_scaling/scaling.json")
 

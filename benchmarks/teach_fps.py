@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.render import LAYER_NAMES, Layers, to_surface
+from uncertnav_env.render.renderer import LAYER_NAMES, Layers, to_surface
 from uncertnav_env.teaching import TeachConfig, TeachSession
 
 TARGETS = {"teaching_room": 30.0, "university_floor": 15.0}

@@ -35,12 +35,12 @@ import pymunk
 import shapely
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.mapping.rosmap import write_ros_map
 from uncertnav_env.physics import Physics, RobotConfig
-from uncertnav_env.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear
-from uncertnav_env.world import World, available_worlds, load_world, save_world, solid_footprints
-from uncertnav_env.world_from_map import from_ros_map, synthetic_slam_maps
+from uncertnav_env.sensing.lidar import Lidar, LidarConfig
+from uncertnav_env.sensing.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear
+from uncertnav_env.world.from_map import from_ros_map, synthetic_slam_maps
+from uncertnav_env.world.model import World, available_worlds, load_world, save_world, solid_footprints
 
 TARGETS = {"lidar_rays_per_s": 2e6, "speedup_vs_naive_pymunk": 5.0, "env_steps_per_s": 1e4, "reset_ms": 20.0}
 BIG_WORLDS = {"map_12k": (1216, 1760), "map_50k": (2432, 3520)}
@@ -233,7 +233,7 @@ def bench_big_world(
         world = load_world(path)
         load_s.append(time.perf_counter() - start)
         load_cpu_s.append(time.process_time() - cpu_start)
-    imports = "import sys; from uncertnav_env.world import load_world"
+    imports = "import sys; from uncertnav_env.world.model import load_world"
     start = time.perf_counter()
     lidar = Lidar(world, config)
     lidar_s = time.perf_counter() - start

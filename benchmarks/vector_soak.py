@@ -33,7 +33,7 @@ import shapely
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.provenance import provenance
-from uncertnav_env.world import World, solid_footprints
+from uncertnav_env.world.model import World, solid_footprints
 
 ENV_ID = "UncertNavTeaching-v0"
 MEMORY_BAND_MB = 10.0

@@ -23,7 +23,7 @@ import numpy as np
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.wrappers import UncertaintyMapVectorWrapper, UncertaintyMapWrapper
+from uncertnav_env.envs.map_wrapper import UncertaintyMapVectorWrapper, UncertaintyMapWrapper
 
 ENV_ID = "UncertNav-v0"
 CHANNELS = {"laser": None, "laplace": "laplace", "gaussian": "gaussian", "mc_dropout": "mc_dropout"}

@@ -19,10 +19,10 @@ from PIL import Image
 from uncertnav_env import safe_io
 from uncertnav_env.evaluation import parse_env_kwargs
 from uncertnav_env.mapping import RosMapError, read_ros_map
-from uncertnav_env.rl import CheckpointError, checkpoint_dir
-from uncertnav_env.sweep import SweepFileError, load_sweep
+from uncertnav_env.rl.core import CheckpointError, checkpoint_dir
+from uncertnav_env.sweep.core import SweepFileError, load_sweep
 from uncertnav_env.validate import is_int
-from uncertnav_env.world import WorldFileError, load_goals, load_world
+from uncertnav_env.world.model import WorldFileError, load_goals, load_world
 
 PACKAGE = Path(__file__).resolve().parent.parent / "uncertnav_env"
 MAP_FIELDS = "image: m.pgm\nresolution: 0.05\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
@@ -43,12 +43,12 @@ def _bomb(levels: int = 9, width: int = 10) -> str:
 
 
 def _run_cli(tmp_path: Path, main: str, *args: str) -> subprocess.CompletedProcess:
-    """``uncertnav_env.cli.<main>(args)`` in a child limited to 1 GiB of address space (so a reader that
+    """``uncertnav_env.cli.commands.<main>(args)`` in a child limited to 1 GiB of address space (so a reader that
     expands a file ends in MemoryError within seconds instead of swapping the machine), killed after 60 s."""
     code = textwrap.dedent(f"""
         import resource, sys
         resource.setrlimit(resource.RLIMIT_AS, (2**30, 2**30))
-        from uncertnav_env.cli import {main}
+        from uncertnav_env.cli.commands import {main}
         sys.exit({main}(sys.argv[1:]))
     """)
     return subprocess.run(

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from uncertnav_env.cli import benchmark_main, demo_main, train_main
-from uncertnav_env.world import WorldFileError
+from uncertnav_env.cli.commands import benchmark_main, demo_main, train_main
+from uncertnav_env.world.model import WorldFileError
 
 pytestmark = pytest.mark.timeout(60)
 

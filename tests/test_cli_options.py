@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 import yaml
 
-from uncertnav_env import collision, rl
-from uncertnav_env import sweep as sw
-from uncertnav_env.cli import benchmark_main
+from uncertnav_env import collision
+from uncertnav_env.cli.commands import benchmark_main
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, write_ros_map
+from uncertnav_env.rl import core as rl
+from uncertnav_env.sweep import core as sw
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -18,7 +18,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from uncertnav_env import collision as ex
-from uncertnav_env.cli import benchmark_main, update_readme
+from uncertnav_env.cli.commands import benchmark_main, update_readme
 from uncertnav_env.mapping.grid import GridSpec
 
 
@@ -296,10 +296,10 @@ def score_room():
     y = 3.001 (just inside raster row 60, so that row is its last marked row), and a table top."""
     from uncertnav_env.collision.mapping_run import obstacle_labels
     from uncertnav_env.collision.scenario import Scenario, obstacle_costs
-    from uncertnav_env.mapping.ground_truth import disc_cells, rasterize_solids
     from uncertnav_env.physics import Physics, RobotConfig
     from uncertnav_env.planning.costmap import CostmapParams
-    from uncertnav_env.world import world_from_dict
+    from uncertnav_env.world.model import world_from_dict
+    from uncertnav_env.world.raster import disc_cells, rasterize_solids
 
     data = {
         "format": "uncertnav-world",
@@ -433,8 +433,8 @@ def _goals_file(path, base, extra):
 
 def test_external_goals_must_lie_in_known_free_reachable_space(teaching_run, tmp_path):
     from uncertnav_env.mapping.rosmap import read_ros_map
-    from uncertnav_env.reachability import UnreachableGoalsWarning
-    from uncertnav_env.world import WorldFileError
+    from uncertnav_env.world.model import WorldFileError
+    from uncertnav_env.world.reachability import UnreachableGoalsWarning
 
     maps = teaching_run / "maps"
     slam = read_ros_map(maps / "slam.yaml")
@@ -569,7 +569,7 @@ _ROOM_PANE = {"kind": "glass", "points": [[3, 0.05], [3, 2]], "mullion_spacing":
 def _view_world():
     """The score room's walls and pane, a table top 1 m off the south wall (room to view its south face), and a
     block flush against the north wall (its back face is not exposed)."""
-    from uncertnav_env.world import world_from_dict
+    from uncertnav_env.world.model import world_from_dict
 
     block = {"kind": "block", "polygon": [[1.0, 3.5], [2.0, 3.5], [2.0, 3.95], [1.0, 3.95]], "height": 1.0}
     table = {"kind": "table", "center": [4.6, 1.5], "size": [0.8, 0.8]}
@@ -581,7 +581,7 @@ def _view_world():
 @pytest.fixture(scope="module")
 def view_world():
     from uncertnav_env.collision import viewpoints as vp
-    from uncertnav_env.reachability import reachability
+    from uncertnav_env.world.reachability import reachability
 
     world = _view_world()
     reach = reachability(world, 0.18, 0.05, 1.2)
@@ -623,7 +623,7 @@ def test_greedy_cover_fills_every_need_and_stops_when_nothing_helps():
 
 def test_plan_viewpoints_covers_a_deficit_and_records_only_what_it_needs(view_world):
     from uncertnav_env.collision import viewpoints as vp
-    from uncertnav_env.lidar import Lidar
+    from uncertnav_env.sensing.lidar import Lidar
 
     world, reach, faces = view_world
     cfg = vp.ViewpointConfig()
@@ -664,8 +664,8 @@ def test_viewpoint_rounds_make_the_invisible_faces_lethal_in_the_oracle_map():
     """The goal tour alone sees the pane's far side only at grazing angles; planned viewpoints fix it."""
     from uncertnav_env.collision import mapping_run as mr
     from uncertnav_env.collision import viewpoints as vp
-    from uncertnav_env.lidar import Lidar
     from uncertnav_env.physics import RobotConfig
+    from uncertnav_env.sensing.lidar import Lidar
 
     world, robot = _view_world(), RobotConfig()
     lidar = Lidar(world, robot_height=robot.height)
@@ -683,7 +683,7 @@ def test_viewpoint_rounds_make_the_invisible_faces_lethal_in_the_oracle_map():
 
 def test_procedural_floors_are_held_out_and_bad_methods_name_the_known_ones(capsys, tmp_path):
     from uncertnav_env.collision.run import held_out_floor
-    from uncertnav_env.data import TRAIN_FLOOR_SEED_BASE
+    from uncertnav_env.estimator_training.collect import TRAIN_FLOOR_SEED_BASE
 
     a, b = held_out_floor(3, 0), held_out_floor(3, 1)
     assert a.name != b.name and held_out_floor(3, 0).name == a.name

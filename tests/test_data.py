@@ -1,4 +1,4 @@
-"""Scan collector and dataset format (uncertnav_env.data)."""
+"""Scan collector and dataset format (uncertnav_env.estimator_training.collect)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from uncertnav_env import data as data_mod
-from uncertnav_env.data import (
+from uncertnav_env.estimator_training import collect as data_mod
+from uncertnav_env.estimator_training.collect import (
     DatasetError,
     DriveConfig,
     collect_split,
@@ -17,8 +17,8 @@ from uncertnav_env.data import (
     load_dataset,
     save_dataset,
 )
-from uncertnav_env.lidar import Lidar
-from uncertnav_env.world import load_world
+from uncertnav_env.sensing.lidar import Lidar
+from uncertnav_env.world.model import load_world
 
 N_SCANS = 150
 
@@ -194,7 +194,7 @@ def test_training_floors_are_diverse_and_disjoint_from_held_out_floor_seeds():
     """The collector's floors are floor seed TRAIN_FLOOR_SEED_BASE + seed of the env's numbering, built with
     the diverse configuration; floor seeds below the base (the env's, the generalisation benchmark's) give
     other floors."""
-    from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office
+    from uncertnav_env.world.generate import DIVERSE_OFFICE, generate_office
 
     base = data_mod.TRAIN_FLOOR_SEED_BASE
     floor = data_mod.training_floor(0, 1)

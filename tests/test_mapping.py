@@ -352,7 +352,7 @@ def test_perturb_poses_drifts_with_distance_and_is_seeded():
 
 
 def _solid(polygon, obstacle=0):
-    from uncertnav_env.world import Solid
+    from uncertnav_env.world.model import Solid
 
     return Solid(np.asarray(polygon, dtype=np.float64), "wood", 0.0, 1.0, obstacle, "block")
 
@@ -360,7 +360,7 @@ def _solid(polygon, obstacle=0):
 def test_rasteriser_touched_centres_and_grown_cells_agree_with_geometry():
     import shapely
 
-    from uncertnav_env.mapping.ground_truth import disc_cells, label_solids, rasterize_solids
+    from uncertnav_env.world.raster import disc_cells, label_solids, rasterize_solids
 
     grid = GridSpec((0.0, 0.0), 0.1, (30, 40))
     # a 2 cm pane between the centres of column 10 and a square over cells (10..14, 20..24)

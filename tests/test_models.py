@@ -195,7 +195,7 @@ def test_weights_with_the_wrong_distance_network_are_refused(tmp_path):
 
 @pytest.mark.parametrize("name", ["hallucination+", "laplace+", "gaussian+"])
 def test_shipped_h_plus_weights_load(name):
-    from uncertnav_env.training import H_PLUS_QUANTILE
+    from uncertnav_env.estimator_training.fit import H_PLUS_QUANTILE
 
     est = load_estimator(name)
     assert est.name == name and type(est.networks["h"]) is HallucinationPlusNet

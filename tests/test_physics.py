@@ -9,7 +9,7 @@ import pytest
 import shapely
 
 from uncertnav_env.physics import MAX_SUBSTEP_TRAVEL, Collision, Physics, RobotConfig
-from uncertnav_env.world import Solid, World, world_from_dict
+from uncertnav_env.world.model import Solid, World, world_from_dict
 
 ROBOT = RobotConfig()
 R = ROBOT.radius

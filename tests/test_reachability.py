@@ -14,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uncertnav_env.physics import RobotConfig
-from uncertnav_env.reachability import (
+from uncertnav_env.world.model import WorldFileError, available_worlds, load_world, world_from_dict
+from uncertnav_env.world.reachability import (
     UnreachableError,
     UnreachableGoalsWarning,
     check_reachable,
@@ -23,7 +24,6 @@ from uncertnav_env.reachability import (
     unreachable_places,
     without_unreachable_goals,
 )
-from uncertnav_env.world import WorldFileError, available_worlds, load_world, world_from_dict
 
 RADIUS = RobotConfig().radius
 
@@ -153,7 +153,7 @@ def test_reachable_points_and_samples_clear_every_solid_and_stay_connected():
 
 
 def test_the_benchmark_fails_on_unreachable_goals_or_excludes_them_on_request(tmp_path, capsys):
-    from uncertnav_env.cli import benchmark_main
+    from uncertnav_env.cli.commands import benchmark_main
     from uncertnav_env.collision import BenchmarkConfig
     from uncertnav_env.collision.run import _reachable_world
 

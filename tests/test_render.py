@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from uncertnav_env import render
 from uncertnav_env.envs.uncertnav import UncertNavEnv
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.render import FrameState, Layers, Renderer
+from uncertnav_env.render import renderer as render
+from uncertnav_env.render.renderer import FrameState, Layers, Renderer
 
 
 def colour_near(frame, renderer, xy, colour, radius=2):

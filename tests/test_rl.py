@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from uncertnav_env.evaluation import evaluate  # noqa: E402
-from uncertnav_env.rl import (  # noqa: E402
+from uncertnav_env.rl.core import (  # noqa: E402
     CheckpointError,
     TrainConfig,
     evaluate_run,
@@ -185,11 +185,11 @@ def test_sac_runs(tmp_path):
 
 
 def test_command_line_help(monkeypatch):
-    """``python -m uncertnav_env.rl [train|eval] --help`` exits 0 and prints the parser's help, which lists
+    """``python -m uncertnav_env.rl.core [train|eval] --help`` exits 0 and prints the parser's help, which lists
     every subcommand and option of the parser."""
     import argparse
 
-    from uncertnav_env.rl import _parser
+    from uncertnav_env.rl.core import _parser
 
     monkeypatch.setenv("COLUMNS", "100")  # the same wrapping here and in the subprocess
     parser = _parser()
@@ -197,7 +197,7 @@ def test_command_line_help(monkeypatch):
     assert set(commands.choices) == {"train", "eval"}
     for argv, sub in [([], parser), *(([name], p) for name, p in commands.choices.items())]:
         out = subprocess.run(
-            [sys.executable, "-m", "uncertnav_env.rl", *argv, "--help"],
+            [sys.executable, "-m", "uncertnav_env.rl.core", *argv, "--help"],
             capture_output=True,
             text=True,
             timeout=60,
@@ -221,7 +221,7 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path, monkeypatch):
     """Training and evaluation both feed the robot's own online map: robot i's crop in the training env is the
     one the single-env wrapper of evaluation builds with seed + i; it holds free (< 128) and occupied (> 128)
     cells around the robot, 128 where unseen, and fills in as the robot drives; the policy is evaluated on it."""
-    import uncertnav_env.rl as rl
+    import uncertnav_env.rl.core as rl
 
     config = tiny(
         env_id="UncertNavRoomTask-v0",

@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 import yaml
 
-from uncertnav_env import cli
-from uncertnav_env import sweep as sw
 from uncertnav_env.atomic import atomic_write_bytes
+from uncertnav_env.cli import commands as cli
 from uncertnav_env.collision import ResultFolder
-from uncertnav_env.rl import CheckpointError, TrainConfig, load_policy, train
+from uncertnav_env.rl.core import CheckpointError, TrainConfig, load_policy, train
+from uncertnav_env.sweep import core as sw
 
 pytest.importorskip("stable_baselines3")
 pytestmark = pytest.mark.timeout(120)
@@ -68,11 +68,12 @@ TINY_RL = [
 
 
 def _stub_heavy_calls(monkeypatch) -> None:
-    from uncertnav_env import data, training
     from uncertnav_env.envs import rollout
+    from uncertnav_env.estimator_training import collect as data
+    from uncertnav_env.estimator_training import fit as training
+    from uncertnav_env.render.video import write_video
     from uncertnav_env.teaching import lesson
-    from uncertnav_env.video import write_video
-    from uncertnav_env.world import load_world
+    from uncertnav_env.world.model import load_world
 
     def collect(out_dir, seed=0):
         atomic_write_bytes(Path(out_dir) / "train.npz", b"scans")
@@ -85,7 +86,7 @@ def _stub_heavy_calls(monkeypatch) -> None:
     monkeypatch.setattr(rollout, "demo", lambda out_png, **_: atomic_write_bytes(Path(out_png), b"png"))
     monkeypatch.setattr(lesson, "record_lesson", lambda path, **_: write_video(path, [frame, frame]))
     monkeypatch.setattr(
-        "uncertnav_env.world_from_map.from_ros_map", lambda *a, **k: load_world("teaching_room")
+        "uncertnav_env.world.from_map.from_ros_map", lambda *a, **k: load_world("teaching_room")
     )
 
 
@@ -103,7 +104,7 @@ def _teach_main(argv):
 
 
 def _rl_main(argv):
-    from uncertnav_env.rl import main
+    from uncertnav_env.rl.core import main
 
     return main(argv)
 
@@ -303,7 +304,7 @@ def test_checkpoint_names_stay_inside_the_run_folder(finished, tmp_path):
 
 
 def test_eval_refuses_a_folder_as_its_file_prefix(finished, tmp_path, capsys):
-    from uncertnav_env.rl import main
+    from uncertnav_env.rl.core import main
 
     runs = tmp_path / "runs"
     runs.mkdir()
@@ -313,7 +314,7 @@ def test_eval_refuses_a_folder_as_its_file_prefix(finished, tmp_path, capsys):
 
 
 def test_ctrl_c_says_where_the_checkpoint_is_and_leaves_it_valid(tmp_path, monkeypatch, capsys):
-    from uncertnav_env import rl
+    from uncertnav_env.rl import core as rl
 
     checkpoint = rl._Run.checkpoint
 
@@ -344,7 +345,7 @@ KILLED_RECORDING = """
 import os, signal, sys
 import numpy as np
 from PIL import Image
-from uncertnav_env.video import VideoWriter
+from uncertnav_env.render.video import VideoWriter
 
 def killed(*args, **kwargs):  # the process dies while the GIF is encoded
     os.kill(os.getpid(), signal.SIGKILL)

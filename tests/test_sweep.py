@@ -18,9 +18,9 @@ import pytest
 import yaml
 from filelock import FileLock
 
-from uncertnav_env import sweep as sw
 from uncertnav_env.stats import wilson_interval
-from uncertnav_env.world import WORLDS_DIR
+from uncertnav_env.sweep import core as sw
+from uncertnav_env.world.model import WORLDS_DIR
 
 TINY = {
     "worlds": ["teaching_room", "rooms/room_b.yaml"],
@@ -233,8 +233,7 @@ RAY_SCRIPT = r"""
 import json, sys
 from pathlib import Path
 import ray
-from uncertnav_env import sweep as sw
-
+from uncertnav_env.sweep import core as sw
 sweep_file, out = Path(sys.argv[1]), Path(sys.argv[2])
 faults = json.loads(sys.argv[3])
 ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)

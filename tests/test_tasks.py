@@ -14,7 +14,7 @@ import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.baselines import make_baseline
 from uncertnav_env.envs.tasks import Curriculum, seen_free_space
 from uncertnav_env.envs.uncertnav import UncertNavEnv
-from uncertnav_env.reachability import reachability
+from uncertnav_env.world.reachability import reachability
 
 
 def test_random_tasks_lie_in_reachable_free_space_within_the_distance_band():

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from uncertnav_env import render
+from uncertnav_env.render import renderer as render
 from uncertnav_env.teaching import KEYS, MOUSE, TeachConfig, TeachSession
 from uncertnav_env.teaching.app import parser
 from uncertnav_env.teaching.keys import help_lines
@@ -323,7 +323,7 @@ def test_record_video_wrapper_is_record_video_compatible(tmp_path):
     import imageio.v2 as imageio
 
     import uncertnav_env  # noqa: F401
-    from uncertnav_env.video import RecordVideo
+    from uncertnav_env.render.video import RecordVideo
 
     env = RecordVideo(
         gym.make("UncertNavTeaching-v0", render_mode="rgb_array"), tmp_path, episode_trigger=lambda i: i == 0,
@@ -350,7 +350,7 @@ def test_record_video_wrapper_is_record_video_compatible(tmp_path):
 def test_mp4_of_odd_sized_frames(tmp_path):
     import imageio.v2 as imageio
 
-    from uncertnav_env.video import VideoWriter, write_video
+    from uncertnav_env.render.video import VideoWriter, write_video
 
     frames = [np.full((51, 77, 3), 20 * i, np.uint8) for i in range(5)]
     assert write_video(tmp_path / "odd.mp4", frames, fps=5) == 5

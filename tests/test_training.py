@@ -6,10 +6,22 @@ import numpy as np
 import pytest
 import torch
 
-from uncertnav_env.data import VALIDATION_FLOORS, DriveConfig, collect_split, load_dataset, save_dataset
+from uncertnav_env.estimator_training.collect import (
+    VALIDATION_FLOORS,
+    DriveConfig,
+    collect_split,
+    load_dataset,
+    save_dataset,
+)
+from uncertnav_env.estimator_training.fit import (
+    MODEL_DEFAULTS,
+    TrainConfig,
+    rmsle,
+    split_segments,
+    train_model,
+)
 from uncertnav_env.models import load_estimator
-from uncertnav_env.training import MODEL_DEFAULTS, TrainConfig, rmsle, split_segments, train_model
-from uncertnav_env.world import load_world
+from uncertnav_env.world.model import load_world
 
 CONFIG = TrainConfig(epochs=3, batch_size=16, patience=10)
 
@@ -41,7 +53,7 @@ def test_rmsle_closed_form():
 
 
 def test_h_plus_loss_is_the_pinball_loss_of_its_quantile():
-    from uncertnav_env.training import _plus_loss
+    from uncertnav_env.estimator_training.fit import _plus_loss
 
     target = torch.tensor([[[0.2, 0.6, 1.0]]])
     for q in (0.5, 0.24):
@@ -64,8 +76,8 @@ def test_h_plus_loss_is_the_pinball_loss_of_its_quantile():
 
 
 def test_h_plus_defaults_to_about_half_the_vote_balance_quantile():
+    from uncertnav_env.estimator_training.fit import H_PLUS_QUANTILE
     from uncertnav_env.mapping.uncertainty_map import vote_balance_quantile
-    from uncertnav_env.training import H_PLUS_QUANTILE
 
     q = vote_balance_quantile()
     assert q == pytest.approx(np.log(3) / (np.log(3) + np.log(0.97 / 0.03)))

@@ -14,9 +14,9 @@ from gymnasium.vector import AutoresetMode
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.envs import ENV_IDS
 from uncertnav_env.envs.vector import UncertNavVectorEnv
-from uncertnav_env.lidar import Lidar, LidarBatch
-from uncertnav_env.world import load_world
-from uncertnav_env.worldgen import generate_office
+from uncertnav_env.sensing.lidar import Lidar, LidarBatch
+from uncertnav_env.world.generate import generate_office
+from uncertnav_env.world.model import load_world
 
 CHANNELS = ("hallucinated", "uncertainty")
 
@@ -171,7 +171,7 @@ def collide_scenario(
     kwargs = {} if uncertainty is None else {"uncertainty": uncertainty}
     wrappers = []
     if wrap:
-        from uncertnav_env.wrappers import UncertaintyMapWrapper
+        from uncertnav_env.envs.map_wrapper import UncertaintyMapWrapper
 
         wrappers = [lambda e: UncertaintyMapWrapper(e, source="oracle")]
     forward = np.array([[1.0, 0.0], [0.0, 0.0]], np.float32)
@@ -251,8 +251,8 @@ def test_multi_process_vectorisers_with_one_robot_colliding():
 def test_sb3_adapter_trains_ppo_with_the_map_wrapper():
     from stable_baselines3 import PPO
 
+    from uncertnav_env.envs.map_wrapper import UncertaintyMapVectorWrapper
     from uncertnav_env.envs.sb3 import SB3VecEnv, sb3_vec_env
-    from uncertnav_env.wrappers import UncertaintyMapVectorWrapper
 
     base = gym.make_vec(
         "UncertNavRoomTask-v0", 4, vectorization_mode="vector_entry_point", autoreset_mode="SameStep"

@@ -12,9 +12,10 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import uncertnav_env.world as world_module
+import uncertnav_env.world.model as world_module
 from uncertnav_env import safe_io
-from uncertnav_env.world import (
+from uncertnav_env.world.generate import reachability
+from uncertnav_env.world.model import (
     WORLDS_DIR,
     WorldFileError,
     available_worlds,
@@ -23,7 +24,6 @@ from uncertnav_env.world import (
     save_world,
     world_from_dict,
 )
-from uncertnav_env.worldgen import reachability
 
 ROBOT_HEIGHT, LIDAR_HEIGHT, ROBOT_RADIUS = 1.2, 0.3, 0.18
 

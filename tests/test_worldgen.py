@@ -10,8 +10,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from uncertnav_env.world import load_world, save_world, world_from_dict
-from uncertnav_env.worldgen import DIVERSE_OFFICE, OfficeGenConfig, generate_office, reachability
+from uncertnav_env.world.generate import DIVERSE_OFFICE, OfficeGenConfig, generate_office, reachability
+from uncertnav_env.world.model import load_world, save_world, world_from_dict
 
 CONFIG = OfficeGenConfig()
 DEFAULT_FLOOR_5_DIGEST = "64429396f6fbad68"
@@ -146,7 +146,7 @@ def test_generated_world_save_load_round_trip(tmp_path):
 
 def test_furniture_that_cuts_the_floor_apart_is_resampled():
     """A cabinet placed across the main corridor cuts the floor in two; the generator must move it."""
-    from uncertnav_env.worldgen import _connect, _Furnisher, _Piece, _Plan, _Structure
+    from uncertnav_env.world.generate import _connect, _Furnisher, _Piece, _Plan, _Structure
 
     rng, plan = np.random.default_rng(2), _Plan()
     _Structure(rng, CONFIG, plan).build()
@@ -242,7 +242,7 @@ def test_shelf_whose_lowest_board_is_not_below_its_top_is_a_clear_error():
 def test_diverse_furniture_backs_onto_its_wall_flush_or_up_to_the_wall_gap():
     """Furniture against a wall stands ``wall_gap`` off it (some clearly off, none as far as a passage);
     free-standing furniture keeps the passage all round."""
-    from uncertnav_env.worldgen import _Furnisher, _Plan, _Structure
+    from uncertnav_env.world.generate import _Furnisher, _Plan, _Structure
 
     low, high = DIVERSE_OFFICE.wall_gap
     against = []
@@ -268,7 +268,7 @@ def test_crowded_doors_get_furniture_partly_in_front_and_stay_passable():
     in front of the door; the repair step keeps every door passable (all anchors reachable)."""
     from dataclasses import replace
 
-    from uncertnav_env.worldgen import _connect, _Furnisher, _Plan, _Structure
+    from uncertnav_env.world.generate import _connect, _Furnisher, _Plan, _Structure
 
     config = replace(DIVERSE_OFFICE, crowded_door_probability=0.5)
     low, high = config.wall_gap

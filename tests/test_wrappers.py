@@ -13,11 +13,11 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.preprocessing import is_image_space
 
 import uncertnav_env  # noqa: F401  (registers the ids)
+from uncertnav_env.envs.map_wrapper import UncertaintyMapVectorWrapper, UncertaintyMapWrapper
 from uncertnav_env.envs.uncertnav import UncertNavEnv
 from uncertnav_env.mapping import UncertaintyMap
 from uncertnav_env.mapping.crop import egocentric_crop
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.wrappers import UncertaintyMapVectorWrapper, UncertaintyMapWrapper
 
 
 def _env(**kwargs):

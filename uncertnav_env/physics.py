@@ -30,7 +30,7 @@ import numpy as np
 import pymunk
 import shapely
 
-from uncertnav_env.world import World
+from uncertnav_env.world.model import World
 
 MAX_SUBSTEP_TRAVEL = 0.02
 """Largest distance [m] the robot may move in one substep at top speed (the default substeps obey it)."""

@@ -17,13 +17,13 @@ from uncertnav_env.collision.scenario import external_scenario
 from uncertnav_env.collision.trips import evaluate, obstacle_breakdown, pool_seeds
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.provenance import estimator_weights, provenance
-from uncertnav_env.reachability import (
+from uncertnav_env.world.model import World, load_world
+from uncertnav_env.world.reachability import (
     check_reachable,
     reachability,
     unreachable_places,
     without_unreachable_goals,
 )
-from uncertnav_env.world import World, load_world
 
 
 class StageTimer:
@@ -117,11 +117,11 @@ def benchmark_worlds(config: BenchmarkConfig) -> list[tuple[World, list[str]]]:
 
 
 def held_out_floor(floor_seed: int, index: int) -> World:
-    """Generated floor ``index`` of procedural floor seed ``floor_seed``: :func:`~uncertnav_env.worldgen.generate_office`
+    """Generated floor ``index`` of procedural floor seed ``floor_seed``: :func:`~uncertnav_env.world.generate.generate_office`
     on ``default_rng([floor_seed, index])`` (the env's ``floor_seed`` convention). Floor seeds below the data
-    collector's :data:`~uncertnav_env.data.TRAIN_FLOOR_SEED_BASE` are never trained on."""
-    from uncertnav_env.data import TRAIN_FLOOR_SEED_BASE
-    from uncertnav_env.worldgen import generate_office
+    collector's :data:`~uncertnav_env.estimator_training.collect.TRAIN_FLOOR_SEED_BASE` are never trained on."""
+    from uncertnav_env.estimator_training.collect import TRAIN_FLOOR_SEED_BASE
+    from uncertnav_env.world.generate import generate_office
 
     if not 0 <= floor_seed < TRAIN_FLOOR_SEED_BASE:
         raise ValueError(
@@ -133,7 +133,7 @@ def held_out_floor(floor_seed: int, index: int) -> World:
 
 def _reachable_world(config: BenchmarkConfig, world: World | None = None) -> tuple[World, list[str]]:
     """The benchmark's world (``config.world`` unless ``world`` is given), with every goal reachable by the
-    robot's disc: unreachable goals are an error (:class:`~uncertnav_env.reachability.UnreachableError`), or
+    robot's disc: unreachable goals are an error (:class:`~uncertnav_env.world.reachability.UnreachableError`), or
     with ``config.allow_unreachable`` excluded with a warning; returns the world and the excluded places."""
     world = world or load_world(config.world, check_reachable=False)
     robot = RobotConfig(radius=config.costmap.robot_radius)

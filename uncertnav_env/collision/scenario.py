@@ -14,7 +14,6 @@ from scipy import ndimage
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.collision.config import PAPER_METHODS, BenchmarkConfig, MapMethod
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.mapping.ground_truth import disc_cells
 from uncertnav_env.mapping.rosmap import RosMap, read_ros_map, write_ros_map
 from uncertnav_env.planning.costmap import (
     INSCRIBED_INFLATED_OBSTACLE,
@@ -23,8 +22,9 @@ from uncertnav_env.planning.costmap import (
     CostmapParams,
     build_costmap,
 )
-from uncertnav_env.reachability import UnreachableGoalsWarning, flood_fill
-from uncertnav_env.world import WorldFileError, load_goals
+from uncertnav_env.world.model import WorldFileError, load_goals
+from uncertnav_env.world.raster import disc_cells
+from uncertnav_env.world.reachability import UnreachableGoalsWarning, flood_fill
 
 
 @dataclass
@@ -36,7 +36,7 @@ class Scenario:
     see (metric (a)); ``obstacle``: cells of every obstacle the robot can hit (metric (b), after dilation by the
     robot radius); ``safe_costs``: the costmap of the shortest safe path (every obstacle known) for SPL;
     ``disc``: cells where the robot's disc centred there touches an obstacle (metric (b),
-    :func:`~uncertnav_env.mapping.ground_truth.disc_cells`); ``invisible_labels``: the invisible obstacle of each
+    :func:`~uncertnav_env.world.raster.disc_cells`); ``invisible_labels``: the invisible obstacle of each
     cell (0: none), named in ``obstacle_names`` (the per-obstacle breakdown); ``coverage``: what the mapping
     run observed (:func:`~uncertnav_env.collision.viewpoints.face_coverage`; None on external maps).
     """
@@ -88,7 +88,7 @@ def external_scenario(
 
     Every goal must lie in known free space of the SLAM map, outside the robot radius of its obstacles, and in
     one free region with the other goals (:func:`goal_problems`); unusable goals are a
-    :class:`~uncertnav_env.world.WorldFileError` listing them, or excluded with a warning when
+    :class:`~uncertnav_env.world.model.WorldFileError` listing them, or excluded with a warning when
     ``config.allow_unreachable``."""
     if "slam" in uncertainty_maps:
         raise ValueError("'slam' names the SLAM map; give the uncertainty maps other names")

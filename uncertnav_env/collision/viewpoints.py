@@ -34,12 +34,12 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from uncertnav_env.lidar import Lidar, flagged_segments
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import spline_for
-from uncertnav_env.raycast import build_segment_grid, cast_scan, stack_grids
-from uncertnav_env.reachability import Reachability
-from uncertnav_env.world import World, solid_footprints
+from uncertnav_env.sensing.lidar import Lidar, flagged_segments
+from uncertnav_env.sensing.raycast import build_segment_grid, cast_scan, stack_grids
+from uncertnav_env.world.model import World, solid_footprints
+from uncertnav_env.world.reachability import Reachability
 
 _INSIDE = 0.01
 """Depth [m] inside the solid at which a face point is looked up in a raster (its cell is a solid cell)."""

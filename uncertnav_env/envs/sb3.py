@@ -117,7 +117,7 @@ def sb3_vec_env(
     """An SB3 ``VecEnv`` of ``num_envs`` robots of ``env_id`` (env options ``kwargs``): with ``processes=1``
     ``SB3VecEnv(gymnasium.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point",
     autoreset_mode="SameStep", **kwargs))``, under the uncertainty-map vector wrapper when ``map_wrapper`` (its
-    arguments, :class:`~uncertnav_env.wrappers.UncertaintyMapVectorWrapper`) is given; with more, an
+    arguments, :class:`~uncertnav_env.envs.map_wrapper.UncertaintyMapVectorWrapper`) is given; with more, an
     :class:`SB3ProcessVecEnv` of as many worker processes, started with ``start_method``."""
     if processes != 1:
         return SB3ProcessVecEnv(env_id, num_envs, processes, map_wrapper, start_method, **kwargs)
@@ -129,7 +129,7 @@ def sb3_vec_env(
         **kwargs,
     )
     if map_wrapper is not None:
-        from uncertnav_env.wrappers import UncertaintyMapVectorWrapper
+        from uncertnav_env.envs.map_wrapper import UncertaintyMapVectorWrapper
 
         venv = UncertaintyMapVectorWrapper(venv, **map_wrapper)
     return SB3VecEnv(venv)

@@ -1,7 +1,7 @@
 """Random navigation tasks: start poses and goals drawn over the reachable free space of a world, a
 curriculum on the start-goal distance, and geodesic goal distances for reward shaping.
 
-Free space is the reached region of :func:`uncertnav_env.reachability.reachability` (every solid the robot can
+Free space is the reached region of :func:`uncertnav_env.world.reachability.reachability` (every solid the robot can
 hit, glass and table tops included, grown by the robot radius plus :data:`CLEARANCE_MARGIN`, 4-connected to the
 world's start) on a raster of :data:`SAMPLE_RESOLUTION`, so every sampled start can reach every sampled goal.
 """
@@ -18,8 +18,8 @@ from scipy.ndimage import distance_transform_edt
 
 from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE
 from uncertnav_env.planning.navfn import COST_NEUTRAL, potential
-from uncertnav_env.reachability import Reachability, reachability
-from uncertnav_env.world import World
+from uncertnav_env.world.model import World
+from uncertnav_env.world.reachability import Reachability, reachability
 
 SAMPLE_RESOLUTION = 0.1
 """Cell size [m] of the free-space raster the tasks are drawn from."""
@@ -211,7 +211,7 @@ class Curriculum:
 @lru_cache(maxsize=4)
 def robot_reachability(world: World, robot_radius: float, robot_height: float) -> Reachability:
     """Where a robot of ``robot_radius`` [m] and ``robot_height`` [m] can drive from the world's start: the
-    :func:`~uncertnav_env.reachability.reachability` raster (0.05 m) that loading a world file checks its goals
+    :func:`~uncertnav_env.world.reachability.reachability` raster (0.05 m) that loading a world file checks its goals
     on; what reset options are checked against. Cached per world (the robots of a vector env share it; about
     50 ms for a university floor)."""
     return reachability(world, robot_radius, robot_height=robot_height)
@@ -225,7 +225,7 @@ def seen_free_space(world: World, lidar_height: float, robot) -> FreeSpace:
 
 
 class FloorPool:
-    """``count`` generated office floors (:func:`uncertnav_env.worldgen.generate_office`; floor ``i`` from
+    """``count`` generated office floors (:func:`uncertnav_env.world.generate.generate_office`; floor ``i`` from
     ``default_rng([seed, i])``) with their lidar grids and free space, each built once on first use: a
     procedural env with ``procedural_floors`` draws one per reset instead of generating a floor (about 100 ms)
     every time. Shared (read-only) by every env of a process with the same arguments (:func:`floor_pool`)."""
@@ -245,8 +245,8 @@ class FloorPool:
     def floor(self, i: int) -> tuple:
         """``(world, lidar, free_space)`` of floor ``i`` in ``[0, count)``."""
         if i not in self._floors:
-            from uncertnav_env.lidar import Lidar
-            from uncertnav_env.worldgen import generate_office
+            from uncertnav_env.sensing.lidar import Lidar
+            from uncertnav_env.world.generate import generate_office
 
             world = generate_office(np.random.default_rng([self.seed, i]))
             lidar = Lidar(world, self._lidar_config, self._robot.height)

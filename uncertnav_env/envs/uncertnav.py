@@ -19,14 +19,14 @@ from uncertnav_env.envs.tasks import (
     robot_reachability,
     seen_free_space,
 )
-from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.physics import Collision, Physics, RobotConfig, check_dt
-from uncertnav_env.render import Renderer, Window
-from uncertnav_env.world import World, load_world
+from uncertnav_env.render.renderer import Renderer, Window
+from uncertnav_env.sensing.lidar import Lidar, LidarConfig
+from uncertnav_env.world.model import World, load_world
 
 PROCEDURAL = "procedural"
-"""``world`` value: a new generated floor at every reset (:func:`uncertnav_env.worldgen.generate_office`)."""
+"""``world`` value: a new generated floor at every reset (:func:`uncertnav_env.world.generate.generate_office`)."""
 
 UNCERTAINTY_MODELS = (*UNCERTAINTY_ESTIMATORS, "oracle")
 """``uncertainty`` values: the shipped estimators, and ``"oracle"`` (the true distance y as y-hat, with a
@@ -53,10 +53,10 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     ## Description
 
-    The world (:mod:`uncertnav_env.world`) is a set of prisms with a material and a height interval. The robot
+    The world (:mod:`uncertnav_env.world.model`) is a set of prisms with a material and a height interval. The robot
     (a disc of radius 0.18 m and height H = 1.2 m) is simulated with Pymunk (:mod:`uncertnav_env.physics`); it
     collides with everything that reaches below H: walls, glass panes, table tops, bench seats. The lidar
-    (:mod:`uncertnav_env.lidar`, height h* = 0.3 m) sees only what crosses its scan plane: walls, mullions and
+    (:mod:`uncertnav_env.sensing.lidar`, height h* = 0.3 m) sees only what crosses its scan plane: walls, mullions and
     table legs, and glass only near normal incidence. ``info["true_distance"]`` carries the true
     robot-to-obstacle distance y of the paper's eq. 1 for every beam.
 
@@ -160,9 +160,9 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     obs, info = env.reset(seed=0, options={"start": (2.0, 3.0, 0.0), "goal": "coffee"})
     ```
 
-    * ``world``: built-in world name, world-file path, a :class:`~uncertnav_env.world.World`, or
+    * ``world``: built-in world name, world-file path, a :class:`~uncertnav_env.world.model.World`, or
       ``"procedural"``; ``procedural_floors``, ``floor_seed``: see Starting State.
-    * ``lidar``: :class:`~uncertnav_env.lidar.LidarConfig` (default ``LidarConfig()``).
+    * ``lidar``: :class:`~uncertnav_env.sensing.lidar.LidarConfig` (default ``LidarConfig()``).
     * ``robot``: :class:`~uncertnav_env.physics.RobotConfig` (default ``RobotConfig()``).
     * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"``, ``"mc_dropout"`` or, on H+ (beyond the paper),
       ``"laplace+"`` / ``"gaussian+"`` (:mod:`uncertnav_env.models.registry`): adds ``hallucinated`` and
@@ -312,7 +312,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                     int(procedural_floors), int(floor_seed), self.lidar_config, self.robot_config
                 )
         if self.procedural:
-            from uncertnav_env.worldgen import OfficeGenConfig, generate_office
+            from uncertnav_env.world.generate import OfficeGenConfig, generate_office
 
             self._generate = generate_office
             self.world = self._pool.floor(0)[0] if self._pool else generate_office(np.random.default_rng(0))
@@ -401,7 +401,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     @property
     def plan_space(self) -> FreeSpace:
         """The free space the ``waypoint`` path is planned over: that of the current world as the laser sees it
-        (``waypoint_map="laser"``, :meth:`~uncertnav_env.world.World.seen_by_laser`) or the true one
+        (``waypoint_map="laser"``, :meth:`~uncertnav_env.world.model.World.seen_by_laser`) or the true one
         (``"true"``); built on first use per world (about 20 ms for a university floor; once per floor of a
         procedural pool, shared by the envs of the process)."""
         if self.waypoint_map == "true":
@@ -660,7 +660,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         robot ``paths`` (a sequence of ``(K, 2)`` world points [m]) drawn under it."""
         if self._renderer is None:
             self._renderer = Renderer(self.world, self.robot_config.radius)
-        from uncertnav_env.render import FrameState
+        from uncertnav_env.render.renderer import FrameState
 
         x, y, y_hat, u_hat = self._last_scan if self._last else (None, None, None, None)
         state = FrameState(

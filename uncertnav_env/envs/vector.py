@@ -4,7 +4,7 @@ all of them per step.
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)`` builds
 :class:`UncertNavVectorEnv` for every registered id. Each robot is a full :class:`~.uncertnav.UncertNavEnv`
 (its own Pymunk space, generator, goal and episode) whose step is split in three phases: the physics and
-reward of every robot, then ONE :class:`~uncertnav_env.lidar.LidarBatch` kernel call (numba; over the cores
+reward of every robot, then ONE :class:`~uncertnav_env.sensing.lidar.LidarBatch` kernel call (numba; over the cores
 with ``threads``) for all scans and ONE batched estimator forward (H + U, or the 50 MC Dropout passes of all scans),
 then each robot's observation and info.
 
@@ -33,8 +33,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, check_actions, oracle_channels
-from uncertnav_env.lidar import LidarBatch
-from uncertnav_env.world import World, load_world
+from uncertnav_env.sensing.lidar import LidarBatch
+from uncertnav_env.world.model import World, load_world
 
 
 class UncertNavVectorEnv(VectorEnv):
@@ -46,7 +46,7 @@ class UncertNavVectorEnv(VectorEnv):
         render_mode: ``None`` or ``"rgb_array"`` (a frame of robot 0).
         autoreset_mode: ``"NextStep"`` (default) or ``"SameStep"`` (module docstring).
         threads: threads of the batched lidar call (numba) and network forward (torch): 1 (default: the
-            serial kernel, one torch thread) or more / ``"auto"`` (the cores; :class:`~uncertnav_env.lidar.LidarBatch`):
+            serial kernel, one torch thread) or more / ``"auto"`` (the cores; :class:`~uncertnav_env.sensing.lidar.LidarBatch`):
             faster on an idle machine, slower beside other busy threads (e.g. torch's during RL training).
         **env_kwargs: the :class:`~.uncertnav.UncertNavEnv` arguments, the same for every robot.
     """

@@ -8,35 +8,14 @@ the names: :mod:`.registry`. The torch-backed names load on first access, so imp
 does) does not import torch.
 """
 
-from importlib import import_module
-
+from uncertnav_env.lazy import homes_of, lazy_getattr
 from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS, UNCERTAINTY_ESTIMATORS
 
-_LAZY = {
-    "DISTRIBUTIONS": "distributions",
-    "ErrorDistribution": "distributions",
-    "get_distribution": "distributions",
-    "register_distribution": "distributions",
-    "WEIGHTS_DIR": "estimators",
-    "Estimator": "estimators",
-    "HallucinationEstimator": "estimators",
-    "MCDropoutEstimator": "estimators",
-    "UncertaintyEstimator": "estimators",
-    "WeightsFileError": "estimators",
-    "load_estimator": "estimators",
-    "load_estimator_file": "estimators",
-    "weights_path": "estimators",
-    "HallucinationNet": "networks",
-    "HallucinationPlusNet": "networks",
-    "UncertaintyNet": "networks",
-    "inference_network": "networks",
-}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(import_module(f"uncertnav_env.models.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-__all__ = ["ESTIMATORS", "ESTIMATOR_NAMES", "UNCERTAINTY_ESTIMATORS", *_LAZY]
+_HOMES = homes_of(
+    distributions="DISTRIBUTIONS ErrorDistribution get_distribution register_distribution",
+    estimators="WEIGHTS_DIR Estimator HallucinationEstimator MCDropoutEstimator UncertaintyEstimator WeightsFileError "
+    "load_estimator load_estimator_file weights_path",
+    networks="HallucinationNet HallucinationPlusNet UncertaintyNet inference_network",
+)
+__getattr__ = lazy_getattr(__name__, _HOMES)
+__all__ = ["ESTIMATORS", "ESTIMATOR_NAMES", "UNCERTAINTY_ESTIMATORS", *_HOMES]

@@ -3,7 +3,7 @@
 It is the "teleoperator" of the benchmark's mapping run, the expert of the demo and of the teaching mode, the
 shortest safe path of the evaluation's SPL, and the route of the data collector. It plans with navfn
 (:class:`~uncertnav_env.planning.navfn.NavfnPlanner`) on the reachability raster of the collidable solids
-(:func:`~uncertnav_env.reachability.reachability`, the one world rasteriser, ``cells="centres"``): a cell is
+(:func:`~uncertnav_env.world.reachability.reachability`, the one world rasteriser, ``cells="centres"``): a cell is
 LETHAL when a disc of radius ``clearance`` (the robot radius plus a safety margin) centred there touches a solid,
 exactly on the polygons, and the cost decays ``costmap_2d``-style out to ``cost_distance`` beyond, so routes keep
 clear of what the lidar cannot see.
@@ -16,8 +16,8 @@ import numpy as np
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap
 from uncertnav_env.planning.navfn import NavfnPlanner
-from uncertnav_env.reachability import Reachability, reachability
-from uncertnav_env.world import World
+from uncertnav_env.world.model import World
+from uncertnav_env.world.reachability import Reachability, reachability
 
 COST_DISTANCE = 0.65
 """Distance [m] beyond the lethal clearance over which the ground-truth costmap's cost decays to zero."""

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
 from uncertnav_env.outpaths import OutputLock, OutputPathError, check_file
-from uncertnav_env.render import import_pygame, to_surface
+from uncertnav_env.render.renderer import import_pygame, to_surface
 from uncertnav_env.teaching.keys import COMMAND_OF, help_text
 from uncertnav_env.teaching.session import TeachConfig, TeachSession
 
@@ -45,7 +45,7 @@ class App:
         """Frames of the video once it is written (:meth:`close`)."""
         self.pg = import_pygame("uncertnav-teach", extra="teach")  # before the video's temporary file
         if record is not None:
-            from uncertnav_env.video import VideoWriter
+            from uncertnav_env.render.video import VideoWriter
 
             self.recorder = VideoWriter(record, fps=min(self.fps, self.speed / session.base.dt))
         self.screen = None

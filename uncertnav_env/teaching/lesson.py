@@ -25,7 +25,7 @@ import numpy as np
 
 from uncertnav_env.planning.expert import ground_truth_planner
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
-from uncertnav_env.render import Layers
+from uncertnav_env.render.renderer import Layers
 from uncertnav_env.teaching.session import TeachConfig, TeachSession
 
 WORLD = "teaching_room"
@@ -264,7 +264,7 @@ def record_lesson(
     """Play the lesson without a window into a video (``.mp4`` or ``.gif``, :data:`FPS` frames/s); returns the
     number of frames. ``max_ticks`` stops early (a short preview); ``session`` reuses a session of
     :data:`WORLD` (else one is made from ``uncertainty``, ``width`` and ``seed``)."""
-    from uncertnav_env.video import VideoWriter
+    from uncertnav_env.render.video import VideoWriter
 
     if session is None:
         session = TeachSession(TeachConfig(world=WORLD, uncertainty=uncertainty, width=width, seed=seed))

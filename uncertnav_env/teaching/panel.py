@@ -10,8 +10,8 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw
 
-from uncertnav_env import render
-from uncertnav_env.render import Renderer, font
+from uncertnav_env.render import renderer as render
+from uncertnav_env.render.renderer import Renderer, font
 from uncertnav_env.teaching.keys import help_lines
 
 HUD_HEIGHT = 48

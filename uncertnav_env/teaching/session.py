@@ -1,5 +1,5 @@
 """A teaching session: the env with its network channels, the robot's own maps (the Algorithm-1 uncertainty map
-of :class:`~uncertnav_env.wrappers.UncertaintyMapWrapper` and a laser-only SLAM map), planning on them, a
+of :class:`~uncertnav_env.envs.map_wrapper.UncertaintyMapWrapper` and a laser-only SLAM map), planning on them, a
 pure-pursuit follower, and the picture of it all. No window here: :mod:`uncertnav_env.teaching.app` shows the
 frames with pygame, :mod:`uncertnav_env.teaching.lesson` scripts a session, and tests drive it directly.
 
@@ -21,6 +21,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 from scipy.special import expit
 
+from uncertnav_env.envs.map_wrapper import UncertaintyMapWrapper
 from uncertnav_env.envs.uncertnav import UncertNavEnv
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.laser_map import LaserOccupancyMap
@@ -28,12 +29,11 @@ from uncertnav_env.mapping.rosmap import RosMap
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 from uncertnav_env.planning.navfn import NavfnPlanner
-from uncertnav_env.render import FrameState, Layers, Renderer
+from uncertnav_env.render.renderer import FrameState, Layers, Renderer
 from uncertnav_env.teaching import panel
 from uncertnav_env.teaching.keys import ANGULAR_STEP, LINEAR_STEP
 from uncertnav_env.validate import is_int
-from uncertnav_env.world import World
-from uncertnav_env.wrappers import UncertaintyMapWrapper
+from uncertnav_env.world.model import World
 
 UNCERTAINTY_THRESHOLDS = (0.75, 0.02)
 """(occupied, free) of the uncertainty map's scale-mode encoding (the paper's, as in the benchmark)."""

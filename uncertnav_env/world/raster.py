@@ -6,7 +6,7 @@
   square touches a solid's footprint (``cells="touched"``), so a 2 cm glass pane still occupies a continuous band
   of cells that no plan can cross without a waypoint inside it. :func:`label_solids` does the same with one label
   per obstacle (the per-obstacle breakdown of the benchmark).
-* **Reachability** (:mod:`uncertnav_env.reachability`): the cells whose centre lies in a solid grown by the
+* **Reachability** (:mod:`uncertnav_env.world.reachability`): the cells whose centre lies in a solid grown by the
   robot radius (``grow``, its exact Minkowski sum with the disc as a polygon buffer; ``cells="centres"``).
 * **The scoring disc** of the benchmark: the ground-truth cells dilated by the robot radius on the grid
   (:func:`disc_cells`), as ``costmap_2d`` inflates, so a plan that keeps out of the inscribed radius of the known
@@ -24,7 +24,7 @@ import numpy as np
 import shapely
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.world import Solid, solid_footprints
+from uncertnav_env.world.model import Solid, solid_footprints
 
 CellRule = Literal["touched", "centres"]
 BUFFER_SEGMENTS = 4

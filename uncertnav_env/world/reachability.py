@@ -1,12 +1,12 @@
 """Where a disc robot can go in a world: the free configuration space reachable from the start.
 
 One raster serves every user: loading a world checks that the start and every goal are reachable
-(:func:`check_reachable`, called by :func:`uncertnav_env.world.load_world`), the benchmark excludes unreachable
+(:func:`check_reachable`, called by :func:`uncertnav_env.world.model.load_world`), the benchmark excludes unreachable
 goals on request (:func:`without_unreachable_goals`), the procedural generator validates its floors
-(:mod:`uncertnav_env.worldgen`), and tasks can be sampled over reachable free space
+(:mod:`uncertnav_env.world.generate`), and tasks can be sampled over reachable free space
 (:meth:`Reachability.points`, :meth:`Reachability.sample`).
 
-Raster (the world rasteriser :func:`~uncertnav_env.mapping.ground_truth.rasterize_solids`, ``cells="centres"``):
+Raster (the world rasteriser :func:`~uncertnav_env.world.raster.rasterize_solids`, ``cells="centres"``):
 every collidable solid is grown by the robot radius (its exact Minkowski sum with the disc, a polygon buffer) and
 a cell is blocked when its centre lies in a grown solid, so even a 2 cm glass pane blocks a band of
 cells. The reached region is the 4-connected component of the start cell; between two adjacent free centres the
@@ -17,7 +17,7 @@ up to 0.035 m closer at its cell centre), when a clear straight segment leads to
 A margin of cells around the world lets an unenclosed world leak to the raster border (``enclosed`` False).
 
 This module imports only numpy and shapely (the flood fill joins the raster's row runs with numpy), so the
-check adds about 50 ms to :func:`~uncertnav_env.world.load_world` on the built-in floors and no heavy imports.
+check adds about 50 ms to :func:`~uncertnav_env.world.model.load_world` on the built-in floors and no heavy imports.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ import numpy as np
 import shapely
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.mapping.ground_truth import rasterize_solids
 from uncertnav_env.physics import RobotConfig
-from uncertnav_env.world import World, WorldFileError, solid_footprints
+from uncertnav_env.world.model import World, WorldFileError, solid_footprints
+from uncertnav_env.world.raster import rasterize_solids
 
 _ROBOT = RobotConfig()
 _SNAP_CELLS = 2
@@ -215,7 +215,7 @@ def unreachable_places(world: World, reach: Reachability | None = None) -> list[
 def check_reachable(
     world: World, robot_radius: float = _ROBOT.radius, robot_height: float = _ROBOT.height
 ) -> None:
-    """Raise :class:`UnreachableError` (a :class:`~uncertnav_env.world.WorldFileError`) listing the start and goals
+    """Raise :class:`UnreachableError` (a :class:`~uncertnav_env.world.model.WorldFileError`) listing the start and goals
     a robot of ``robot_radius`` [m] and ``robot_height`` [m] cannot reach."""
     places = unreachable_places(world, reachability(world, robot_radius, robot_height=robot_height))
     if places:

@@ -650,7 +650,7 @@ def load_world(name_or_path: str | os.PathLike[str], *, check_reachable: bool = 
 
     With ``check_reachable`` (the default), a robot of the default size (:class:`~uncertnav_env.physics.
     RobotConfig`) must reach the start's free space and every goal, else
-    :class:`~uncertnav_env.reachability.UnreachableError` (a :class:`WorldFileError`) lists the places.
+    :class:`~uncertnav_env.world.reachability.UnreachableError` (a :class:`WorldFileError`) lists the places.
 
     Raises :class:`TypeError` for a value that is neither, :class:`FileNotFoundError` for a name that is
     neither a file nor a built-in world, and :class:`WorldFileError` for a file that cannot be read or is
@@ -677,7 +677,7 @@ def load_world(name_or_path: str | os.PathLike[str], *, check_reachable: bool = 
 
 def _reachable(world: World, check: bool) -> World:
     if check:
-        from uncertnav_env.reachability import check_reachable  # imports physics: only when checking
+        from uncertnav_env.world.reachability import check_reachable  # imports physics: only when checking
 
         check_reachable(world)
     return world

@@ -2,7 +2,7 @@
 
 :func:`from_ros_map` turns a map_server map (``slam.yaml``, what a laser SLAM saw) and optionally a second map
 of the same grid marking the obstacles the laser does not see (``invisible``: glass, table tops; e.g. the
-hand-annotated ground truth of the benchmark's external-maps mode) into a :class:`~uncertnav_env.world.World`:
+hand-annotated ground truth of the benchmark's external-maps mode) into a :class:`~uncertnav_env.world.model.World`:
 
 * occupied cells of the SLAM map (ROS value 100) become opaque ``block`` obstacles (``concrete``, ``height``);
 * unknown cells (-1) become solid too (``unknown="solid"``, the default: the robot cannot leave the mapped
@@ -27,8 +27,8 @@ import numpy as np
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, read_ros_map
-from uncertnav_env.reachability import check_reachable
-from uncertnav_env.world import MATERIALS, World, WorldFileError, load_goals, world_from_dict
+from uncertnav_env.world.model import MATERIALS, World, WorldFileError, load_goals, world_from_dict
+from uncertnav_env.world.reachability import check_reachable
 
 TOP_Z = (0.70, 0.75)
 """Height interval [m] of invisible cells of an opaque material: a table top above the 0.3 m scan plane."""

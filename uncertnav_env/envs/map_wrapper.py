@@ -27,7 +27,7 @@ from uncertnav_env.mapping.spline import SplineModel
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
 from uncertnav_env.models.registry import ESTIMATORS
 from uncertnav_env.validate import is_int
-from uncertnav_env.world import World
+from uncertnav_env.world.model import World
 
 SPLINE_OF = {name: kind.spline for name, kind in ESTIMATORS.items() if kind.spline} | {"oracle": "laplace"}
 """The measurement-model spline of each env ``uncertainty`` channel (MC Dropout's std is a Gaussian scale)."""

@@ -49,7 +49,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from uncertnav_env.data import ScanDataset, check_fields, load_dataset
+from uncertnav_env.estimator_training.collect import ScanDataset, check_fields, load_dataset
 from uncertnav_env.models.distributions import get_distribution
 from uncertnav_env.models.estimators import (
     WEIGHTS_DIR,

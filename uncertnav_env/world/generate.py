@@ -1,8 +1,8 @@
 """Seeded procedural office floors and the raster reachability check used to validate every world.
 
 :func:`generate_office` builds a world-file mapping (the same format as ``worlds/*.yaml``) and passes it
-through :func:`~uncertnav_env.world.world_from_dict`, so generated worlds are validated like files and can be
-saved with :func:`~uncertnav_env.world.save_world`. :func:`~uncertnav_env.reachability.reachability` (re-exported
+through :func:`~uncertnav_env.world.model.world_from_dict`, so generated worlds are validated like files and can be
+saved with :func:`~uncertnav_env.world.model.save_world`. :func:`~uncertnav_env.world.reachability.reachability` (re-exported
 here) answers which goals a disc robot can reach from the start on a raster of the collidable solids.
 
 A floor is built in four steps, each a small class or function over one shared :class:`_Plan`:
@@ -23,8 +23,7 @@ import numpy as np
 import scipy.ndimage
 import shapely
 
-from uncertnav_env.reachability import Reachability, reachability  # noqa: F401 (re-exported)
-from uncertnav_env.world import (
+from uncertnav_env.world.model import (
     SHELF_DEFAULTS,
     WORLD_FORMAT,
     WORLD_FORMAT_VERSION,
@@ -32,6 +31,7 @@ from uncertnav_env.world import (
     solid_footprints,
     world_from_dict,
 )
+from uncertnav_env.world.reachability import Reachability, reachability  # noqa: F401 (re-exported)
 
 Range = tuple[float, float]
 
@@ -215,7 +215,7 @@ TABLE_SIZES = (
 """Table footprints ``(length, width)`` [m]: bistro to meeting table (paper: 0.7 x 0.7 up to 2 x 1.3)."""
 
 LEG_INSET = 0.03
-"""How far [m] the world file insets legs from the corners of a top (uncertnav_env.world)."""
+"""How far [m] the world file insets legs from the corners of a top (uncertnav_env.world.model)."""
 
 DIVERSE_OFFICE = OfficeGenConfig(
     glass_front_probability=0.35,

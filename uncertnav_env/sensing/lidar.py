@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from uncertnav_env.raycast import (
+from uncertnav_env.sensing.raycast import (
     COLLIDABLE,
     OPAQUE,
     SPECULAR,
@@ -40,11 +40,11 @@ from uncertnav_env.raycast import (
     stack_grids,
 )
 from uncertnav_env.validate import is_int
-from uncertnav_env.world import World
+from uncertnav_env.world.model import World
 
 GRID_CELL_SIZE = 1.0
 """Largest cell size [m] of the ray-casting acceleration grid: about the spacing of indoor clutter. Denser
-worlds (map-derived ones) get smaller cells (:func:`~uncertnav_env.raycast.adaptive_cell_size`)."""
+worlds (map-derived ones) get smaller cells (:func:`~uncertnav_env.sensing.raycast.adaptive_cell_size`)."""
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ def _real(value: object) -> float:
 
 def flagged_segments(world: World, lidar_height: float, robot_height: float) -> tuple[np.ndarray, np.ndarray]:
     """All solid edges ``(S, 4)`` rows ``x0, y0, x1, y1`` [m] that matter to a lidar at ``lidar_height`` [m]
-    or to a robot of ``robot_height`` [m], with their :mod:`~uncertnav_env.raycast` flags ``(S,)``."""
+    or to a robot of ``robot_height`` [m], with their :mod:`~uncertnav_env.sensing.raycast` flags ``(S,)``."""
     polygons, flags = [], []
     for solid in world.solids:
         seen = solid.visible_at(lidar_height)
@@ -137,12 +137,12 @@ def flagged_segments(world: World, lidar_height: float, robot_height: float) -> 
 
 
 class Lidar:
-    """Simulated 2D lidar over a :class:`~uncertnav_env.world.World`, also measuring the true distance ``y``.
+    """Simulated 2D lidar over a :class:`~uncertnav_env.world.model.World`, also measuring the true distance ``y``.
 
     The solid edges and the acceleration grid are built once; each :meth:`scan` is one compiled kernel call
-    (:func:`~uncertnav_env.raycast.cast_scan`) over all poses and beams. Read-only attributes: ``segments``
+    (:func:`~uncertnav_env.sensing.raycast.cast_scan`) over all poses and beams. Read-only attributes: ``segments``
     ``(S, 4)`` [m] and ``flags`` ``(S,)`` (:func:`flagged_segments`), ``grid``
-    (:class:`~uncertnav_env.raycast.SegmentGrid` of those segments, collinear ones merged, in cells sized by
+    (:class:`~uncertnav_env.sensing.raycast.SegmentGrid` of those segments, collinear ones merged, in cells sized by
     their density), ``native_angles`` and ``beam_angles`` [rad].
 
     Noise model (only when :meth:`scan` gets an ``rng``): independent Gaussian range noise of standard
@@ -263,7 +263,7 @@ class LidarBatch:
 
 
 def _kernel_arrays(stack: GridStack) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The ``stack`` argument of :func:`~uncertnav_env.raycast.cast_scan` (built once, not per scan)."""
+    """The ``stack`` argument of :func:`~uncertnav_env.sensing.raycast.cast_scan` (built once, not per scan)."""
     return stack.geometries, stack.cell_base, stack.cell_start, stack.entries
 
 

@@ -195,7 +195,7 @@ def _benchmark_parser() -> argparse.ArgumentParser:
 def benchmark_main(argv: list[str] | None = None) -> int:
     from uncertnav_env import collision
     from uncertnav_env.collision.outdir import RESULT_ENTRIES, RESULTS
-    from uncertnav_env.world import load_goals, load_world
+    from uncertnav_env.world.model import load_goals, load_world
 
     args = _benchmark_parser().parse_args(argv)
     if args.trips < 1:
@@ -337,7 +337,7 @@ def demo_main(argv: list[str] | None = None) -> int:
 
 @_reports_user_errors("uncertnav-collect")
 def collect_main(argv: list[str] | None = None) -> int:
-    from uncertnav_env import data
+    from uncertnav_env.estimator_training import collect as data
 
     p = argparse.ArgumentParser(
         prog="uncertnav-collect", description="Record the training and validation sets."
@@ -355,7 +355,7 @@ def collect_main(argv: list[str] | None = None) -> int:
 
 @_reports_user_errors("uncertnav-train")
 def train_main(argv: list[str] | None = None) -> int:
-    from uncertnav_env import training
+    from uncertnav_env.estimator_training import fit as training
 
     p = argparse.ArgumentParser(prog="uncertnav-train", description="Train one network from scratch.")
     p.add_argument("model", choices=ESTIMATOR_NAMES)
@@ -377,8 +377,8 @@ def train_main(argv: list[str] | None = None) -> int:
 
 @_reports_user_errors("uncertnav-world")
 def world_main(argv: list[str] | None = None) -> int:
-    from uncertnav_env.world import save_world
-    from uncertnav_env.world_from_map import from_ros_map
+    from uncertnav_env.world.from_map import from_ros_map
+    from uncertnav_env.world.model import save_world
 
     p = argparse.ArgumentParser(prog="uncertnav-world", description="World files from other sources.")
     sub = p.add_subparsers(dest="command", required=True)

@@ -282,7 +282,7 @@ class TrainConfig:
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     """Overrides of :class:`PPOParams` / :class:`SACParams` fields."""
     map_wrapper: dict[str, Any] | None = None
-    """Arguments of the uncertainty-map wrapper (:mod:`uncertnav_env.wrappers`; ``{}``: its defaults) to add
+    """Arguments of the uncertainty-map wrapper (:mod:`uncertnav_env.envs.map_wrapper`; ``{}``: its defaults) to add
     the ``"map"`` image to the observations of training and evaluation; None: no map."""
     tensorboard: bool = True
     torch_threads: int = 1
@@ -383,7 +383,7 @@ def make_evaluation_env(
 ):
     """The single env a run is evaluated on: its id, world and options (without curriculum) unless given,
     with its map wrapper."""
-    from uncertnav_env.wrappers import UncertaintyMapWrapper
+    from uncertnav_env.envs.map_wrapper import UncertaintyMapWrapper
 
     env_id = env_id or config.env_id
     kwargs = dict(config.env_kwargs) if env_kwargs is None else dict(env_kwargs)

@@ -10,7 +10,7 @@ names ``{name_prefix}-episode-{i}.mp4`` / ``-step-{i}``) plus ``video_format`` (
 works on any env whose ``render()`` returns ``(H, W, 3)`` uint8 frames::
 
     import gymnasium as gym
-    from uncertnav_env.video import RecordVideo
+    from uncertnav_env.render.video import RecordVideo
 
     env = RecordVideo(gym.make("UncertNavTeaching-v0", render_mode="rgb_array"), "videos",
                       episode_trigger=lambda i: i == 0, video_format="gif")
@@ -152,9 +152,9 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
         disable_logger: accepted for compatibility (imageio prints nothing).
         video_format: ``"mp4"`` or ``"gif"``.
         frame_width: width [px] of the video frames, e.g. 1280 or 1920 for a projector. An UncertNav env's
-            frames are drawn at that width (:class:`~uncertnav_env.render.Renderer` with ``width``, from the
+            frames are drawn at that width (:class:`~uncertnav_env.render.renderer.Renderer` with ``width``, from the
             observation and info of each step); any other env's frames are scaled. Default: ``render()``'s.
-        layers: for UncertNav envs with ``frame_width``, what to draw (:class:`~uncertnav_env.render.Layers`).
+        layers: for UncertNav envs with ``frame_width``, what to draw (:class:`~uncertnav_env.render.renderer.Layers`).
     """
 
     def __init__(
@@ -217,7 +217,7 @@ class RecordVideo(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self.frame_width is None:
             return self.env.render()
         if self._last is not None and hasattr(base, "lidar") and hasattr(base, "world"):
-            from uncertnav_env.render import FrameState, Renderer
+            from uncertnav_env.render.renderer import FrameState, Renderer
 
             if self._renderer is None or self._renderer_world is not base.world:
                 self._renderer = Renderer(base.world, base.robot_config.radius, width=self.frame_width)

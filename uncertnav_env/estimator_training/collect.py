@@ -6,15 +6,15 @@ goals and to random places (exploration), following a shortest path on a raster 
 with a reactive controller that slows down and turns away from anything the robot could hit (it sees the
 true distance y, as the operator sees tables and glass), a random wander on the turn rate, random cruise
 speeds and occasional look-around turns on the spot. Every ``record_every``-th physics step it records the
-pose, the noisy laser ``x`` and the true distance ``y`` of :class:`~uncertnav_env.lidar.Lidar`.
+pose, the noisy laser ``x`` and the true distance ``y`` of :class:`~uncertnav_env.sensing.lidar.Lidar`.
 
 :func:`collect_datasets` writes the three splits of the paper's setup: ``train`` (procedural offices from
-:func:`~uncertnav_env.worldgen.generate_office` plus the built-in floors ``university_floor`` and
+:func:`~uncertnav_env.world.generate.generate_office` plus the built-in floors ``university_floor`` and
 ``office_floor3``) and the validation sets ``val2f`` (``university_floor``) and ``val3f``
 (``office_floor3``), recorded on separate trajectories from independent seeds and never used for training.
 
 Seed ranges: the generated training floors (:func:`training_floor`) use the diverse generator configuration
-:data:`~uncertnav_env.worldgen.DIVERSE_OFFICE` on procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed``
+:data:`~uncertnav_env.world.generate.DIVERSE_OFFICE` on procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed``
 (1,000,000 for the shipped data, dataset seed 0), floor ``i`` from ``default_rng([floor seed, i])`` as the
 env's ``floor_seed`` numbers them. Floor seeds ``0 <= floor_seed < 1,000,000`` are therefore held out from
 training: the env's procedural floors and the generalisation benchmark use them.
@@ -54,11 +54,11 @@ import numpy as np
 import scipy.ndimage
 
 from uncertnav_env.atomic import atomic_write_bytes
-from uncertnav_env.lidar import Lidar, LidarConfig
 from uncertnav_env.physics import Physics, RobotConfig
 from uncertnav_env.safe_io import parse_json
-from uncertnav_env.world import World, load_world
-from uncertnav_env.worldgen import DIVERSE_OFFICE, generate_office
+from uncertnav_env.sensing.lidar import Lidar, LidarConfig
+from uncertnav_env.world.generate import DIVERSE_OFFICE, generate_office
+from uncertnav_env.world.model import World, load_world
 
 DATASET_FORMAT = "uncertnav-scans"
 DATASET_VERSION = 1
@@ -472,8 +472,8 @@ def load_dataset(path: os.PathLike[str] | str) -> ScanDataset:
 
 
 def training_floor(seed: int, index: int) -> World:
-    """Generated training floor ``index`` of dataset ``seed``: :func:`~uncertnav_env.worldgen.generate_office`
-    with :data:`~uncertnav_env.worldgen.DIVERSE_OFFICE` on ``default_rng([TRAIN_FLOOR_SEED_BASE + seed,
+    """Generated training floor ``index`` of dataset ``seed``: :func:`~uncertnav_env.world.generate.generate_office`
+    with :data:`~uncertnav_env.world.generate.DIVERSE_OFFICE` on ``default_rng([TRAIN_FLOOR_SEED_BASE + seed,
     index])``, i.e. floor ``index`` of procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed`` (see
     :data:`TRAIN_FLOOR_SEED_BASE`)."""
     if not 0 <= seed < TRAIN_FLOOR_SEED_BASE:

@@ -24,7 +24,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.world import World
+from uncertnav_env.world.model import World
 
 RGB = tuple[int, int, int]
 

@@ -1,0 +1,1 @@
+"""The command-line entry points: one thin module per command; no argument parsing anywhere else."""

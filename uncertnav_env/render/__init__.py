@@ -1,0 +1,11 @@
+"""Drawing what the env and the benchmark hold: frames (:mod:`.renderer`) and video files (:mod:`.video`).
+Rendering only reads state. Names load on first use."""
+
+from uncertnav_env.lazy import homes_of, lazy_getattr
+
+_HOMES = homes_of(
+    renderer="Renderer Window FrameState Layers LAYER_NAMES DEFAULT_LAYERS",
+    video="VideoWriter RecordVideo write_video",
+)
+__getattr__ = lazy_getattr(__name__, _HOMES)
+__all__ = sorted(_HOMES)
