@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _out import locked_out
 from loglikelihood import surface_votes  # the sibling benchmark (run from the repository root)
 
 ESTIMATORS = ("laplace", "laplace+")
@@ -114,9 +115,9 @@ def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, m
 def recording(set_name: str, data_dir: Path):
     """World and scans of a validation recording."""
     from uncertnav_env.estimator_training.collect import load_dataset
-    from uncertnav_env.physics import RobotConfig
+    from uncertnav_env.robot import RobotConfig
     from uncertnav_env.sensing.lidar import LidarConfig
-    from uncertnav_env.world.model import load_world
+    from uncertnav_env.world.loader import load_world
 
     data = load_dataset(data_dir / f"{set_name}.npz")
     meta = data.metadata
@@ -129,9 +130,9 @@ def mapping_run(world_name: str):
     from uncertnav_env.collision import BenchmarkConfig
     from uncertnav_env.collision.mapping_run import record_mapping_run
     from uncertnav_env.mapping import GridSpec
-    from uncertnav_env.physics import RobotConfig
+    from uncertnav_env.robot import RobotConfig
     from uncertnav_env.sensing.lidar import Lidar, LidarConfig
-    from uncertnav_env.world.model import load_world
+    from uncertnav_env.world.loader import load_world
 
     config, world = BenchmarkConfig(), load_world(world_name)
     robot = RobotConfig(radius=config.costmap.robot_radius)
@@ -149,27 +150,30 @@ def main() -> None:
     p.add_argument("--min-beams", type=int, default=50, help="obstacles with fewer hidden beams are left out")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/hidden_obstacle_beams.json"))
     args = p.parse_args()
-    t0 = time.perf_counter()
-    sources = {s: (recording, s, args.data_dir) for s in SETS}
-    sources |= {f"mapping_run_{w}": (mapping_run, w) for w in MAPPING_RUNS}
-    from uncertnav_env.models import load_estimator
+    with locked_out(p, args.out):
+        t0 = time.perf_counter()
+        sources = {s: (recording, s, args.data_dir) for s in SETS}
+        sources |= {f"mapping_run_{w}": (mapping_run, w) for w in MAPPING_RUNS}
+        from uncertnav_env.models import load_estimator
 
-    estimators = {name: load_estimator(name, threads=2) for name in ESTIMATORS}
-    sets = {}
-    for key, (load, *where) in sources.items():
-        world, scans = load(*where)
-        sets[key] = per_obstacle(world, scans, estimators, args.gap, args.tolerance, args.min_beams)
-    from uncertnav_env.atomic import atomic_write_text
+        estimators = {name: load_estimator(name, threads=2) for name in ESTIMATORS}
+        sets = {}
+        for key, (load, *where) in sources.items():
+            world, scans = load(*where)
+            sets[key] = per_obstacle(world, scans, estimators, args.gap, args.tolerance, args.min_beams)
+        from uncertnav_env.atomic import atomic_write_text
 
-    out = {"benchmark": "hidden_obstacle_beams", "gap_m": args.gap, "tolerance_m": args.tolerance,
-           "estimators": list(ESTIMATORS), "sets": sets, "wall_s": time.perf_counter() - t0}  # fmt: skip
-    atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
-    for s, r in sets.items():
-        print(f"{s} ({r['world']}): {r['hidden_beams']} hidden beams, {r['matched_within_5cm']:.1%} matched")
-        for row in r["obstacles"]:
-            print(f"  obstacles[{row['obstacle']}] {row['part']:<14} {row['beams']:>6} beams  "
-                  + "  ".join(f"{n}: pulled {row[f'{n}_pulled_in']:.0%}, missed {row[f'{n}_missed']:.0%}, vote {row[f'{n}_vote_mean']:+.2f}"
-                              for n in ESTIMATORS))  # fmt: skip
+        out = {"benchmark": "hidden_obstacle_beams", "gap_m": args.gap, "tolerance_m": args.tolerance,
+               "estimators": list(ESTIMATORS), "sets": sets, "wall_s": time.perf_counter() - t0}  # fmt: skip
+        atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+        for s, r in sets.items():
+            print(
+                f"{s} ({r['world']}): {r['hidden_beams']} hidden beams, {r['matched_within_5cm']:.1%} matched"
+            )
+            for row in r["obstacles"]:
+                print(f"  obstacles[{row['obstacle']}] {row['part']:<14} {row['beams']:>6} beams  "
+                      + "  ".join(f"{n}: pulled {row[f'{n}_pulled_in']:.0%}, missed {row[f'{n}_missed']:.0%}, vote {row[f'{n}_vote_mean']:+.2f}"
+                                  for n in ESTIMATORS))  # fmt: skip
 
 
 if __name__ == "__main__":

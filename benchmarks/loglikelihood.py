@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _out import locked_out
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.collision import BenchmarkConfig
@@ -372,35 +373,36 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-scans", type=int, default=None, help="use only the first scans of each set")
     args = parser.parse_args(argv)
-    rng = np.random.default_rng(args.seed)
+    with locked_out(parser, args.out):
+        rng = np.random.default_rng(args.seed)
 
-    names = {*(name for name in DISTANCE.values() if name), *TABLE_I}
-    estimators = {n: load_estimator(n, args.weights_dir) for n in sorted(names)}
-    max_range = estimators["laplace"].max_range
-    results: dict = {"sets": {}, "paper_table_i": PAPER_TABLE_I}
-    for split in SETS:
-        data = load_dataset(args.data_dir / f"{split}.npz")
-        x, y = data.x[: args.max_scans], data.y[: args.max_scans]
-        results["sets"][split], outputs = evaluate_set(estimators, x, y, data.max_range, rng)
-        if split == "val2f":
-            panels = [(f"Ours ({n})", *outputs[n]) for n in ("laplace", "laplace+")]
-            panels.append(("MC Dropout", *outputs["mc_dropout"]))
-    results["h_plus_targets"] = h_plus_targets(results["sets"])
-    results["timings"] = timings(args.weights_dir, rng)
-    results["environment"] = {
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "machine": platform.machine(),
-        "torch_threads_default": torch.get_num_threads(),
-    }
-    draw_figure(args.figure, panels, max_range, rng)
-    draw_curves(args.curves, estimators)
-    results["figure"], results["curves"] = str(args.figure), str(args.curves)
-    print("\n".join(report_lines(results, float(np.log(max_range)))), file=sys.stderr)
-    text = json.dumps(results, indent=2)
-    print(text)
-    atomic_write_text(args.out, text + "\n")
-    return results
+        names = {*(name for name in DISTANCE.values() if name), *TABLE_I}
+        estimators = {n: load_estimator(n, args.weights_dir) for n in sorted(names)}
+        max_range = estimators["laplace"].max_range
+        results: dict = {"sets": {}, "paper_table_i": PAPER_TABLE_I}
+        for split in SETS:
+            data = load_dataset(args.data_dir / f"{split}.npz")
+            x, y = data.x[: args.max_scans], data.y[: args.max_scans]
+            results["sets"][split], outputs = evaluate_set(estimators, x, y, data.max_range, rng)
+            if split == "val2f":
+                panels = [(f"Ours ({n})", *outputs[n]) for n in ("laplace", "laplace+")]
+                panels.append(("MC Dropout", *outputs["mc_dropout"]))
+        results["h_plus_targets"] = h_plus_targets(results["sets"])
+        results["timings"] = timings(args.weights_dir, rng)
+        results["environment"] = {
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "machine": platform.machine(),
+            "torch_threads_default": torch.get_num_threads(),
+        }
+        draw_figure(args.figure, panels, max_range, rng)
+        draw_curves(args.curves, estimators)
+        results["figure"], results["curves"] = str(args.figure), str(args.curves)
+        print("\n".join(report_lines(results, float(np.log(max_range)))), file=sys.stderr)
+        text = json.dumps(results, indent=2)
+        print(text)
+        atomic_write_text(args.out, text + "\n")
+        return results
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _out import locked_out
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.mapping import GridSpec, LaserOccupancyMap, UncertaintyMap
@@ -109,31 +110,32 @@ def main(argv: list[str] | None = None) -> int:
         "--no-timing-check", action="store_true", help="check agreement only, not the time target"
     )
     args = ap.parse_args(argv)
-    result = run(args.seed, args.scans)
-    failures = [
-        f"{name}: kernel and Python reference differ by {case['max_abs_log_odds_diff_vs_python']:.3g} log-odds "
-        f"(> {AGREEMENT_TOL:g})"
-        for name, case in result["cases"].items()
-        if not case["agrees_with_reference"]
-    ]
-    timed_case = result["cases"][TIMED_CASE]
-    if not args.no_timing_check and not timed_case["meets_target"]:
-        failures.append(
-            f"{TIMED_CASE}: {timed_case['kernel_ms_per_scan']:.3f} ms per scan, over the "
-            f"{TARGET_MS_PER_SCAN} ms target"
-        )
-    result["check"] = {
-        "passed": not failures,
-        "failures": failures,
-        "timing_checked": not args.no_timing_check,
-    }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        atomic_write_text(Path(args.out), text + "\n")
-    for line in failures:
-        print(f"map_integration: check failed: {line}", file=sys.stderr)
-    return 1 if failures else 0
+    with locked_out(ap, args.out):
+        result = run(args.seed, args.scans)
+        failures = [
+            f"{name}: kernel and Python reference differ by {case['max_abs_log_odds_diff_vs_python']:.3g} log-odds "
+            f"(> {AGREEMENT_TOL:g})"
+            for name, case in result["cases"].items()
+            if not case["agrees_with_reference"]
+        ]
+        timed_case = result["cases"][TIMED_CASE]
+        if not args.no_timing_check and not timed_case["meets_target"]:
+            failures.append(
+                f"{TIMED_CASE}: {timed_case['kernel_ms_per_scan']:.3f} ms per scan, over the "
+                f"{TARGET_MS_PER_SCAN} ms target"
+            )
+        result["check"] = {
+            "passed": not failures,
+            "failures": failures,
+            "timing_checked": not args.no_timing_check,
+        }
+        text = json.dumps(result, indent=2)
+        print(text)
+        if args.out:
+            atomic_write_text(Path(args.out), text + "\n")
+        for line in failures:
+            print(f"map_integration: check failed: {line}", file=sys.stderr)
+        return 1 if failures else 0
 
 
 def run(seed: int, scans: int) -> dict:

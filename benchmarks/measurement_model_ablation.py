@@ -15,7 +15,10 @@ import json
 import math
 from pathlib import Path
 
+from _out import check_out
+
 from uncertnav_env.collision import PAPER_METHODS, BenchmarkConfig, MapMethod, run_benchmark
+from uncertnav_env.collision.outdir import RESULT_ENTRIES, RESULTS
 
 SQRT2 = math.sqrt(2.0)
 METHODS = (
@@ -49,6 +52,7 @@ def main() -> None:
     p.add_argument("--trips", type=int, default=400)
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/ablation"))
     args = p.parse_args()
+    check_out(p, args.out, RESULT_ENTRIES, RESULTS)  # now, not after the mapping run; run_benchmark locks it
     config = BenchmarkConfig(
         world=args.world, trips=args.trips, seeds=(args.seed,), drive=False, methods=METHODS
     )

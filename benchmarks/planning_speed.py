@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _out import locked_out
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -214,7 +215,7 @@ def csgraph_reference(costs: np.ndarray, goals: np.ndarray, trips, planner: Navf
 
 def world_case(name: str, seed: int, trips: int) -> dict:
     """The same protocol on a built-in world: every solid the robot can hit rasterised as lethal."""
-    from uncertnav_env.world.model import WORLDS_DIR, load_world
+    from uncertnav_env.world.loader import WORLDS_DIR, load_world
     from uncertnav_env.world.raster import rasterize_solids
 
     world = load_world(WORLDS_DIR / f"{name}.yaml")
@@ -237,50 +238,53 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--world", default=None, help="also run on this built-in world (e.g. university_floor)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    rng = np.random.default_rng(args.seed)
+    with locked_out(ap, args.out):
+        rng = np.random.default_rng(args.seed)
 
-    warm = NavfnPlanner(np.zeros((8, 8), np.uint8), GridSpec((0.0, 0.0), RESOLUTION, (8, 8)))
-    warm.plan(np.array([0.05, 0.05]), np.array([0.3, 0.3]))  # load or compile the numba kernels
+        warm = NavfnPlanner(np.zeros((8, 8), np.uint8), GridSpec((0.0, 0.0), RESOLUTION, (8, 8)))
+        warm.plan(np.array([0.05, 0.05]), np.array([0.3, 0.3]))  # load or compile the numba kernels
 
-    grid = GridSpec((0.0, 0.0), RESOLUTION, SHAPE)
-    static = synthetic_floor(rng)
-    t = time.perf_counter()
-    costs = build_costmap(static, [], grid)
-    costmap_ms = 1e3 * (time.perf_counter() - t)
-    goals = draw_goals(NavfnPlanner(costs, grid), costs, rng, N_GOALS)  # its own planner: no fields reused
-    trips = trip_sequence(rng, N_GOALS, args.trips)
-    synthetic = run_trips(costs, grid, goals, trips)
-    planner = synthetic.pop("planner")
-    reference = csgraph_reference(costs, goals, trips, planner, min(args.csgraph_goals, N_GOALS))
-    result = {
-        "benchmark": "planning_speed",
-        "seed": args.seed,
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-        },
-        "target_ms_per_plan": 10.0,
-        "synthetic_floor": {
-            "shape": list(SHAPE),
-            "resolution_m": RESOLUTION,
-            "build_costmap_ms": costmap_ms,
-            "costmap_cells": {
-                "free": int((costs == 0).sum()),
-                "inflated": int(((costs > 0) & (costs < 253)).sum()),
-                "blocked": int((costs >= 253).sum()),
+        grid = GridSpec((0.0, 0.0), RESOLUTION, SHAPE)
+        static = synthetic_floor(rng)
+        t = time.perf_counter()
+        costs = build_costmap(static, [], grid)
+        costmap_ms = 1e3 * (time.perf_counter() - t)
+        goals = draw_goals(
+            NavfnPlanner(costs, grid), costs, rng, N_GOALS
+        )  # its own planner: no fields reused
+        trips = trip_sequence(rng, N_GOALS, args.trips)
+        synthetic = run_trips(costs, grid, goals, trips)
+        planner = synthetic.pop("planner")
+        reference = csgraph_reference(costs, goals, trips, planner, min(args.csgraph_goals, N_GOALS))
+        result = {
+            "benchmark": "planning_speed",
+            "seed": args.seed,
+            "machine": {
+                "cpus": os.cpu_count(),
+                "python": sys.version.split()[0],
+                "platform": platform.platform(),
             },
-            **synthetic,
-            "csgraph_8connected": reference,
-        },
-    }
-    if args.world:
-        result["world"] = world_case(args.world, args.seed, args.trips)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        atomic_write_text(args.out, text + "\n")
-    return result
+            "target_ms_per_plan": 10.0,
+            "synthetic_floor": {
+                "shape": list(SHAPE),
+                "resolution_m": RESOLUTION,
+                "build_costmap_ms": costmap_ms,
+                "costmap_cells": {
+                    "free": int((costs == 0).sum()),
+                    "inflated": int(((costs > 0) & (costs < 253)).sum()),
+                    "blocked": int((costs >= 253).sum()),
+                },
+                **synthetic,
+                "csgraph_8connected": reference,
+            },
+        }
+        if args.world:
+            result["world"] = world_case(args.world, args.seed, args.trips)
+        text = json.dumps(result, indent=2)
+        print(text)
+        if args.out:
+            atomic_write_text(args.out, text + "\n")
+        return result
 
 
 if __name__ == "__main__":

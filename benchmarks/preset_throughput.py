@@ -15,6 +15,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _out import locked_out
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.atomic import atomic_write_text
@@ -65,25 +66,26 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/rl/preset_throughput.json"))
     args = parser.parse_args()
-    rows = {}
-    for env_id in PRESETS:
-        rows[env_id] = {
-            **vector_rate(env_id, args.seconds, args.seed),
-            "reset_ms": reset_ms(env_id, args.seed),
+    with locked_out(parser, args.out):
+        rows = {}
+        for env_id in PRESETS:
+            rows[env_id] = {
+                **vector_rate(env_id, args.seconds, args.seed),
+                "reset_ms": reset_ms(env_id, args.seed),
+            }
+            row = rows[env_id]
+            print(
+                f"{env_id}: {row['env_steps_per_s']:,.0f} env-steps/s, {row['episode_ends_per_1k_steps']:.1f} "
+                f"episode ends per 1k steps, reset {row['reset_ms']:.1f} ms"
+            )
+        record = {
+            "robots": ROBOTS,
+            "uncertainty": "laplace",
+            "threads": 2,
+            "seconds": args.seconds,
+            "presets": rows,
         }
-        row = rows[env_id]
-        print(
-            f"{env_id}: {row['env_steps_per_s']:,.0f} env-steps/s, {row['episode_ends_per_1k_steps']:.1f} "
-            f"episode ends per 1k steps, reset {row['reset_ms']:.1f} ms"
-        )
-    record = {
-        "robots": ROBOTS,
-        "uncertainty": "laplace",
-        "threads": 2,
-        "seconds": args.seconds,
-        "presets": rows,
-    }
-    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+        atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """PPO baselines on uncertainty channels for RL (beyond the paper): train on generated floors, evaluate on the
 held-out built-in floors, against the go-to-goal heuristic.
 
-Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.core.train`` on the native vector env):
+Configurations (Stable-Baselines3 PPO through ``uncertnav_env.rl.training.train`` on the native vector env):
 
 * ``laser``: laser only;
 * ``laplace``: laser + hallucinated y-hat + uncertainty u-hat (Ours-Laplace networks);
@@ -20,7 +20,7 @@ update on two threads (for a run alone on an idle 2-core machine). A run whose f
 where it stopped, and a configuration can get its own budget from an earlier invocation. Writes ``--out``/results.json, table.md and
 learning_curves.png (success and collisions by material against env steps, on the training preset).
 
-    python benchmarks/rl_baselines.py [--minutes 5] [--seeds 0 1 2] [--episodes 60]
+    python benchmarks/rl_baselines.py --out FOLDER [--minutes 5] [--seeds 0 1 2] [--episodes 60]
     python benchmarks/rl_baselines.py --train-env UncertNavRoomTask-v0 --eval-worlds teaching_room \
         --minutes 15 --seeds 0 1 --episodes 200 --out benchmarks/results/rl/room
 """
@@ -36,6 +36,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from _out import locked_out
 
 TRAIN_ID = "UncertNavProceduralRoomTask-v0"
 HELD_OUT = ("teaching_room", "office_floor3", "university_floor")
@@ -47,6 +48,8 @@ CONFIGS = {
     "laplace_plus": ({"uncertainty": "laplace+"}, None),
 }
 STEPS_PER_UPDATE = 2048
+FOLDER_ENTRIES = ("results.json", "table.md", "learning_curves.png", "runs")
+"""What ``--out`` holds; a folder with anything else is refused."""
 
 
 def hyperparameters(n_envs: int, ent_coef: float = 0.0) -> dict:
@@ -64,7 +67,9 @@ def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
     """Train one configuration (in this process) and evaluate it on the held-out floors."""
     import torch
 
-    from uncertnav_env.rl.core import TrainConfig, evaluate_run, train
+    from uncertnav_env.rl.config import TrainConfig
+    from uncertnav_env.rl.run_evaluation import evaluate_run
+    from uncertnav_env.rl.training import train
 
     torch.set_num_threads(1)
     env_kwargs, map_wrapper = CONFIGS[name]
@@ -224,7 +229,7 @@ def summarise(runs: list[dict], g2g: dict, args: argparse.Namespace):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl"))
+    p.add_argument("--out", type=Path, required=True, help="result folder (new, or one of an earlier run)")
     p.add_argument("--minutes", type=float, default=5.0, help="training wall time per run [min]")
     p.add_argument(
         "--steps",
@@ -253,59 +258,60 @@ def main() -> None:
         record = run_one(args.run[0], int(args.run[1]), args)
         print(json.dumps(record))
         return
-    t0 = time.perf_counter()
-    jobs = [(name, seed) for name in args.configs for seed in args.seeds]
+    with locked_out(p, args.out, FOLDER_ENTRIES, "rl_baselines results"):
+        t0 = time.perf_counter()
+        jobs = [(name, seed) for name in args.configs for seed in args.seeds]
 
-    def launch(job):
-        done = finished_run(*job, args)
-        if done is not None:
-            print(f"read back {job[0]} seed {job[1]} ({done['train']['steps']:,} steps)", flush=True)
-            return done
-        cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
-               "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
-               "--steps", str(args.steps), "--processes", str(args.processes), "--n-envs", str(args.n_envs),
-               "--threads", str(args.threads), "--ent-coef", str(args.ent_coef),
-               *(["--weights", str(args.weights)] if args.weights is not None else []),
-               "--eval-worlds", *args.eval_worlds]  # fmt: skip
-        done = subprocess.run(
-            cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
-        )
-        if done.returncode != 0:
-            raise RuntimeError(f"run {job}: {done.stderr[-2000:]}")
-        print(f"finished {job[0]} seed {job[1]}", flush=True)
-        return json.loads(done.stdout.strip().splitlines()[-1])
+        def launch(job):
+            done = finished_run(*job, args)
+            if done is not None:
+                print(f"read back {job[0]} seed {job[1]} ({done['train']['steps']:,} steps)", flush=True)
+                return done
+            cmd = [sys.executable, __file__, "--run", job[0], str(job[1]), "--out", str(args.out),
+                   "--minutes", str(args.minutes), "--episodes", str(args.episodes), "--train-env", args.train_env,
+                   "--steps", str(args.steps), "--processes", str(args.processes), "--n-envs", str(args.n_envs),
+                   "--threads", str(args.threads), "--ent-coef", str(args.ent_coef),
+                   *(["--weights", str(args.weights)] if args.weights is not None else []),
+                   "--eval-worlds", *args.eval_worlds]  # fmt: skip
+            done = subprocess.run(
+                cmd, capture_output=True, text=True, timeout=60 * args.minutes + 1800, check=False
+            )
+            if done.returncode != 0:
+                raise RuntimeError(f"run {job}: {done.stderr[-2000:]}")
+            print(f"finished {job[0]} seed {job[1]}", flush=True)
+            return json.loads(done.stdout.strip().splitlines()[-1])
 
-    with ThreadPoolExecutor(args.parallel) as pool:
-        runs = list(pool.map(launch, jobs))
-    g2g = heuristic(args)
-    rows, per_seed, steps, per_floor = summarise(runs, g2g, args)
-    text = table(rows, per_seed, steps)
-    out = {
-        "benchmark": "rl_baselines",
-        "train_env": args.train_env,
-        "eval_worlds": list(args.eval_worlds),
-        "minutes_per_run": args.minutes,
-        "steps_per_run": args.steps,
-        "processes_per_run": args.processes,
-        "seeds": args.seeds,
-        "episodes_per_floor": args.episodes,
-        "eval_seed": EVAL_SEED,
-        "hyperparameters": hyperparameters(args.n_envs, args.ent_coef),
-        "n_envs": args.n_envs,
-        "threads": args.threads,
-        "pooled": rows,
-        "success_per_floor": per_floor,
-        "runs": [{k: v for k, v in r.items() if k != "curve"} for r in runs],
-        "wall_s": time.perf_counter() - t0,
-    }
-    from uncertnav_env.atomic import atomic_write_text
-    from uncertnav_env.evaluation import to_jsonable
+        with ThreadPoolExecutor(args.parallel) as pool:
+            runs = list(pool.map(launch, jobs))
+        g2g = heuristic(args)
+        rows, per_seed, steps, per_floor = summarise(runs, g2g, args)
+        text = table(rows, per_seed, steps)
+        out = {
+            "benchmark": "rl_baselines",
+            "train_env": args.train_env,
+            "eval_worlds": list(args.eval_worlds),
+            "minutes_per_run": args.minutes,
+            "steps_per_run": args.steps,
+            "processes_per_run": args.processes,
+            "seeds": args.seeds,
+            "episodes_per_floor": args.episodes,
+            "eval_seed": EVAL_SEED,
+            "hyperparameters": hyperparameters(args.n_envs, args.ent_coef),
+            "n_envs": args.n_envs,
+            "threads": args.threads,
+            "pooled": rows,
+            "success_per_floor": per_floor,
+            "runs": [{k: v for k, v in r.items() if k != "curve"} for r in runs],
+            "wall_s": time.perf_counter() - t0,
+        }
+        from uncertnav_env.atomic import atomic_write_text
+        from uncertnav_env.evaluation import to_jsonable
 
-    atomic_write_text(args.out / "results.json", json.dumps(to_jsonable(out), indent=1) + "\n")
-    atomic_write_text(args.out / "table.md", text)
-    plot(runs, args.out / "learning_curves.png", args.train_env)
-    print(text)
-    print(json.dumps(per_floor, indent=1))
+        atomic_write_text(args.out / "results.json", json.dumps(to_jsonable(out), indent=1) + "\n")
+        atomic_write_text(args.out / "table.md", text)
+        plot(runs, args.out / "learning_curves.png", args.train_env)
+        print(text)
+        print(json.dumps(per_floor, indent=1))
 
 
 if __name__ == "__main__":

@@ -20,12 +20,15 @@ import json
 import time
 from pathlib import Path
 
+from _out import locked_out
+
 SHIPPED = "shipped"
 
 
 def evaluate_with(run: Path, weights: str, world: str, episodes: int, seed: int) -> dict:
     """The run's policy on ``episodes`` tasks of ``world`` with the channels of ``weights``."""
-    from uncertnav_env.rl.core import TrainConfig, evaluate_run
+    from uncertnav_env.rl.config import TrainConfig
+    from uncertnav_env.rl.run_evaluation import evaluate_run
 
     config = TrainConfig.from_dict(json.loads((run / "config.json").read_text()))
     kwargs = dict(config.env_kwargs)
@@ -57,26 +60,27 @@ def main() -> None:
     for w in args.weights:
         if w != SHIPPED and not Path(w).is_dir():
             p.error(f"--weights: {w!r} is not a folder")
-    t0 = time.perf_counter()
-    rows = []
-    for run in args.runs:
-        for w in args.weights:
-            r = evaluate_with(run, w, args.world, args.episodes, args.seed)
-            rows.append({"run": str(run), "weights": w, **r})
-            print(
-                f"{run}  weights {w}: success {r['success']['rate']:.1%}, collision {r['collision']['rate']:.1%}"
-            )
-    from uncertnav_env.atomic import atomic_write_text
+    with locked_out(p, args.out):
+        t0 = time.perf_counter()
+        rows = []
+        for run in args.runs:
+            for w in args.weights:
+                r = evaluate_with(run, w, args.world, args.episodes, args.seed)
+                rows.append({"run": str(run), "weights": w, **r})
+                print(
+                    f"{run}  weights {w}: success {r['success']['rate']:.1%}, collision {r['collision']['rate']:.1%}"
+                )
+        from uncertnav_env.atomic import atomic_write_text
 
-    out = {
-        "benchmark": "rl_channel_swap",
-        "world": args.world,
-        "episodes": args.episodes,
-        "seed": args.seed,
-        "rows": rows,
-        "wall_s": time.perf_counter() - t0,
-    }
-    atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+        out = {
+            "benchmark": "rl_channel_swap",
+            "world": args.world,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "rows": rows,
+            "wall_s": time.perf_counter() - t0,
+        }
+        atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _out import locked_out
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -45,13 +46,13 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl/obs_normalisation.json"))
     args = p.parse_args()
-    torch.set_num_threads(1)
-    runs = [run(norm, args.steps, args.seed) for norm in (True, False)]
-    out = {"benchmark": "rl_obs_normalisation", "env_id": ENV_ID, "env_kwargs": ENV_KWARGS, "seed": args.seed,
-           "runs": runs}  # fmt: skip
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
-    print(f"wrote {args.out}")
+    with locked_out(p, args.out):
+        torch.set_num_threads(1)
+        runs = [run(norm, args.steps, args.seed) for norm in (True, False)]
+        out = {"benchmark": "rl_obs_normalisation", "env_id": ENV_ID, "env_kwargs": ENV_KWARGS, "seed": args.seed,
+               "runs": runs}  # fmt: skip
+        atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Which reward settings does PPO learn the room-level preset with? One seeded PPO run (``uncertnav_env.rl.core``
+"""Which reward settings does PPO learn the room-level preset with? One seeded PPO run (``uncertnav_env.rl.config``
 defaults: 16 robots, rewards normalised, observations not) on ``UncertNavRoomTask-v0`` per reward variant, then
 a deterministic and a stochastic evaluation on 100 seeded tasks of the preset (collisions end the episode there
 whatever the training reward; the same tasks for every variant).
@@ -12,7 +12,8 @@ Variants (training env options; the rest as the preset):
 * ``continue``: collisions do not end the episode and cost nothing (the robot slides along);
 * ``continue_penalty``: collisions do not end the episode and cost 0.1 per contact step.
 
-Each call runs one variant and merges its record into ``--out`` (keyed by variant, channels and steps):
+Each call runs one variant and merges its record into ``--out`` (keyed by variant, channels and steps; ``--out`` is
+locked while a call runs, so a second call on the same file fails at once instead of losing a record):
 
     python benchmarks/rl_reward_presets.py --variant geodesic [--uncertainty oracle] [--steps 400000] [--seed 0]
 """
@@ -25,6 +26,8 @@ import os
 import tempfile
 import time
 from pathlib import Path
+
+from _out import locked_out
 
 ENV_ID = "UncertNavRoomTask-v0"
 VARIANTS = {
@@ -40,7 +43,9 @@ EVAL_EPISODES = 100
 
 
 def run(variant: str, uncertainty: str | None, steps: int, seed: int) -> dict:
-    from uncertnav_env.rl.core import TrainConfig, evaluate_run, train
+    from uncertnav_env.rl.config import TrainConfig
+    from uncertnav_env.rl.run_evaluation import evaluate_run
+    from uncertnav_env.rl.training import train
 
     kwargs = dict(VARIANTS[variant]) | ({"uncertainty": uncertainty} if uncertainty else {})
     config = TrainConfig(env_id=ENV_ID, env_kwargs=kwargs, total_steps=steps, seed=seed, eval_every=0,
@@ -76,21 +81,21 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl/reward_presets.json"))
     args = p.parse_args()
-    import torch
+    with locked_out(p, args.out):
+        import torch
 
-    from uncertnav_env.atomic import atomic_write_text
+        from uncertnav_env.atomic import atomic_write_text
 
-    torch.set_num_threads(1)
-    record = run(args.variant, args.uncertainty, args.steps, args.seed)
-    print(json.dumps(record), flush=True)
-    data = json.loads(args.out.read_text()) if args.out.exists() else {
-        "benchmark": "rl_reward_presets", "env_id": ENV_ID, "eval_seed": EVAL_SEED,
-        "eval_episodes": EVAL_EPISODES, "runs": {}}  # fmt: skip
-    key = f"{args.variant}/{args.uncertainty or 'laser'}/{args.steps}/seed{args.seed}"
-    data["runs"][key] = record
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(data, indent=1) + "\n")
-    print(f"wrote {args.out} [{key}]")
+        torch.set_num_threads(1)
+        record = run(args.variant, args.uncertainty, args.steps, args.seed)
+        print(json.dumps(record), flush=True)
+        data = json.loads(args.out.read_text()) if args.out.exists() else {
+            "benchmark": "rl_reward_presets", "env_id": ENV_ID, "eval_seed": EVAL_SEED,
+            "eval_episodes": EVAL_EPISODES, "runs": {}}  # fmt: skip
+        key = f"{args.variant}/{args.uncertainty or 'laser'}/{args.steps}/seed{args.seed}"
+        data["runs"][key] = record
+        atomic_write_text(args.out, json.dumps(data, indent=1) + "\n")
+        print(f"wrote {args.out} [{key}]")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,8 @@ import platform
 import time
 from pathlib import Path
 
+from _out import locked_out
+
 from uncertnav_env.atomic import atomic_write_text
 
 ENV_ID = "UncertNavRoomTask-v0"
@@ -36,7 +38,8 @@ def ppo_steps_per_s(venv, n_envs: int, steps: int, seed: int, threads: int = 1) 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from uncertnav_env.rl.core import PPOParams, phase_threads_callback
+    from uncertnav_env.rl.config import PPOParams
+    from uncertnav_env.rl.training import phase_threads_callback
 
     venv = VecNormalize(venv, norm_obs=False)
     params = PPOParams().sb3_kwargs() | {"n_steps": 2048 // n_envs}
@@ -70,41 +73,43 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/rl/throughput.json"))
     args = p.parse_args()
-    import torch
+    with locked_out(p, args.out):
+        import torch
 
-    from uncertnav_env.envs.sb3 import sb3_vec_env
+        from uncertnav_env.envs.sb3 import sb3_vec_env
 
-    torch.set_num_threads(1)
-    rows = []
-    for channels, kwargs in (("laser", {}), ("laplace", {"uncertainty": "laplace"})):
-        for layout, (n, processes, threads) in LAYOUTS.items():
+        torch.set_num_threads(1)
+        rows = []
+        for channels, kwargs in (("laser", {}), ("laplace", {"uncertainty": "laplace"})):
+            for layout, (n, processes, threads) in LAYOUTS.items():
+                load = os.getloadavg()[0]
+                venv = sb3_vec_env(ENV_ID, n, processes=processes, threads=threads, **kwargs)
+                rate = ppo_steps_per_s(venv, n, args.steps, args.seed, threads)
+                rows.append({"channels": channels, "layout": layout, "robots": n, "processes": processes,
+                             "threads": threads, "steps_per_s": rate, "load_before": load})  # fmt: skip
+                print(f"{channels:8s} {layout:7s} {rate:8.0f} env-steps/s (load {load:.2f})", flush=True)
             load = os.getloadavg()[0]
-            venv = sb3_vec_env(ENV_ID, n, processes=processes, threads=threads, **kwargs)
-            rate = ppo_steps_per_s(venv, n, args.steps, args.seed, threads)
-            rows.append({"channels": channels, "layout": layout, "robots": n, "processes": processes,
-                         "threads": threads, "steps_per_s": rate, "load_before": load})  # fmt: skip
-            print(f"{channels:8s} {layout:7s} {rate:8.0f} env-steps/s (load {load:.2f})", flush=True)
-        load = os.getloadavg()[0]
-        rate = dummy_vec_env_steps_per_s(kwargs, args.steps, args.seed)
-        rows.append({"channels": channels, "layout": "sb3_dummyvecenv_8", "robots": 8, "processes": 1,
-                     "steps_per_s": rate, "load_before": load})  # fmt: skip
-        print(f"{channels:8s} dummy8  {rate:8.0f} env-steps/s (load {load:.2f})", flush=True)
-    best = {
-        c: max(r["steps_per_s"] for r in rows if r["channels"] == c and r["layout"] in LAYOUTS)
-        for c in TARGETS
-    }
-    out = {
-        "benchmark": "rl_throughput",
-        "env_id": ENV_ID,
-        "steps": args.steps,
-        "seed": args.seed,
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-        "rows": rows,
-        "targets": {c: {"target": t, "best": best[c], "met": bool(best[c] >= t)} for c, t in TARGETS.items()},
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
-    print(f"wrote {args.out}")
+            rate = dummy_vec_env_steps_per_s(kwargs, args.steps, args.seed)
+            rows.append({"channels": channels, "layout": "sb3_dummyvecenv_8", "robots": 8, "processes": 1,
+                         "steps_per_s": rate, "load_before": load})  # fmt: skip
+            print(f"{channels:8s} dummy8  {rate:8.0f} env-steps/s (load {load:.2f})", flush=True)
+        best = {
+            c: max(r["steps_per_s"] for r in rows if r["channels"] == c and r["layout"] in LAYOUTS)
+            for c in TARGETS
+        }
+        out = {
+            "benchmark": "rl_throughput",
+            "env_id": ENV_ID,
+            "steps": args.steps,
+            "seed": args.seed,
+            "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+            "rows": rows,
+            "targets": {
+                c: {"target": t, "best": best[c], "met": bool(best[c] >= t)} for c, t in TARGETS.items()
+            },
+        }
+        atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

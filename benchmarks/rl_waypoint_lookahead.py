@@ -11,6 +11,8 @@ import argparse
 import json
 from pathlib import Path
 
+from _out import locked_out
+
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.evaluation import evaluate
 
@@ -27,26 +29,29 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/rl/waypoint_lookahead.json"))
     args = parser.parse_args()
-    rows = []
-    for waypoint_map in MAPS:
-        for lookahead in LOOKAHEADS:
-            kwargs = {"waypoint": lookahead, "waypoint_map": waypoint_map}
-            result = evaluate("go_to_goal", ENV_ID, env_kwargs=kwargs, episodes=args.episodes, seed=EVAL_SEED)
-            summary = result.summary()
-            rows.append({"waypoint_map": waypoint_map, "waypoint": lookahead, **summary})
-            materials = {k: v["count"] for k, v in summary["collision_by_material"].items()}
-            print(
-                f"{waypoint_map:5s} {lookahead:.1f} m: success {summary['success']['rate']:.1%}, "
-                f"collisions {materials}"
-            )
-    record = {
-        "env_id": ENV_ID,
-        "policy": "go_to_goal",
-        "episodes": args.episodes,
-        "seed": EVAL_SEED,
-        "rows": rows,
-    }
-    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    with locked_out(parser, args.out):
+        rows = []
+        for waypoint_map in MAPS:
+            for lookahead in LOOKAHEADS:
+                kwargs = {"waypoint": lookahead, "waypoint_map": waypoint_map}
+                result = evaluate(
+                    "go_to_goal", ENV_ID, env_kwargs=kwargs, episodes=args.episodes, seed=EVAL_SEED
+                )
+                summary = result.summary()
+                rows.append({"waypoint_map": waypoint_map, "waypoint": lookahead, **summary})
+                materials = {k: v["count"] for k, v in summary["collision_by_material"].items()}
+                print(
+                    f"{waypoint_map:5s} {lookahead:.1f} m: success {summary['success']['rate']:.1%}, "
+                    f"collisions {materials}"
+                )
+        record = {
+            "env_id": ENV_ID,
+            "policy": "go_to_goal",
+            "episodes": args.episodes,
+            "seed": EVAL_SEED,
+            "rows": rows,
+        }
+        atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":

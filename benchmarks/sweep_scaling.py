@@ -28,15 +28,13 @@ import time
 from pathlib import Path
 
 import yaml
+from _out import locked_out
 
-from uncertnav_env.sweep.core import (
-    RayExecutor,
-    SerialExecutor,
-    load_sweep,
-    outcome,
-    ray_available,
-    run_sweep,
-)
+from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
+from uncertnav_env.sweep.executors import RayExecutor, SerialExecutor, ray_available
+from uncertnav_env.sweep.run import run_sweep
+from uncertnav_env.sweep.spec import load_sweep
+from uncertnav_env.sweep.worker import outcome
 
 DEFAULT_OUT = Path("benchmarks/results/sweep_scaling/scaling.json")
 
@@ -52,39 +50,39 @@ def main(argv: list[str] | None = None) -> int:
     if not ray_available():
         print('sweep_scaling: Ray is not installed (pip install -e ".[ray]")', file=sys.stderr)
         return 2
-    with tempfile.TemporaryDirectory(prefix="sweep-scaling-") as tmp:
-        root = Path(tmp)
-        spec = {"worlds": args.worlds, "seeds": list(range(args.seeds)), "trips": args.trips}
-        (root / "sweep.yaml").write_text(yaml.safe_dump(spec), encoding="utf-8")
-        sweep = load_sweep(root / "sweep.yaml")
-        load_before = os.getloadavg()
-        serial = run_sweep(sweep, root / "serial", SerialExecutor(), log=_log)
-        t0 = time.perf_counter()
-        executor = RayExecutor("local", num_cpus=args.cpus)
-        ray_res = run_sweep(sweep, root / "ray", executor, log=_log)
-        ray_wall = time.perf_counter() - t0
-        load_after = os.getloadavg()
-    result = _measure(sweep, serial, ray_res, ray_wall, args.cpus)
-    result |= {
-        "sweep": spec,
-        "cpus": args.cpus,
-        "machine": {"cores": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": load_after},
-        "targets": {"speedup_min": 1.8, "overhead_per_cell_max_pct": 5.0},
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    png = args.out.with_suffix(".png")
-    png.write_bytes(_figure(result))
-    s = result["summary"]
-    print(
-        f"serial {s['serial_wall_s']:.1f} s, Ray ({args.cpus} CPUs) {s['ray_wall_s']:.1f} s "
-        f"(start-up {s['ray_startup_s']:.1f} s): speed-up {s['speedup']:.2f} (target >= 1.8), "
-        f"{s['speedup_without_startup']:.2f} without start-up; identical: {s['identical']}; overhead per cell: "
-        f"dispatch {s['dispatch_overhead_pct']:.2f}%, all-in {s['allin_overhead_pct']:.1f}% of the mean cell "
-        f"(target <= 5%); a cell runs {s['cell_slowdown_on_ray']:.2f}x as long on Ray as serially; "
-        f"load average {load_before[0]:.1f} -> {load_after[0]:.1f}\n{args.out}\n{png}"
-    )
-    return 0 if s["identical"] else 1
+    with locked_out(p, args.out):
+        with tempfile.TemporaryDirectory(prefix="sweep-scaling-") as tmp:
+            root = Path(tmp)
+            spec = {"worlds": args.worlds, "seeds": list(range(args.seeds)), "trips": args.trips}
+            (root / "sweep.yaml").write_text(yaml.safe_dump(spec), encoding="utf-8")
+            sweep = load_sweep(root / "sweep.yaml")
+            load_before = os.getloadavg()
+            serial = run_sweep(sweep, root / "serial", SerialExecutor(), log=_log)
+            t0 = time.perf_counter()
+            executor = RayExecutor("local", num_cpus=args.cpus)
+            ray_res = run_sweep(sweep, root / "ray", executor, log=_log)
+            ray_wall = time.perf_counter() - t0
+            load_after = os.getloadavg()
+        result = _measure(sweep, serial, ray_res, ray_wall, args.cpus)
+        result |= {
+            "sweep": spec,
+            "cpus": args.cpus,
+            "machine": {"cores": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": load_after},
+            "targets": {"speedup_min": 1.8, "overhead_per_cell_max_pct": 5.0},
+        }
+        atomic_write_text(args.out, json.dumps(result, indent=2) + "\n")
+        png = args.out.with_suffix(".png")
+        atomic_write_bytes(png, _figure(result))
+        s = result["summary"]
+        print(
+            f"serial {s['serial_wall_s']:.1f} s, Ray ({args.cpus} CPUs) {s['ray_wall_s']:.1f} s "
+            f"(start-up {s['ray_startup_s']:.1f} s): speed-up {s['speedup']:.2f} (target >= 1.8), "
+            f"{s['speedup_without_startup']:.2f} without start-up; identical: {s['identical']}; overhead per cell: "
+            f"dispatch {s['dispatch_overhead_pct']:.2f}%, all-in {s['allin_overhead_pct']:.1f}% of the mean cell "
+            f"(target <= 5%); a cell runs {s['cell_slowdown_on_ray']:.2f}x as long on Ray as serially; "
+            f"load average {load_before[0]:.1f} -> {load_after[0]:.1f}\n{args.out}\n{png}"
+        )
+        return 0 if s["identical"] else 1
 
 
 def _log(line: str) -> None:

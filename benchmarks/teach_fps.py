@@ -27,9 +27,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _out import locked_out
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.render.renderer import LAYER_NAMES, Layers, to_surface
+from uncertnav_env.render.renderer import LAYER_NAMES, Layers
+from uncertnav_env.render.window import to_surface
 from uncertnav_env.teaching import TeachConfig, TeachSession
 
 TARGETS = {"teaching_room": 30.0, "university_floor": 15.0}
@@ -118,21 +120,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lesson-out", type=Path, default=None, help="lesson video (default: a temporary file)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    result = {
-        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                    "load_average_at_start": [round(v, 2) for v in os.getloadavg()]},
-        "window": [window_loop(w, args.frames, args.width, args.seed) for w in args.worlds],
-    }  # fmt: skip
-    if not args.no_lesson:
-        with tempfile.TemporaryDirectory() as tmp:
-            out = args.lesson_out or Path(tmp) / "lesson.mp4"
-            result["lesson"] = lesson(out, args.seed)
-    result["machine"]["load_average_at_end"] = [round(v, 2) for v in os.getloadavg()]
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out is not None:
-        atomic_write_text(args.out, text + "\n")
-    return 0
+    with locked_out(p, args.out):
+        result = {
+            "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                        "load_average_at_start": [round(v, 2) for v in os.getloadavg()]},
+            "window": [window_loop(w, args.frames, args.width, args.seed) for w in args.worlds],
+        }  # fmt: skip
+        if not args.no_lesson:
+            with tempfile.TemporaryDirectory() as tmp:
+                out = args.lesson_out or Path(tmp) / "lesson.mp4"
+                result["lesson"] = lesson(out, args.seed)
+        result["machine"]["load_average_at_end"] = [round(v, 2) for v in os.getloadavg()]
+        text = json.dumps(result, indent=2)
+        print(text)
+        if args.out is not None:
+            atomic_write_text(args.out, text + "\n")
+        return 0
 
 
 if __name__ == "__main__":

@@ -33,14 +33,18 @@ from pathlib import Path
 import numpy as np
 import pymunk
 import shapely
+from _out import locked_out
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.mapping.rosmap import write_ros_map
-from uncertnav_env.physics import Physics, RobotConfig
+from uncertnav_env.physics import Physics
+from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
 from uncertnav_env.sensing.raycast import OPAQUE, SPECULAR, build_segment_grid, merge_collinear
+from uncertnav_env.world.fileformat import save_world
 from uncertnav_env.world.from_map import from_ros_map, synthetic_slam_maps
-from uncertnav_env.world.model import World, available_worlds, load_world, save_world, solid_footprints
+from uncertnav_env.world.loader import available_worlds, load_world
+from uncertnav_env.world.model import World, solid_footprints
 
 TARGETS = {"lidar_rays_per_s": 2e6, "speedup_vs_naive_pymunk": 5.0, "env_steps_per_s": 1e4, "reset_ms": 20.0}
 BIG_WORLDS = {"map_12k": (1216, 1760), "map_50k": (2432, 3520)}
@@ -233,7 +237,7 @@ def bench_big_world(
         world = load_world(path)
         load_s.append(time.perf_counter() - start)
         load_cpu_s.append(time.process_time() - cpu_start)
-    imports = "import sys; from uncertnav_env.world.model import load_world"
+    imports = "import sys; from uncertnav_env.world.loader import load_world"
     start = time.perf_counter()
     lidar = Lidar(world, config)
     lidar_s = time.perf_counter() - start
@@ -396,41 +400,45 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--big-worlds", nargs="*", choices=list(BIG_WORLDS), default=list(BIG_WORLDS))
     parser.add_argument("--load-repeats", type=int, default=3, help="timed load_world calls per big world")
     args = parser.parse_args(argv)
-
-    world_name = args.world
-    if world_name not in available_worlds() and not Path(world_name).exists():
-        world_name = "teaching_room"
-        print(f"world {args.world!r} not found; falling back to {world_name!r}", file=sys.stderr)
-    world = load_world(world_name)
-    config = LidarConfig()
-    lidar = Lidar(world, config)
-    poses = free_poses(world, args.poses, np.random.default_rng(args.seed), 0.25)
-    result = {
-        "benchmark": "throughput",
-        "seed": args.seed,
-        "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpus": _cpus()},
-        "lidar_config": dataclasses.asdict(config),
-        "load_average_at_start": _loadavg(),
-        "lidar": bench_lidar(world, lidar, poses, args),
-    }
-    big, big_rows = [], []
-    with tempfile.TemporaryDirectory() as folder:
-        for name in args.big_worlds:
-            row, scaling = bench_big_world(name, BIG_WORLDS[name], config, args, Path(folder))
-            big.append(row)
-            big_rows.append(scaling)
-    result["scaling"] = bench_scaling(world, config, args, big_rows)
-    result["big_worlds"] = big
-    if not args.skip_env:
-        result["env"] = bench_env(world_name, args)
-        result["step_variants"] = bench_step_variants(world, lidar, args)
-    result["load_average_at_end"] = _loadavg()
-    result["targets"] = _targets(result)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        atomic_write_text(args.out, text + "\n")
-    return result
+    with locked_out(parser, args.out):
+        world_name = args.world
+        if world_name not in available_worlds() and not Path(world_name).exists():
+            world_name = "teaching_room"
+            print(f"world {args.world!r} not found; falling back to {world_name!r}", file=sys.stderr)
+        world = load_world(world_name)
+        config = LidarConfig()
+        lidar = Lidar(world, config)
+        poses = free_poses(world, args.poses, np.random.default_rng(args.seed), 0.25)
+        result = {
+            "benchmark": "throughput",
+            "seed": args.seed,
+            "machine": {
+                "python": platform.python_version(),
+                "processor": platform.machine(),
+                "cpus": _cpus(),
+            },
+            "lidar_config": dataclasses.asdict(config),
+            "load_average_at_start": _loadavg(),
+            "lidar": bench_lidar(world, lidar, poses, args),
+        }
+        big, big_rows = [], []
+        with tempfile.TemporaryDirectory() as folder:
+            for name in args.big_worlds:
+                row, scaling = bench_big_world(name, BIG_WORLDS[name], config, args, Path(folder))
+                big.append(row)
+                big_rows.append(scaling)
+        result["scaling"] = bench_scaling(world, config, args, big_rows)
+        result["big_worlds"] = big
+        if not args.skip_env:
+            result["env"] = bench_env(world_name, args)
+            result["step_variants"] = bench_step_variants(world, lidar, args)
+        result["load_average_at_end"] = _loadavg()
+        result["targets"] = _targets(result)
+        text = json.dumps(result, indent=2)
+        print(text)
+        if args.out:
+            atomic_write_text(args.out, text + "\n")
+        return result
 
 
 def _cpus() -> int:

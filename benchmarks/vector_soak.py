@@ -29,6 +29,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import shapely
+from _out import locked_out
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.atomic import atomic_write_text
@@ -200,15 +201,15 @@ def main(argv: list[str] | None = None) -> int:
         p.error(
             f"--steps {args.steps} must be at least --robots x --checkpoints = {args.robots * args.checkpoints}"
         )
-    result = soak(args)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(result, indent=2) + "\n")
-    print(json.dumps({"summary": result["summary"], "checks": result["checks"]}, indent=2))
-    print(f"wrote {args.out}")
-    failed = [name for name, ok in result["checks"].items() if not ok]
-    for name in failed:
-        print(f"check failed: {name} (summary: {json.dumps(result['summary'])})", file=sys.stderr)
-    return 1 if failed else 0
+    with locked_out(p, args.out):
+        result = soak(args)
+        atomic_write_text(args.out, json.dumps(result, indent=2) + "\n")
+        print(json.dumps({"summary": result["summary"], "checks": result["checks"]}, indent=2))
+        print(f"wrote {args.out}")
+        failed = [name for name, ok in result["checks"].items() if not ok]
+        for name in failed:
+            print(f"check failed: {name} (summary: {json.dumps(result['summary'])})", file=sys.stderr)
+        return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _out import locked_out
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.atomic import atomic_write_text
@@ -91,67 +92,67 @@ def main() -> None:
     p.add_argument("--quick", action="store_true", help="fewer cells (a smoke run)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
-    native_ns = [1, 4, 16, 64] if args.quick else [1, 4, 16, 64, 128, 256]
-    sync_ns = [4, 16] if args.quick else [4, 16, 64]
-    async_ns = [2] if args.quick else [2, 4]
-    results: list[dict] = []
+    with locked_out(p, args.out):
+        native_ns = [1, 4, 16, 64] if args.quick else [1, 4, 16, 64, 128, 256]
+        sync_ns = [4, 16] if args.quick else [4, 16, 64]
+        async_ns = [2] if args.quick else [2, 4]
+        results: list[dict] = []
 
-    def cell(mode, n, name, wrap=False):
-        steps = measure(
-            make(mode, n, CHANNELS[name], wrap), 0 if mode == "single" else n, args.seconds, args.seed
-        )
-        row = {"mode": mode, "num_envs": 1 if mode == "single" else n, "channels": name, "map_wrapper": wrap,
-               "env_steps_per_s": round(steps, 1)}  # fmt: skip
-        results.append(row)
-        print(
-            f"{mode:>7} N={row['num_envs']:>4} {name:>10}{' +map' if wrap else '     '} {steps:10.0f} steps/s",
-            flush=True,
-        )
+        def cell(mode, n, name, wrap=False):
+            steps = measure(
+                make(mode, n, CHANNELS[name], wrap), 0 if mode == "single" else n, args.seconds, args.seed
+            )
+            row = {"mode": mode, "num_envs": 1 if mode == "single" else n, "channels": name, "map_wrapper": wrap,
+                   "env_steps_per_s": round(steps, 1)}  # fmt: skip
+            results.append(row)
+            print(
+                f"{mode:>7} N={row['num_envs']:>4} {name:>10}{' +map' if wrap else '     '} {steps:10.0f} steps/s",
+                flush=True,
+            )
 
-    for name in CHANNELS:
-        cell("single", 1, name)
+        for name in CHANNELS:
+            cell("single", 1, name)
+            for n in native_ns:
+                cell("native", n, name)
+                if n >= 16:
+                    cell("native_mt", n, name)
+            for n in sync_ns:
+                cell("sync", n, name)
+            if name in ("laser", "laplace"):
+                for n in async_ns:
+                    cell("async", n, name)
+        cell("single", 1, "laplace", wrap=True)
         for n in native_ns:
-            cell("native", n, name)
+            cell("native", n, "laplace", wrap=True)
             if n >= 16:
-                cell("native_mt", n, name)
+                cell("native_mt", n, "laplace", wrap=True)
         for n in sync_ns:
-            cell("sync", n, name)
-        if name in ("laser", "laplace"):
-            for n in async_ns:
-                cell("async", n, name)
-    cell("single", 1, "laplace", wrap=True)
-    for n in native_ns:
-        cell("native", n, "laplace", wrap=True)
-        if n >= 16:
-            cell("native_mt", n, "laplace", wrap=True)
-    for n in sync_ns:
-        cell("sync", n, "laplace", wrap=True)
-    start = async_fork_start("laplace")
-    print(f"AsyncVectorEnv(2, fork) with laplace channels: first observation after {start:.2f} s")
+            cell("sync", n, "laplace", wrap=True)
+        start = async_fork_start("laplace")
+        print(f"AsyncVectorEnv(2, fork) with laplace channels: first observation after {start:.2f} s")
 
-    figures = headline_figures(results, start)
-    met = {k: (v <= TARGETS[k] if k.endswith("_s") and not k.endswith("per_s") else v >= TARGETS[k])
-           for k, v in figures.items()}  # fmt: skip
-    out = {
-        "benchmark": "vector_throughput",
-        "env_id": ENV_ID,
-        "seed": args.seed,
-        "seconds_per_cell": args.seconds,
-        "machine": {
-            "python": platform.python_version(),
-            "processor": platform.machine(),
-            "cpus": os.cpu_count(),
-        },
-        "results": results,
-        "figures": figures,
-        "targets": TARGETS,
-        "meets_targets": met,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
-    plot(results, args.out.with_suffix(".png"))
-    print(json.dumps({"figures": figures, "meets_targets": met}, indent=2))
-    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+        figures = headline_figures(results, start)
+        met = {k: (v <= TARGETS[k] if k.endswith("_s") and not k.endswith("per_s") else v >= TARGETS[k])
+               for k, v in figures.items()}  # fmt: skip
+        out = {
+            "benchmark": "vector_throughput",
+            "env_id": ENV_ID,
+            "seed": args.seed,
+            "seconds_per_cell": args.seconds,
+            "machine": {
+                "python": platform.python_version(),
+                "processor": platform.machine(),
+                "cpus": os.cpu_count(),
+            },
+            "results": results,
+            "figures": figures,
+            "targets": TARGETS,
+            "meets_targets": met,
+        }
+        atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
+        plot(results, args.out.with_suffix(".png"))
+        print(json.dumps({"figures": figures, "meets_targets": met}, indent=2))
+        print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
 
 
 def headline_figures(results: list[dict], fork_start_s: float) -> dict[str, float]:

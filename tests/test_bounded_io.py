@@ -17,12 +17,13 @@ import pytest
 from PIL import Image
 
 from uncertnav_env import safe_io
-from uncertnav_env.evaluation import parse_env_kwargs
+from uncertnav_env.cli.evaluation_options import parse_env_kwargs
 from uncertnav_env.mapping import RosMapError, read_ros_map
-from uncertnav_env.rl.core import CheckpointError, checkpoint_dir
-from uncertnav_env.sweep.core import SweepFileError, load_sweep
+from uncertnav_env.rl.checkpoints import CheckpointError, checkpoint_dir
+from uncertnav_env.sweep.spec import SweepFileError, load_sweep
 from uncertnav_env.validate import is_int
-from uncertnav_env.world.model import WorldFileError, load_goals, load_world
+from uncertnav_env.world.fileformat import WorldFileError, load_goals
+from uncertnav_env.world.loader import load_world
 
 PACKAGE = Path(__file__).resolve().parent.parent / "uncertnav_env"
 MAP_FIELDS = "image: m.pgm\nresolution: 0.05\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
@@ -42,14 +43,14 @@ def _bomb(levels: int = 9, width: int = 10) -> str:
     return nested
 
 
-def _run_cli(tmp_path: Path, main: str, *args: str) -> subprocess.CompletedProcess:
-    """``uncertnav_env.cli.commands.<main>(args)`` in a child limited to 1 GiB of address space (so a reader that
+def _run_cli(tmp_path: Path, command: str, *args: str) -> subprocess.CompletedProcess:
+    """``uncertnav_env.cli.<command>.main(args)`` in a child limited to 1 GiB of address space (so a reader that
     expands a file ends in MemoryError within seconds instead of swapping the machine), killed after 60 s."""
     code = textwrap.dedent(f"""
         import resource, sys
         resource.setrlimit(resource.RLIMIT_AS, (2**30, 2**30))
-        from uncertnav_env.cli.commands import {main}
-        sys.exit({main}(sys.argv[1:]))
+        from uncertnav_env.cli.{command} import main
+        sys.exit(main(sys.argv[1:]))
     """)
     return subprocess.run(
         [sys.executable, "-c", code, *args], cwd=tmp_path, capture_output=True, text=True, timeout=60
@@ -71,10 +72,10 @@ def _one_line_error(done: subprocess.CompletedProcess, prog: str, *words: str) -
 def test_an_alias_bomb_in_a_ros_map_is_a_one_line_error_not_a_hang(tmp_path, command):
     (tmp_path / "bomb.yaml").write_text(MAP_FIELDS + f"origin: [{_bomb()}, *a8, *a8]\n")  # three entries
     if command == "world":
-        done = _run_cli(tmp_path, "world_main", "from-ros-map", "bomb.yaml", "--out", "w.yaml")
+        done = _run_cli(tmp_path, "world", "from-ros-map", "bomb.yaml", "--out", "w.yaml")
     else:
         (tmp_path / "goals.yaml").write_text(GOALS)
-        done = _run_cli(tmp_path, "benchmark_main", "--slam-map", "bomb.yaml", "--ground-truth", "bomb.yaml",
+        done = _run_cli(tmp_path, "benchmark", "--slam-map", "bomb.yaml", "--ground-truth", "bomb.yaml",
                         "--goals", "goals.yaml", "--out", "out")  # fmt: skip
     _one_line_error(done, f"uncertnav-{command}", "bomb.yaml: origin[0]: YAML aliases expand to", "limit")
 
@@ -82,7 +83,7 @@ def test_an_alias_bomb_in_a_ros_map_is_a_one_line_error_not_a_hang(tmp_path, com
 @pytest.mark.timeout(60)
 def test_a_ros_map_yaml_linked_to_dev_zero_is_a_one_line_error(tmp_path):
     (tmp_path / "zero.yaml").symlink_to("/dev/zero")
-    done = _run_cli(tmp_path, "world_main", "from-ros-map", "zero.yaml", "--out", "w.yaml")
+    done = _run_cli(tmp_path, "world", "from-ros-map", "zero.yaml", "--out", "w.yaml")
     _one_line_error(done, "uncertnav-world", "zero.yaml: <file>: larger than the limit of 16777216 bytes")
 
 

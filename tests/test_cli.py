@@ -3,14 +3,18 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import pytest
 import yaml
 
-from uncertnav_env.cli.commands import benchmark_main, demo_main, train_main
-from uncertnav_env.world.model import WorldFileError
+from uncertnav_env.cli.benchmark import main as benchmark_main
+from uncertnav_env.cli.demo import main as demo_main
+from uncertnav_env.cli.train import main as train_main
+from uncertnav_env.world.fileformat import WorldFileError
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -106,10 +110,10 @@ def test_other_commands_report_user_errors_too(tmp_path, capsys):
     assert "no_data" in _error(capsys, "uncertnav-train")
 
 
-def test_a_readme_without_results_block_fails_before_the_mapping_run(tmp_path, capsys):
-    readme = tmp_path / "README.md"
-    readme.write_text("# no results block\n")
-    args = ["--world", "teaching_room", "--out", str(tmp_path / "o"), "--update-readme", str(readme)]
+def test_a_page_without_results_block_fails_before_the_mapping_run(tmp_path, capsys):
+    page = tmp_path / "results.md"
+    page.write_text("# no results block\n")
+    args = ["--world", "teaching_room", "--out", str(tmp_path / "o"), "--update-results", str(page)]
     assert benchmark_main(args) == 2
     assert "no <!-- results:start -->" in _error(capsys)
     assert benchmark_main([*args[:-1], str(tmp_path / "missing.md")]) == 2
@@ -127,3 +131,10 @@ def test_too_few_mc_dropout_passes_fail_before_the_mapping_run(tmp_path, capsys)
     argv = ["--world", "teaching_room", "--mc-dropout-passes", "1", "--out", str(out)]
     assert benchmark_main(argv) == 2
     assert "--mc-dropout-passes 1: must be 2 to" in _error(capsys) and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["benchmark", "collect", "demo", "teach", "train", "world"])
+def test_every_command_module_runs_with_python_m(command):
+    done = subprocess.run([sys.executable, "-m", f"uncertnav_env.cli.{command}", "--help"],
+                          capture_output=True, text=True, timeout=60, check=False)  # fmt: skip
+    assert done.returncode == 0 and done.stdout.startswith(f"usage: uncertnav-{command}"), done.stderr

@@ -13,11 +13,13 @@ import pytest
 import yaml
 
 from uncertnav_env import collision
-from uncertnav_env.cli.commands import benchmark_main
+from uncertnav_env.cli import rl as rl_cli
+from uncertnav_env.cli.benchmark import main as benchmark_main
+from uncertnav_env.cli.sweep import main as sweep_main
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, write_ros_map
-from uncertnav_env.rl import core as rl
-from uncertnav_env.sweep import core as sw
+from uncertnav_env.rl import config as rl_config
+from uncertnav_env.sweep import spec as sweep_spec
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -83,7 +85,12 @@ def test_pose_noise_must_be_finite_and_not_negative_in_the_benchmark_as_in_the_s
     yaml_noise = [{"nan": ".nan", "inf": ".inf"}.get(v, v) for v in noise]
     sweep_file.write_text(f"worlds: [teaching_room]\nseeds: [0]\npose_noise: [[{', '.join(yaml_noise)}]]\n")
     err = _refused(
-        sw.main, [sweep_file, "--out", out], capsys, "uncertnav-sweep", f"{sweep_file}: pose_noise[0]: ", out
+        sweep_main,
+        [sweep_file, "--out", out],
+        capsys,
+        "uncertnav-sweep",
+        f"{sweep_file}: pose_noise[0]: ",
+        out,
     )
     assert reason in err  # one check serves both
 
@@ -216,11 +223,11 @@ def test_trips_without_a_plan_on_the_slam_map_exit_3(external_maps, tmp_path, ca
 
 
 def test_one_method_registry_serves_the_benchmark_the_sweep_and_the_help(tmp_path, capsys):
-    assert sw.METHODS is collision.METHODS and {"laplace+", "gaussian+"} <= set(collision.METHODS)
+    assert sweep_spec.METHODS is collision.METHODS and {"laplace+", "gaussian+"} <= set(collision.METHODS)
     assert set(collision.ALL_METHODS) <= set(collision.METHODS.values())
     sweep_file = tmp_path / "sweep.yaml"
     sweep_file.write_text("worlds: [teaching_room]\nseeds: [0]\nmethods: [laplace+, gaussian+]\n")
-    assert [m.key for m in sw.load_sweep(sweep_file).methods] == ["slam", "laplace+", "gaussian+"]
+    assert [m.key for m in sweep_spec.load_sweep(sweep_file).methods] == ["slam", "laplace+", "gaussian+"]
     with pytest.raises(SystemExit) as info:
         benchmark_main(["--help"])
     text = " ".join(capsys.readouterr().out.split())
@@ -240,13 +247,13 @@ def test_a_bad_procedural_world_count_is_a_sweep_file_error(tmp_path, capsys, en
     out, sweep_file = tmp_path / "out", tmp_path / "sweep.yaml"
     sweep_file.write_text(f"worlds: ['{entry}']\nseeds: [0]\n", encoding="utf-8")
     err = _refused(
-        sw.main, [sweep_file, "--out", out], capsys, "uncertnav-sweep", f"{sweep_file}: worlds[0]: ", out
+        sweep_main, [sweep_file, "--out", out], capsys, "uncertnav-sweep", f"{sweep_file}: worlds[0]: ", out
     )
     assert f"'procedural:N' with N from 1 to {collision.MAX_GENERATED_FLOORS} floors, got '{entry}'" in err
 
 
 def test_generating_floors_shows_progress(capsys):
-    worlds = sw.generate_worlds(2, seed=0)
+    worlds = sweep_spec.generate_worlds(2, seed=0)
     assert [w.label for w in worlds] == ["procedural0_0", "procedural0_1"]
     assert "generating floors" in capsys.readouterr().err
 
@@ -280,7 +287,7 @@ TINY = ["--steps", "64", "--n-envs", "2", "--eval-every", "0", "--checkpoint-eve
 def test_a_bad_hyperparameter_names_its_option_before_any_folder(tmp_path, capsys, hp, words):
     out = tmp_path / "run"
     err = _refused(
-        rl.main, ["train", "--out", out, *TINY, "--hp", hp], capsys, "uncertnav-rl", f"--hp {hp}: ", out
+        rl_cli.main, ["train", "--out", out, *TINY, "--hp", hp], capsys, "uncertnav-rl", f"--hp {hp}: ", out
     )
     assert words in err
 
@@ -288,24 +295,24 @@ def test_a_bad_hyperparameter_names_its_option_before_any_folder(tmp_path, capsy
 def test_ppo_needs_more_than_one_step_per_rollout(tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["train", "--out", out, *TINY, "--n-envs", "1", "--hp", "n_steps=1"]
-    err = _refused(rl.main, argv, capsys, "uncertnav-rl", "--hp n_steps=1: ", out)
+    err = _refused(rl_cli.main, argv, capsys, "uncertnav-rl", "--hp n_steps=1: ", out)
     assert "n_steps * n_envs must be > 1" in err
 
 
-@pytest.mark.parametrize("params", [rl.PPOParams, rl.SACParams])
+@pytest.mark.parametrize("params", [rl_config.PPOParams, rl_config.SACParams])
 def test_every_hyperparameter_is_checked_and_the_defaults_pass(params):
     assert set(params.CHECKS) == {f.name for f in dataclasses.fields(params)}
     params()  # the defaults pass their checks
-    with pytest.raises(rl.HyperparameterError, match="hyperparameters: gamma: expected a number in"):
+    with pytest.raises(rl_config.HyperparameterError, match="hyperparameters: gamma: expected a number in"):
         params(gamma=2)
 
 
 def test_sac_entropy_coefficient_takes_sb3s_forms():
     for good in ("auto", "auto_0.1", 0.0, 0.2):
-        rl.SACParams(ent_coef=good)
+        rl_config.SACParams(ent_coef=good)
     for bad in ("autox", "auto_0", -1.0, True):
-        with pytest.raises(rl.HyperparameterError, match="ent_coef"):
-            rl.SACParams(ent_coef=bad)
-    assert rl.SACParams(gradient_steps=-1).gradient_steps == -1
-    with pytest.raises(rl.HyperparameterError, match="gradient_steps: expected an integer >= 1 or -1"):
-        rl.SACParams(gradient_steps=0)
+        with pytest.raises(rl_config.HyperparameterError, match="ent_coef"):
+            rl_config.SACParams(ent_coef=bad)
+    assert rl_config.SACParams(gradient_steps=-1).gradient_steps == -1
+    with pytest.raises(rl_config.HyperparameterError, match="gradient_steps: expected an integer >= 1 or -1"):
+        rl_config.SACParams(gradient_steps=0)

@@ -18,7 +18,7 @@ from uncertnav_env.estimator_training.collect import (
     save_dataset,
 )
 from uncertnav_env.sensing.lidar import Lidar
-from uncertnav_env.world.model import load_world
+from uncertnav_env.world.loader import load_world
 
 N_SCANS = 150
 
@@ -194,9 +194,10 @@ def test_training_floors_are_diverse_and_disjoint_from_held_out_floor_seeds():
     """The collector's floors are floor seed TRAIN_FLOOR_SEED_BASE + seed of the env's numbering, built with
     the diverse configuration; floor seeds below the base (the env's, the generalisation benchmark's) give
     other floors."""
-    from uncertnav_env.world.generate import DIVERSE_OFFICE, generate_office
+    from uncertnav_env.world.generate.config import DIVERSE_OFFICE, TRAIN_FLOOR_SEED_BASE
+    from uncertnav_env.world.generate.office import generate_office
 
-    base = data_mod.TRAIN_FLOOR_SEED_BASE
+    base = TRAIN_FLOOR_SEED_BASE
     floor = data_mod.training_floor(0, 1)
     expected = generate_office(np.random.default_rng([base, 1]), DIVERSE_OFFICE)
     assert floor.spec == expected.spec

@@ -18,12 +18,13 @@ import shapely
 import yaml
 
 import uncertnav_env  # noqa: F401  (registers the ids)
-from uncertnav_env.cli.commands import benchmark_main
+from uncertnav_env.cli.benchmark import main as benchmark_main
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import read_ros_map
-from uncertnav_env.physics import MAX_SUBSTEPS, Physics, RobotConfig
+from uncertnav_env.physics import MAX_SUBSTEPS, Physics
+from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar
-from uncertnav_env.world.model import WORLDS_DIR, load_world
+from uncertnav_env.world.loader import WORLDS_DIR, load_world
 from uncertnav_env.world.raster import rasterize_solids
 
 ROOM = yaml.safe_load((WORLDS_DIR / "teaching_room.yaml").read_text())

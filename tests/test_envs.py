@@ -16,7 +16,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.envs import ENV_IDS, register_envs
 from uncertnav_env.envs.uncertnav import UncertNavEnv
-from uncertnav_env.physics import RobotConfig
+from uncertnav_env.robot import RobotConfig
 
 INFO_KEYS = {
     "true_distance",

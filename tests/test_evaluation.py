@@ -14,13 +14,10 @@ import pytest
 
 import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.baselines import GoToGoalPolicy, RandomPolicy
+from uncertnav_env.cli.evaluate import main
+from uncertnav_env.cli.evaluation_options import parse_env_kwargs
 from uncertnav_env.envs.uncertnav import UncertNavEnv
-from uncertnav_env.evaluation import (
-    evaluate,
-    main,
-    parse_env_kwargs,
-    shortest_path_length,
-)
+from uncertnav_env.evaluation import evaluate, shortest_path_length
 
 SHORT = {"max_episode_steps": 60}
 
@@ -160,14 +157,14 @@ def test_command_line(tmp_path, capsys):
 
 
 def test_module_runs_standalone(monkeypatch):
-    """``python -m uncertnav_env.evaluation --help`` exits 0 and prints the parser's help, which lists every
+    """``python -m uncertnav_env.cli.evaluate --help`` exits 0 and prints the parser's help, which lists every
     option of the parser and every baseline policy."""
     from uncertnav_env.baselines import BASELINES
-    from uncertnav_env.evaluation import _parser
+    from uncertnav_env.cli.evaluate import _parser
 
     monkeypatch.setenv("COLUMNS", "100")  # the same wrapping here and in the subprocess
     out = subprocess.run(
-        [sys.executable, "-m", "uncertnav_env.evaluation", "--help"],
+        [sys.executable, "-m", "uncertnav_env.cli.evaluate", "--help"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -23,8 +23,10 @@ from uncertnav_env.sensing.raycast import (
     merge_collinear,
     stack_grids,
 )
+from uncertnav_env.world.fileformat import world_from_dict
 from uncertnav_env.world.from_map import from_ros_map, synthetic_slam_maps
-from uncertnav_env.world.model import World, available_worlds, load_world, world_from_dict
+from uncertnav_env.world.loader import available_worlds, load_world
+from uncertnav_env.world.model import World
 
 ROBOT_HEIGHT = 1.2
 ATOL = 2e-5  # float32 outputs of distances up to 10 m
@@ -122,7 +124,7 @@ def test_matches_shapely_reference_in_builtin_worlds(builtin, data):
 @FAST
 @given(seed=st.integers(0, 2**32 - 1), data=st.data())
 def test_matches_shapely_reference_in_generated_worlds(seed, data):
-    from uncertnav_env.world.generate import generate_office
+    from uncertnav_env.world.generate.office import generate_office
 
     world = generate_office(np.random.default_rng(seed))
     check_against_reference(Lidar(world), world, data.draw(pose_in(world)))

@@ -1,5 +1,6 @@
-"""The repository passes ``ruff check`` and ``ruff format --check`` (ruff pinned in .ci/constraints.txt,
-configured in pyproject.toml)."""
+"""The repository passes ``ruff check`` and ``ruff format --check``, and the package keeps its layers
+(``lint-imports``: no import from a lower layer to a higher one, no import circle; docs/architecture.md). Both tools
+are pinned in .ci/constraints.txt and configured in pyproject.toml."""
 
 from __future__ import annotations
 
@@ -23,3 +24,14 @@ def test_ruff(command):
         check=False,
     )
     assert result.returncode == 0, f"ruff {' '.join(command)}:\n{result.stdout}{result.stderr}"
+
+
+def test_layers_and_no_import_circles():
+    lint = Path(sys.executable).with_name("lint-imports")
+    result = subprocess.run(
+        [str(lint), "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=300, check=False
+    )
+    assert result.returncode == 0, f"lint-imports:\n{result.stdout}{result.stderr}"
+    assert (
+        "Contracts: 2 kept, 0 broken." in result.stdout
+    )  # both contracts ran (a renamed one would be missed)

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 import shapely
 
-from uncertnav_env.physics import MAX_SUBSTEP_TRAVEL, Collision, Physics, RobotConfig
-from uncertnav_env.world.model import Solid, World, world_from_dict
+from uncertnav_env.physics import MAX_SUBSTEP_TRAVEL, Collision, Physics
+from uncertnav_env.robot import RobotConfig
+from uncertnav_env.world.fileformat import world_from_dict
+from uncertnav_env.world.model import Solid, World
 
 ROBOT = RobotConfig()
 R = ROBOT.radius

@@ -505,7 +505,7 @@ def test_follower_rejects_bad_input():
 @pytest.fixture(scope="module")
 def walled_world():
     """A 6 x 3 m room split by a wall at x = 3 with a 1 m door at y 2..3 (the far side of the wall)."""
-    from uncertnav_env.world.model import world_from_dict
+    from uncertnav_env.world.fileformat import world_from_dict
 
     return world_from_dict(
         {

@@ -8,6 +8,7 @@ import pytest
 
 from uncertnav_env import provenance as prov
 from uncertnav_env.evaluation import env_provenance, evaluate
+from uncertnav_env.models.registry import weights_files
 
 
 def _git(repo, *args):
@@ -15,7 +16,7 @@ def _git(repo, *args):
 
 
 def test_weights_are_named_by_file_folder_and_sha256():
-    files = prov.estimator_weights(["laplace+", "oracle", None, "laplace+", "mc_dropout"])
+    files = weights_files(["laplace+", "oracle", None, "laplace+", "mc_dropout"])
     assert [f.name for f in files] == [
         "laplace+.pt",
         "mc_dropout.pt",
@@ -29,7 +30,7 @@ def test_weights_are_named_by_file_folder_and_sha256():
 
 def test_weights_in_another_folder_name_that_folder(tmp_path):
     (tmp_path / "laplace.pt").write_bytes(b"not really weights")
-    record = prov.provenance(prov.estimator_weights(["laplace"], tmp_path))
+    record = prov.provenance(weights_files(["laplace"], tmp_path))
     assert record["weights"] == {
         "laplace.pt": {"sha256": hashlib.sha256(b"not really weights").hexdigest(), "folder": str(tmp_path)}
     }

@@ -13,8 +13,9 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uncertnav_env.physics import RobotConfig
-from uncertnav_env.world.model import WorldFileError, available_worlds, load_world, world_from_dict
+from uncertnav_env.robot import RobotConfig
+from uncertnav_env.world.fileformat import WorldFileError, world_from_dict
+from uncertnav_env.world.loader import available_worlds, load_world
 from uncertnav_env.world.reachability import (
     UnreachableError,
     UnreachableGoalsWarning,
@@ -153,7 +154,7 @@ def test_reachable_points_and_samples_clear_every_solid_and_stay_connected():
 
 
 def test_the_benchmark_fails_on_unreachable_goals_or_excludes_them_on_request(tmp_path, capsys):
-    from uncertnav_env.cli.commands import benchmark_main
+    from uncertnav_env.cli.benchmark import main as benchmark_main
     from uncertnav_env.collision import BenchmarkConfig
     from uncertnav_env.collision.run import _reachable_world
 
@@ -166,3 +167,20 @@ def test_the_benchmark_fails_on_unreachable_goals_or_excludes_them_on_request(tm
     with pytest.warns(UnreachableGoalsWarning, match="EXCLUDED 1 of 3"):
         world, excluded = _reachable_world(BenchmarkConfig(world=str(path), allow_unreachable=True))
     assert [g.name for g in world.goals] == ["g1", "g2"] and excluded == ["goals[0] 'g0' at [8.0, 4.0]"]
+
+
+@pytest.mark.timeout(60)
+def test_loading_a_world_with_its_reachability_check_does_not_load_the_physics():
+    """The check reads the robot's size from the ground-floor ``robot`` module, not from ``physics``: loading a
+    world (reachability checked) imports neither the physics nor Pymunk."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from uncertnav_env.world import load_world; load_world('university_floor'); "
+        "print(sorted(m for m in ('pymunk', 'uncertnav_env.physics') if m in sys.modules))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=50, check=True
+    )
+    assert done.stdout.strip() == "[]", done.stdout + done.stderr

@@ -10,7 +10,7 @@ import pytest
 
 from uncertnav_env.envs.uncertnav import UncertNavEnv
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.render import renderer as render
+from uncertnav_env.render import palette
 from uncertnav_env.render.renderer import FrameState, Layers, Renderer
 
 
@@ -41,28 +41,28 @@ def test_colours_where_the_state_puts_them(env):
     frame, renderer = env.render(), env._renderer
     world = env.world
     x, y, _ = env.physics.pose
-    assert colour_near(frame, renderer, (x, y), render.ROBOT)
-    assert colour_near(frame, renderer, env._goal, render.GOAL, radius=int(0.3 * renderer.scale) + 2)
+    assert colour_near(frame, renderer, (x, y), palette.ROBOT)
+    assert colour_near(frame, renderer, env._goal, palette.GOAL, radius=int(0.3 * renderer.scale) + 2)
     pane = next(s for s in world.solids if s.part == "pane")
-    assert colour_near(frame, renderer, pane.polygon.mean(axis=0) + [0, 1.2], render.PART_COLOURS["pane"])
+    assert colour_near(frame, renderer, pane.polygon.mean(axis=0) + [0, 1.2], palette.PART_COLOURS["pane"])
     top = next(s for s in world.solids if s.part == "top")
-    assert colour_near(frame, renderer, top.polygon.mean(axis=0), render.PART_COLOURS["top"], radius=3)
-    assert colour_near(frame, renderer, top.polygon.mean(axis=0), render.TOP_EDGE, radius=6)  # hatched
+    assert colour_near(frame, renderer, top.polygon.mean(axis=0), palette.PART_COLOURS["top"], radius=3)
+    assert colour_near(frame, renderer, top.polygon.mean(axis=0), palette.TOP_EDGE, radius=6)  # hatched
     wall = next(s for s in world.solids if s.part == "wall")
-    assert colour_near(frame, renderer, wall.polygon.mean(axis=0), render.PART_COLOURS["wall"], radius=0)
+    assert colour_near(frame, renderer, wall.polygon.mean(axis=0), palette.PART_COLOURS["wall"], radius=0)
     leg = next(s for s in world.solids if s.part == "leg")
-    assert colour_near(frame, renderer, leg.polygon.mean(axis=0), render.PART_COLOURS["leg"])
+    assert colour_near(frame, renderer, leg.polygon.mean(axis=0), palette.PART_COLOURS["leg"])
     # beam end points: x where the laser returned, y at the true distance (the glass for the beams crossing it)
     pose = env._last_pose
     angles = env.lidar.beam_angles + pose[2]
     laser, true = env._last["laser"], env._last_y
     k = int(np.argmin(np.abs(angles - math.radians(40))))  # oblique to the glass: x passes, y stops there
     assert true[k] < laser[k] - 1.0
-    for ranges, colour in ((laser, render.LASER), (true, render.TRUE)):
+    for ranges, colour in ((laser, palette.LASER), (true, palette.TRUE)):
         end = pose[:2] + ranges[k] * np.array([math.cos(angles[k]), math.sin(angles[k])])
         assert colour_near(frame, renderer, end, colour)
     legend = frame[:, renderer.map_size[0] :]
-    for colour in (render.LASER, render.TRUE, render.HALLUCINATED, render.UNCERTAINTY, render.GOAL):
+    for colour in (palette.LASER, palette.TRUE, palette.HALLUCINATED, palette.UNCERTAINTY, palette.GOAL):
         assert np.any(np.all(legend == np.array(colour, np.uint8), axis=-1))
 
 
@@ -79,7 +79,7 @@ def test_hallucinated_and_uncertainty_are_drawn(env):
     k = len(angles) // 2
     end = pose[:2] + 2.0 * np.array([math.cos(angles[k]), math.sin(angles[k])])
     band = pose[:2] + 2.4 * np.array([math.cos(angles[k]), math.sin(angles[k])])
-    assert colour_near(frame, renderer, end, render.HALLUCINATED)
+    assert colour_near(frame, renderer, end, palette.HALLUCINATED)
     band_px = np.round(renderer.to_pixels(band)).astype(int)
     c, r = band_px
     assert not np.array_equal(frame[r, c], plain[r, c])  # the half-transparent band tints the floor
@@ -97,7 +97,7 @@ def test_bands_do_not_hide_the_glass(env):
     angles = env.lidar.beam_angles
     y_hat = np.full(len(angles), 2.0, np.float32)  # every band straddles the pane head-on
     frame = renderer.frame(FrameState(pose, angles, hallucinated=y_hat, uncertainty=np.ones_like(y_hat)))
-    assert colour_near(frame, renderer, centre, render.PART_COLOURS["pane"], radius=1)
+    assert colour_near(frame, renderer, centre, palette.PART_COLOURS["pane"], radius=1)
 
 
 def test_layers_toggle_what_is_drawn(env):
@@ -107,10 +107,12 @@ def test_layers_toggle_what_is_drawn(env):
     full = renderer.frame(state)
     top = next(s for s in env.world.solids if s.part == "top")
     no_truth = renderer.frame(state, Layers(ground_truth=False))
-    assert colour_near(full, renderer, top.polygon.mean(axis=0), render.PART_COLOURS["top"], radius=3)
-    assert not colour_near(no_truth, renderer, top.polygon.mean(axis=0), render.PART_COLOURS["top"], radius=3)
+    assert colour_near(full, renderer, top.polygon.mean(axis=0), palette.PART_COLOURS["top"], radius=3)
+    assert not colour_near(
+        no_truth, renderer, top.polygon.mean(axis=0), palette.PART_COLOURS["top"], radius=3
+    )
     no_laser = renderer.frame(state, Layers(laser=False))
-    assert np.sum(np.all(full == render.LASER, axis=-1)) > np.sum(np.all(no_laser == render.LASER, axis=-1))
+    assert np.sum(np.all(full == palette.LASER, axis=-1)) > np.sum(np.all(no_laser == palette.LASER, axis=-1))
     with pytest.raises(ValueError, match="unknown layer"):
         Layers().toggled("lasers")
 
@@ -129,14 +131,14 @@ def test_map_layer_is_red_where_occupied_and_green_where_free(env):
     unknown = frame[tuple(np.round(renderer.to_pixels((8.0, 2.0))).astype(int)[::-1])]
     assert red[0] > 200 and red[1] < 100 and red[2] < 100
     assert green[1] > green[0] + 30 and green[1] > green[2] + 30
-    np.testing.assert_array_equal(unknown, render.FLOOR)
+    np.testing.assert_array_equal(unknown, palette.FLOOR)
     logodds = np.log(occupancy / (1 - occupancy))
     same = renderer.frame(FrameState(pose, env.lidar.beam_angles, map_log_odds=logodds, map_grid=grid))
     assert np.abs(same.astype(int) - frame.astype(int)).max() <= 3  # log-odds and P agree
     off = renderer.frame(FrameState(pose, env.lidar.beam_angles, occupancy=occupancy, map_grid=grid),
                          Layers(map=False))  # fmt: skip
     np.testing.assert_array_equal(off[tuple(np.round(renderer.to_pixels((6.0, 2.0))).astype(int)[::-1])],
-                                  render.FLOOR)  # fmt: skip
+                                  palette.FLOOR)  # fmt: skip
 
 
 def test_frame_for_a_projector_is_at_least_1280_wide(env):

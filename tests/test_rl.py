@@ -13,17 +13,13 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from uncertnav_env.cli.rl import main  # noqa: E402
 from uncertnav_env.evaluation import evaluate  # noqa: E402
-from uncertnav_env.rl.core import (  # noqa: E402
-    CheckpointError,
-    TrainConfig,
-    evaluate_run,
-    load_policy,
-    main,
-    make_training_env,
-    phase_threads_callback,
-    train,
-)
+from uncertnav_env.rl.checkpoints import CheckpointError, TrainedPolicy, load_policy  # noqa: E402
+from uncertnav_env.rl.config import TrainConfig  # noqa: E402
+from uncertnav_env.rl.envs import make_evaluation_env, make_training_env  # noqa: E402
+from uncertnav_env.rl.run_evaluation import evaluate_run  # noqa: E402
+from uncertnav_env.rl.training import phase_threads_callback, train  # noqa: E402
 
 TINY_PPO = {"n_steps": 32, "batch_size": 32, "n_epochs": 1, "net_arch": [16]}
 
@@ -185,11 +181,11 @@ def test_sac_runs(tmp_path):
 
 
 def test_command_line_help(monkeypatch):
-    """``python -m uncertnav_env.rl.core [train|eval] --help`` exits 0 and prints the parser's help, which lists
+    """``python -m uncertnav_env.cli.rl [train|eval] --help`` exits 0 and prints the parser's help, which lists
     every subcommand and option of the parser."""
     import argparse
 
-    from uncertnav_env.rl.core import _parser
+    from uncertnav_env.cli.rl import _parser
 
     monkeypatch.setenv("COLUMNS", "100")  # the same wrapping here and in the subprocess
     parser = _parser()
@@ -197,7 +193,7 @@ def test_command_line_help(monkeypatch):
     assert set(commands.choices) == {"train", "eval"}
     for argv, sub in [([], parser), *(([name], p) for name, p in commands.choices.items())]:
         out = subprocess.run(
-            [sys.executable, "-m", "uncertnav_env.rl.core", *argv, "--help"],
+            [sys.executable, "-m", "uncertnav_env.cli.rl", *argv, "--help"],
             capture_output=True,
             text=True,
             timeout=60,
@@ -221,8 +217,6 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path, monkeypatch):
     """Training and evaluation both feed the robot's own online map: robot i's crop in the training env is the
     one the single-env wrapper of evaluation builds with seed + i; it holds free (< 128) and occupied (> 128)
     cells around the robot, 128 where unseen, and fills in as the robot drives; the policy is evaluated on it."""
-    import uncertnav_env.rl.core as rl
-
     config = tiny(
         env_id="UncertNavRoomTask-v0",
         env_kwargs={"uncertainty": "oracle", "max_episode_steps": 20},
@@ -236,7 +230,7 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path, monkeypatch):
         return int(np.count_nonzero(crop != 128))
 
     def alone(seed: int) -> np.ndarray:
-        env, _ = rl.make_evaluation_env(config)
+        env, _ = make_evaluation_env(config)
         crop = env.reset(seed=seed)[0]["map"]
         env.close()
         return crop
@@ -257,13 +251,13 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path, monkeypatch):
     result = train(config, tmp_path / "run", progress=False)
     assert result["steps"] >= 64
     assert load_policy(tmp_path / "run").model.observation_space["map"].shape == (1, 36, 36)
-    seen, predict = [], rl.TrainedPolicy.predict
+    seen, predict = [], TrainedPolicy.predict
 
     def recording(self, obs, deterministic=True):
         seen.append(obs["map"].copy())
         return predict(self, obs, deterministic)
 
-    monkeypatch.setattr(rl.TrainedPolicy, "predict", recording)
+    monkeypatch.setattr(TrainedPolicy, "predict", recording)
     (episode,) = evaluate_run(tmp_path / "run", episodes=1).to_dict()["episodes"]
     assert len(seen) == episode["steps"] > 1
     np.testing.assert_array_equal(seen[0], alone(config.eval_seed))

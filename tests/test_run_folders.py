@@ -24,10 +24,16 @@ import pytest
 import yaml
 
 from uncertnav_env.atomic import atomic_write_bytes
-from uncertnav_env.cli import commands as cli
+from uncertnav_env.cli.benchmark import main as benchmark_main
+from uncertnav_env.cli.collect import main as collect_main
+from uncertnav_env.cli.demo import main as demo_main
+from uncertnav_env.cli.sweep import main as sweep_main
+from uncertnav_env.cli.train import main as train_main
+from uncertnav_env.cli.world import main as world_main
 from uncertnav_env.collision import ResultFolder
-from uncertnav_env.rl.core import CheckpointError, TrainConfig, load_policy, train
-from uncertnav_env.sweep import core as sw
+from uncertnav_env.rl.checkpoints import CheckpointError, load_policy
+from uncertnav_env.rl.config import TrainConfig
+from uncertnav_env.rl.training import train
 
 pytest.importorskip("stable_baselines3")
 pytestmark = pytest.mark.timeout(120)
@@ -73,7 +79,7 @@ def _stub_heavy_calls(monkeypatch) -> None:
     from uncertnav_env.estimator_training import fit as training
     from uncertnav_env.render.video import write_video
     from uncertnav_env.teaching import lesson
-    from uncertnav_env.world.model import load_world
+    from uncertnav_env.world.loader import load_world
 
     def collect(out_dir, seed=0):
         atomic_write_bytes(Path(out_dir) / "train.npz", b"scans")
@@ -98,13 +104,19 @@ def _sweep_file(folder: Path) -> Path:
 
 
 def _teach_main(argv):
-    from uncertnav_env.teaching.app import main
+    from uncertnav_env.cli.teach import main
 
     return main(argv)
 
 
 def _rl_main(argv):
-    from uncertnav_env.rl.core import main
+    from uncertnav_env.cli.rl import main
+
+    return main(argv)
+
+
+def _evaluate_main(argv):
+    from uncertnav_env.cli.evaluate import main
 
     return main(argv)
 
@@ -112,19 +124,25 @@ def _rl_main(argv):
 BENCHMARK = ["--world", "teaching_room", "--trips", "2", "--methods", "slam", "--no-drive",
              "--viewpoint-rounds", "0"]  # fmt: skip
 COMMANDS = {  # name -> (main, argv before "--out"-like option, the option, what it writes)
-    "uncertnav-benchmark": (cli.benchmark_main, BENCHMARK, "--out", "folder"),
-    "uncertnav-sweep": (sw.main, ["SWEEP"], "--out", "folder"),
+    "uncertnav-benchmark": (benchmark_main, BENCHMARK, "--out", "folder"),
+    "uncertnav-sweep": (sweep_main, ["SWEEP"], "--out", "folder"),
     "uncertnav-rl train": (_rl_main, ["train", *TINY_RL], "--out", "folder"),
-    "uncertnav-collect": (cli.collect_main, [], "--out", "folder"),
+    "uncertnav-collect": (collect_main, [], "--out", "folder"),
     "uncertnav-rl eval": (
         _rl_main,
         ["eval", "--policy", "go_to_goal", "--episodes", "1", "--env-kwarg", "max_episode_steps=5"],
         "--out",
         "prefix",
     ),  # fmt: skip
-    "uncertnav-world": (cli.world_main, ["from-ros-map", "map.yaml"], "--out", "file"),
-    "uncertnav-train": (cli.train_main, ["laplace"], "--out", "file"),
-    "uncertnav-demo": (cli.demo_main, [], "--out", "file"),
+    "uncertnav-evaluate": (
+        _evaluate_main,
+        ["--episodes", "1", "--env-kwarg", "max_episode_steps=5"],
+        "--out",
+        "prefix",
+    ),
+    "uncertnav-world": (world_main, ["from-ros-map", "map.yaml"], "--out", "file"),
+    "uncertnav-train": (train_main, ["laplace"], "--out", "file"),
+    "uncertnav-demo": (demo_main, [], "--out", "file"),
     "uncertnav-teach --record": (_teach_main, ["--lesson", "glass", "--headless"], "--record", "file"),
 }
 SUFFIX = {"uncertnav-world": ".yaml", "uncertnav-train": ".pt", "uncertnav-demo": ".png",
@@ -181,7 +199,9 @@ def test_a_locked_output_fails_at_once_and_nothing_is_written(name, tmp_path, mo
     assert not out.exists() and not list(tmp_path.glob("out*"))
 
 
-@pytest.mark.parametrize("name", ["uncertnav-benchmark", "uncertnav-rl eval", "uncertnav-world"])
+@pytest.mark.parametrize(
+    "name", ["uncertnav-benchmark", "uncertnav-rl eval", "uncertnav-evaluate", "uncertnav-world"]
+)
 def test_the_root_folder_gets_a_clear_message(name, tmp_path, monkeypatch, capsys):
     _stub_heavy_calls(monkeypatch)
     assert _run(name, Path("/"), tmp_path) == 2
@@ -209,7 +229,7 @@ def test_the_benchmark_keeps_hidden_entries_of_its_out_folder(tmp_path, capsys):
     (out / ".git").mkdir(parents=True)
     (out / ".git" / "config").write_text("x")
     (out / ".env").write_text("k")
-    assert cli.benchmark_main([*BENCHMARK, "--out", str(out)]) == 2
+    assert benchmark_main([*BENCHMARK, "--out", str(out)]) == 2
     assert "holds files that are not benchmark results (.env, .git)" in capsys.readouterr().err
     with pytest.raises(OSError, match=r"\(\.env, \.git\)"):
         ResultFolder(out).__enter__()
@@ -304,7 +324,7 @@ def test_checkpoint_names_stay_inside_the_run_folder(finished, tmp_path):
 
 
 def test_eval_refuses_a_folder_as_its_file_prefix(finished, tmp_path, capsys):
-    from uncertnav_env.rl.core import main
+    from uncertnav_env.cli.rl import main
 
     runs = tmp_path / "runs"
     runs.mkdir()
@@ -314,19 +334,20 @@ def test_eval_refuses_a_folder_as_its_file_prefix(finished, tmp_path, capsys):
 
 
 def test_ctrl_c_says_where_the_checkpoint_is_and_leaves_it_valid(tmp_path, monkeypatch, capsys):
-    from uncertnav_env.rl import core as rl
+    from uncertnav_env.cli.rl import main
+    from uncertnav_env.rl import training
 
-    checkpoint = rl._Run.checkpoint
+    checkpoint = training._Run.checkpoint
 
     def interrupted_after_the_first(self, model, vec_normalize, step):
         checkpoint(self, model, vec_normalize, step)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(rl._Run, "checkpoint", interrupted_after_the_first)
+    monkeypatch.setattr(training._Run, "checkpoint", interrupted_after_the_first)
     out = tmp_path / "run"
     args = ["train", *TINY_RL, "--steps", "128", "--checkpoint-every", "64", "--out", str(out)]
     try:
-        code = rl.main(args)
+        code = main(args)
     except KeyboardInterrupt:  # let the rest of the session run
         pytest.fail("Ctrl-C ended uncertnav-rl train with a KeyboardInterrupt traceback")
     assert code == 130

@@ -18,9 +18,13 @@ import pytest
 import yaml
 from filelock import FileLock
 
+from uncertnav_env.cli.sweep import main as sweep_main
 from uncertnav_env.stats import wilson_interval
-from uncertnav_env.sweep import core as sw
-from uncertnav_env.world.model import WORLDS_DIR
+from uncertnav_env.sweep.executors import SerialExecutor, ray_available
+from uncertnav_env.sweep.run import run_sweep
+from uncertnav_env.sweep.spec import generate_worlds, load_sweep
+from uncertnav_env.sweep.worker import RESULT_FILES, outcome
+from uncertnav_env.world.loader import WORLDS_DIR
 
 TINY = {
     "worlds": ["teaching_room", "rooms/room_b.yaml"],
@@ -68,8 +72,8 @@ def serial(tmp_path_factory, worker_id):
     """The tiny sweep, run serially in this process; returns its folder (sweep file, ``out/``)."""
 
     def make(folder: Path) -> None:
-        sweep = sw.load_sweep(_write_tiny(folder))
-        sw.run_sweep(sweep, folder / "out", sw.SerialExecutor(), log=_quiet)
+        sweep = load_sweep(_write_tiny(folder))
+        run_sweep(sweep, folder / "out", SerialExecutor(), log=_quiet)
 
     return _shared(tmp_path_factory, worker_id, "sweep_serial", make)
 
@@ -80,7 +84,7 @@ def _cells(out: Path) -> dict[str, dict]:
     }
 
 
-class _NoRun(sw.SerialExecutor):
+class _NoRun(SerialExecutor):
     def submit(self, cell, attempt, fault=None):
         raise AssertionError(f"cell {cell.name} ran again")
 
@@ -121,15 +125,15 @@ def test_serial_sweep_writes_cells_and_pools_them_with_wilson_intervals(serial):
 def test_rerun_skips_hashed_finished_cells_and_a_changed_setting_changes_the_hash(serial, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(serial / "out", out)
-    sweep = sw.load_sweep(serial / "tiny.yaml")
-    result = sw.run_sweep(sweep, out, _NoRun(), log=_quiet)
+    sweep = load_sweep(serial / "tiny.yaml")
+    result = run_sweep(sweep, out, _NoRun(), log=_quiet)
     assert sorted(result.skipped) == sorted(CELLS) and not result.failed
     before = json.loads((serial / "out" / "sweep.json").read_text())["pooled"]
     assert result.pooled == before
     hashes = {c.name: c.hash for c in sweep.cells()}
     assert len(set(hashes.values())) == 4
-    assert hashes == {c.name: c.hash for c in sw.load_sweep(serial / "tiny.yaml").cells()}  # stable
-    changed = {c.name: c.hash for c in sw.load_sweep(serial / "tiny.yaml", trips=6).cells()}
+    assert hashes == {c.name: c.hash for c in load_sweep(serial / "tiny.yaml").cells()}  # stable
+    changed = {c.name: c.hash for c in load_sweep(serial / "tiny.yaml", trips=6).cells()}
     assert all(changed[n] != hashes[n] for n in hashes)
     room = serial / "rooms" / "room_b.yaml"
     edited = tmp_path / "edited"
@@ -137,18 +141,18 @@ def test_rerun_skips_hashed_finished_cells_and_a_changed_setting_changes_the_has
     data = yaml.safe_load(room.read_text())
     data["goals"][2]["xy"] = [8.5, 2.1]
     (edited / "rooms" / "room_b.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    moved = {c.name: c.hash for c in sw.load_sweep(edited / "tiny.yaml").cells()}
+    moved = {c.name: c.hash for c in load_sweep(edited / "tiny.yaml").cells()}
     assert [n for n in hashes if moved[n] != hashes[n]] == CELLS[2:]  # only the edited world's cells
 
 
 @pytest.mark.timeout(120)
 def test_a_failed_cell_is_retried_once_and_reported_by_name_the_others_kept(tmp_path):
     spec = {**TINY, "worlds": ["teaching_room"], "methods": ["slam"], "trips": 2}
-    sweep = sw.load_sweep(_write_tiny(tmp_path, spec))
+    sweep = load_sweep(_write_tiny(tmp_path, spec))
     lines: list[str] = []
     once, twice = "teaching_room-s0-shipped-n0_0", "teaching_room-s1-shipped-n0_0"
     faults = {once: ["raise"], twice: ["raise", "raise"]}
-    result = sw.run_sweep(sweep, tmp_path / "out", sw.SerialExecutor(), faults=faults, log=lines.append)
+    result = run_sweep(sweep, tmp_path / "out", SerialExecutor(), faults=faults, log=lines.append)
     assert sorted(result.retried) == sorted([once, twice])
     assert list(result.failed) == [twice] and "RuntimeError: injected fault" in result.failed[twice]
     assert list(result.cells) == [once]
@@ -157,7 +161,7 @@ def test_a_failed_cell_is_retried_once_and_reported_by_name_the_others_kept(tmp_
     summary = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert {c["name"]: c["status"] for c in summary["cells"]} == {once: "done", twice: "failed"}
     assert f"**Failed cell** {twice}" in (tmp_path / "out" / "table.md").read_text()
-    again = sw.run_sweep(sweep, tmp_path / "out", sw.SerialExecutor(), log=_quiet)  # runs only the failed one
+    again = run_sweep(sweep, tmp_path / "out", SerialExecutor(), log=_quiet)  # runs only the failed one
     assert again.skipped == [once] and sorted(again.cells) == sorted([once, twice]) and not again.failed
 
 
@@ -195,7 +199,7 @@ def test_a_bad_sweep_file_is_an_error_naming_file_and_field_before_anything_runs
     (tmp_path / "empty").mkdir()
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    assert sw.main([str(path), "--out", str(tmp_path / "out")]) == 2
+    assert sweep_main([str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"uncertnav-sweep: error: {path}: {field}: ") and message in err, err
     assert not (tmp_path / "out" / "cells").exists()
@@ -205,24 +209,24 @@ def test_a_bad_sweep_file_is_an_error_naming_file_and_field_before_anything_runs
 def test_an_unreachable_ray_address_is_an_error_before_anything_runs(tmp_path, capsys):
     sweep = _write_tiny(tmp_path)
     address = f"127.0.0.1:{_closed_port()}"
-    assert sw.main([str(sweep), "--ray", address, "--out", str(tmp_path / "out")]) == 2
+    assert sweep_main([str(sweep), "--ray", address, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"uncertnav-sweep: error: --ray {address}: ")
-    assert ("cannot reach" if sw.ray_available() else "Ray is not installed") in err
-    assert sw.main([str(sweep), "--ray", "nowhere", "--out", str(tmp_path / "out")]) == 2
-    assert "expected auto, local, HOST:PORT" in capsys.readouterr().err or not sw.ray_available()
+    assert ("cannot reach" if ray_available() else "Ray is not installed") in err
+    assert sweep_main([str(sweep), "--ray", "nowhere", "--out", str(tmp_path / "out")]) == 2
+    assert "expected auto, local, HOST:PORT" in capsys.readouterr().err or not ray_available()
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.timeout(60)
 def test_procedural_worlds_are_generated_from_the_seed_and_saved(tmp_path):
     (tmp_path / "s.yaml").write_text("worlds: ['procedural:1']\nseeds: [0]\nprocedural_seed: 7\n")
-    sweep = sw.load_sweep(tmp_path / "s.yaml", generated_dir=tmp_path / "worlds")
+    sweep = load_sweep(tmp_path / "s.yaml", generated_dir=tmp_path / "worlds")
     (world,) = sweep.worlds
     assert world.label == "procedural7_0" and world.builtin is None
     assert (tmp_path / "worlds" / "procedural7_0.yaml").read_text() == world.text
-    assert sw.generate_worlds(1, 7)[0].text == world.text
-    assert sw.generate_worlds(1, 8)[0].text != world.text
+    assert generate_worlds(1, 7)[0].text == world.text
+    assert generate_worlds(1, 8)[0].text != world.text
     assert sweep.cells()[0].name == "procedural7_0-s0-shipped-n0_0"
 
 
@@ -233,14 +237,16 @@ RAY_SCRIPT = r"""
 import json, sys
 from pathlib import Path
 import ray
-from uncertnav_env.sweep import core as sw
+from uncertnav_env.sweep.executors import RayExecutor
+from uncertnav_env.sweep.run import run_sweep
+from uncertnav_env.sweep.spec import load_sweep
 sweep_file, out = Path(sys.argv[1]), Path(sys.argv[2])
 faults = json.loads(sys.argv[3])
 ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-sweep = sw.load_sweep(sweep_file)
+sweep = load_sweep(sweep_file)
 lines = []
-first = sw.run_sweep(sweep, out, sw.RayExecutor("local"), faults=faults, log=lines.append)
-second = sw.run_sweep(sweep, out, sw.RayExecutor("local"), log=lines.append)
+first = run_sweep(sweep, out, RayExecutor("local"), faults=faults, log=lines.append)
+second = run_sweep(sweep, out, RayExecutor("local"), log=lines.append)
 Path(sys.argv[4]).write_text(json.dumps({"retried": first.retried, "failed": first.failed,
     "done": list(first.cells), "skipped": second.skipped, "failed_again": second.failed, "lines": lines}))
 """
@@ -251,7 +257,7 @@ RAY_FAULTS = {CELLS[0]: ["raise"], CELLS[1]: ["kill"], CELLS[2]: ["raise", "kill
 def on_ray(serial, tmp_path_factory, worker_id):
     """The tiny sweep on a local Ray with 2 CPUs: a first run with faults (cell 0 raises once, cell 1's worker
     is killed once, cell 2 raises and then is killed), then a rerun; returns the folder and the report."""
-    if not sw.ray_available():
+    if not ray_available():
         pytest.skip(
             'Ray is not installed: pip install -c .ci/constraints.txt -e ".[test,ray]" runs these tests'
         )
@@ -277,7 +283,7 @@ def test_ray_gives_the_serial_results_bit_for_bit(serial, on_ray):
     ray_cells, serial_cells = _cells(folder / "out"), _cells(serial / "out")
     assert sorted(ray_cells) == sorted(serial_cells) == sorted(CELLS)
     for name in CELLS:
-        assert sw.outcome(ray_cells[name]["rows"]) == sw.outcome(serial_cells[name]["rows"]), name
+        assert outcome(ray_cells[name]["rows"]) == outcome(serial_cells[name]["rows"]), name
         assert ray_cells[name]["hash"] == serial_cells[name]["hash"]
     ray_pooled = json.loads((folder / "out" / "sweep.json").read_text())["pooled"]
     assert ray_pooled == json.loads((serial / "out" / "sweep.json").read_text())["pooled"]
@@ -300,11 +306,11 @@ def test_ray_retries_an_exception_and_a_killed_worker_and_reports_a_twice_failed
 def test_the_command_runs_a_sweep_and_results_only_keeps_just_the_results(tmp_path, capsys):
     spec = {**TINY, "worlds": ["teaching_room"], "seeds": [3], "methods": ["slam"]}
     sweep = _write_tiny(tmp_path, spec)
-    assert sw.main([str(sweep), "--out", str(tmp_path / "out"), "--trips", "2", "--results-only"]) == 0
+    assert sweep_main([str(sweep), "--out", str(tmp_path / "out"), "--trips", "2", "--results-only"]) == 0
     printed = capsys.readouterr().out
     assert "| teaching_room | SLAM only |" in printed and "table: " in printed
     (folder,) = [p for p in (tmp_path / "out" / "cells").iterdir() if p.is_dir()]
-    assert sorted(p.name for p in folder.iterdir()) == sorted(sw.RESULT_FILES)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(RESULT_FILES)
     assert json.loads((folder / "results.json").read_text())["rows"][0]["trips"] == 2
 
 
@@ -315,10 +321,10 @@ def test_a_weights_folder_is_sent_to_the_cell_and_equal_weights_give_equal_resul
     (tmp_path / "mine").mkdir()
     shutil.copy(weights_path("laplace"), tmp_path / "mine" / "laplace.pt")
     spec = {**TINY, "worlds": ["teaching_room"], "seeds": [0], "weights": ["mine"]}
-    sweep = sw.load_sweep(_write_tiny(tmp_path, spec))
+    sweep = load_sweep(_write_tiny(tmp_path, spec))
     (cell,) = sweep.cells()
     assert cell.name == "teaching_room-s0-mine-n0_0" and set(cell.weights.files) == {"laplace.pt"}
-    result = sw.run_sweep(sweep, tmp_path / "out", log=_quiet)
+    result = run_sweep(sweep, tmp_path / "out", log=_quiet)
     shipped = _cells(serial / "out")["teaching_room-s0-shipped-n0_0"]
-    assert sw.outcome(result.cells[cell.name]["rows"]) == sw.outcome(shipped["rows"])
+    assert outcome(result.cells[cell.name]["rows"]) == outcome(shipped["rows"])
     assert cell.hash == shipped["hash"]  # the same bytes: the same content hash

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from uncertnav_env.render import renderer as render
+from uncertnav_env.cli.teach import parser
+from uncertnav_env.render import palette
+from uncertnav_env.render.renderer import Layers
 from uncertnav_env.teaching import KEYS, MOUSE, TeachConfig, TeachSession
-from uncertnav_env.teaching.app import parser
 from uncertnav_env.teaching.keys import help_lines
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,7 +118,7 @@ def map_red(frame: np.ndarray, box) -> int:
 def robot_centre(frame: np.ndarray, view) -> np.ndarray:
     left, top, w, h = view
     part = frame[top : top + h, left : left + w]
-    ys, xs = np.nonzero(np.all(part == np.asarray(render.ROBOT, np.uint8), axis=-1))
+    ys, xs = np.nonzero(np.all(part == np.asarray(palette.ROBOT, np.uint8), axis=-1))
     assert len(xs) > 50, "no robot in the map view"
     return np.array([xs.mean() + left, ys.mean() + top])
 
@@ -132,7 +133,7 @@ def session():
 def fresh(session):
     session.reset()
     session.layers, session.map_source, session.paused, session.show_help = (
-        render.Layers(),
+        Layers(),
         "uncertainty",
         False,
         False,
@@ -172,10 +173,10 @@ def test_window_under_xvfb_keys_clicks_screenshots(fresh, tmp_path, monkeypatch)
         assert first.shape[:2] == (lay.height, lay.width)
         start = robot_centre(first, lay.view)
         np.testing.assert_allclose(start, px(world.start[:2]), atol=3)
-        assert colour_count(first, render.PART_COLOURS["pane"], pane) > 50
+        assert colour_count(first, palette.PART_COLOURS["pane"], pane) > 50
 
         typist.key("1")  # ground truth off: the glass is gone from the view
-        assert colour_count(typist.shot(), render.PART_COLOURS["pane"], pane) == 0
+        assert colour_count(typist.shot(), palette.PART_COLOURS["pane"], pane) == 0
         # truth back on, laser x off (its red dots would look like the map's red), 0.3 m/s forward
         typist.key("1", "2", "w", "w", "w")
         time.sleep(1.0)
@@ -200,8 +201,8 @@ def test_window_under_xvfb_keys_clicks_screenshots(fresh, tmp_path, monkeypatch)
 
         typist.click(*px((3.0, 2.8)))  # a goal in space the map knows is free: the robot drives the plan
         planned = typist.shot()
-        assert colour_count(planned, render.PLAN) > 100, "no plan drawn"
-        assert colour_count(planned, render.GOAL) > 20
+        assert colour_count(planned, palette.PLAN) > 100, "no plan drawn"
+        assert colour_count(planned, palette.GOAL) > 20
         typist.key("Escape")
 
     def user() -> None:
@@ -422,7 +423,7 @@ def test_notebook_runs(tmp_path, monkeypatch):
 
 
 def test_command_line_errors_name_the_option(capsys):
-    from uncertnav_env.teaching.app import main
+    from uncertnav_env.cli.teach import main
 
     for argv, message in (
         (["--headless"], "--headless plays a lesson"),
@@ -437,8 +438,8 @@ def test_command_line_errors_name_the_option(capsys):
 
 @pytest.mark.timeout(60)
 def test_headless_lesson_from_the_command_line(tmp_path, monkeypatch, capsys):
+    from uncertnav_env.cli.teach import main
     from uncertnav_env.teaching import lesson
-    from uncertnav_env.teaching.app import main
 
     full = lesson.record_lesson
     monkeypatch.setattr(lesson, "record_lesson", lambda *a, **k: full(*a, **k, max_ticks=12))  # a preview

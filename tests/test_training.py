@@ -21,7 +21,7 @@ from uncertnav_env.estimator_training.fit import (
     train_model,
 )
 from uncertnav_env.models import load_estimator
-from uncertnav_env.world.model import load_world
+from uncertnav_env.world.loader import load_world
 
 CONFIG = TrainConfig(epochs=3, batch_size=16, patience=10)
 

@@ -15,8 +15,8 @@ import uncertnav_env  # noqa: F401  (registers the ids)
 from uncertnav_env.envs import ENV_IDS
 from uncertnav_env.envs.vector import UncertNavVectorEnv
 from uncertnav_env.sensing.lidar import Lidar, LidarBatch
-from uncertnav_env.world.generate import generate_office
-from uncertnav_env.world.model import load_world
+from uncertnav_env.world.generate.office import generate_office
+from uncertnav_env.world.loader import load_world
 
 CHANNELS = ("hallucinated", "uncertainty")
 

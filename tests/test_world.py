@@ -12,20 +12,14 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import uncertnav_env.world.model as world_module
+import uncertnav_env.world.fileformat as fileformat
 from uncertnav_env import safe_io
-from uncertnav_env.world.generate import reachability
-from uncertnav_env.world.model import (
-    WORLDS_DIR,
-    WorldFileError,
-    available_worlds,
-    load_goals,
-    load_world,
-    save_world,
-    world_from_dict,
-)
+from uncertnav_env.robot import ROBOT_RADIUS
+from uncertnav_env.world.fileformat import WorldFileError, load_goals, save_world, world_from_dict
+from uncertnav_env.world.loader import WORLDS_DIR, available_worlds, load_world
+from uncertnav_env.world.reachability import reachability
 
-ROBOT_HEIGHT, LIDAR_HEIGHT, ROBOT_RADIUS = 1.2, 0.3, 0.18
+ROBOT_HEIGHT, LIDAR_HEIGHT = 1.2, 0.3
 
 
 def room(obstacles, goals=None, start=(1.0, 1.0)):
@@ -371,13 +365,13 @@ def test_a_size_that_pushes_a_solid_out_of_range_is_an_error(tmp_path):
 
 
 def test_world_and_file_size_limits(tmp_path, monkeypatch):
-    monkeypatch.setattr(world_module, "MAX_SOLIDS", 10)
+    monkeypatch.setattr(fileformat, "MAX_SOLIDS", 10)
     error = write_and_load(tmp_path, room([{"kind": "table", "center": [5, 4], "size": [1, 1]}] * 2))
     assert error.field_path == "obstacles[2]" and "10 solids" in str(error)
-    monkeypatch.setattr(world_module, "MAX_PIECES", 20)
+    monkeypatch.setattr(fileformat, "MAX_PIECES", 20)
     error = write_and_load(tmp_path, room([{"kind": "wall", "points": [[x / 4, 2] for x in range(4, 30)]}]))
     assert error.field_path == "obstacles[1].points" and "26 points" in str(error)
-    monkeypatch.setattr(world_module, "MAX_GOALS", 3)
+    monkeypatch.setattr(fileformat, "MAX_GOALS", 3)
     error = write_and_load(
         tmp_path, room([], goals=[{"name": f"g{i}", "xy": [2.0 + i, 4.0]} for i in range(4)])
     )
@@ -454,7 +448,7 @@ def blocks_room(n: int) -> dict:
 
 
 def test_a_big_world_saves_as_json_that_is_also_yaml_and_loads_the_same(tmp_path, monkeypatch):
-    monkeypatch.setattr(world_module, "JSON_SAVE_OBSTACLES", 5)
+    monkeypatch.setattr(fileformat, "JSON_SAVE_OBSTACLES", 5)
     world = world_from_dict(blocks_room(8), "mem")
     save_world(world, tmp_path / "big.yaml")
     text = (tmp_path / "big.yaml").read_text()
@@ -521,12 +515,12 @@ STAR = [[0.0, 1.0], [0.59, -0.81], [-0.95, 0.31], [0.95, 0.31], [-0.59, -0.81]] 
 @given(st.lists(st.tuples(st.integers(-4, 4), st.integers(-4, 4)), min_size=3, max_size=7))
 def test_convex_fast_path_agrees_with_geos(points):
     polygon = [[float(x), float(y)] for x, y in points]
-    turn = world_module._convex_turn(polygon)
+    turn = fileformat._convex_turn(polygon)
     geom = shapely.Polygon(polygon)
     if turn:  # claims a strictly convex, simple polygon of that orientation
         assert geom.is_valid and geom.area > 0
         assert turn == (1 if shapely.is_ccw(geom.exterior) else -1)
-    assert world_module._convex_turn(STAR) == 0
+    assert fileformat._convex_turn(STAR) == 0
 
 
 def test_blocks_load_counter_clockwise_and_a_star_is_refused():

@@ -12,12 +12,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import uncertnav_env  # noqa: F401  (registers the ids)
-from uncertnav_env.cli.commands import world_main
+from uncertnav_env.cli.world import main as world_main
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, write_ros_map
 from uncertnav_env.sensing.lidar import Lidar
 from uncertnav_env.world.from_map import from_ros_map, rectangles, synthetic_slam_maps
-from uncertnav_env.world.model import load_world
+from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.reachability import reachability
 
 GRID = GridSpec((0.0, 0.0), 0.05, (160, 200))  # 10 x 8 m

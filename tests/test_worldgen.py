@@ -10,8 +10,14 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from uncertnav_env.world.generate import DIVERSE_OFFICE, OfficeGenConfig, generate_office, reachability
-from uncertnav_env.world.model import load_world, save_world, world_from_dict
+from uncertnav_env.world.fileformat import save_world, world_from_dict
+from uncertnav_env.world.generate import DIVERSE_OFFICE, OfficeGenConfig, generate_office
+from uncertnav_env.world.generate.furniture import Furnisher
+from uncertnav_env.world.generate.plan import Piece, Plan
+from uncertnav_env.world.generate.repair import connect
+from uncertnav_env.world.generate.structure import Structure
+from uncertnav_env.world.loader import load_world
+from uncertnav_env.world.reachability import reachability
 
 CONFIG = OfficeGenConfig()
 DEFAULT_FLOOR_5_DIGEST = "64429396f6fbad68"
@@ -146,10 +152,8 @@ def test_generated_world_save_load_round_trip(tmp_path):
 
 def test_furniture_that_cuts_the_floor_apart_is_resampled():
     """A cabinet placed across the main corridor cuts the floor in two; the generator must move it."""
-    from uncertnav_env.world.generate import _connect, _Furnisher, _Piece, _Plan, _Structure
-
-    rng, plan = np.random.default_rng(2), _Plan()
-    _Structure(rng, CONFIG, plan).build()
+    rng, plan = np.random.default_rng(2), Plan()
+    Structure(rng, CONFIG, plan).build()
     corridor = next(r for r in plan.regions if r.name == "corridor0")
     x = plan.width / 2 + 3.0
     box = (x, corridor.box[1], x + 0.6, corridor.box[3])
@@ -157,12 +161,12 @@ def test_furniture_that_cuts_the_floor_apart_is_resampled():
         "kind": "block",
         "polygon": [[box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]]],
     }
-    plan.pieces.append(_Piece("cabinet", entry, box))
+    plan.pieces.append(Piece("cabinet", entry, box))
     cut_world = world_from_dict(
         plan.mapping("cut", [{"name": "east", "xy": [plan.width - 1.0, plan.start[1]]}])
     )
     assert not reachability(cut_world).goals.any()
-    _, reach = _connect(plan, _Furnisher(rng, CONFIG, plan), "fixed")
+    _, reach = connect(plan, Furnisher(rng, CONFIG, plan), "fixed")
     assert all(p.box != box for p in plan.pieces)
     rows, cols = reach.cell(np.asarray(plan.anchors)).T
     assert reach.reached[rows, cols].all()
@@ -242,14 +246,12 @@ def test_shelf_whose_lowest_board_is_not_below_its_top_is_a_clear_error():
 def test_diverse_furniture_backs_onto_its_wall_flush_or_up_to_the_wall_gap():
     """Furniture against a wall stands ``wall_gap`` off it (some clearly off, none as far as a passage);
     free-standing furniture keeps the passage all round."""
-    from uncertnav_env.world.generate import _Furnisher, _Plan, _Structure
-
     low, high = DIVERSE_OFFICE.wall_gap
     against = []
     for seed in range(2):
-        rng, plan = np.random.default_rng(seed), _Plan()
-        _Structure(rng, DIVERSE_OFFICE, plan).build()
-        _Furnisher(rng, DIVERSE_OFFICE, plan).build()
+        rng, plan = np.random.default_rng(seed), Plan()
+        Structure(rng, DIVERSE_OFFICE, plan).build()
+        Furnisher(rng, DIVERSE_OFFICE, plan).build()
         for piece in plan.pieces:
             x0, y0, x1, y1 = piece.box
             region = next(
@@ -268,18 +270,16 @@ def test_crowded_doors_get_furniture_partly_in_front_and_stay_passable():
     in front of the door; the repair step keeps every door passable (all anchors reachable)."""
     from dataclasses import replace
 
-    from uncertnav_env.world.generate import _connect, _Furnisher, _Plan, _Structure
-
     config = replace(DIVERSE_OFFICE, crowded_door_probability=0.5)
     low, high = config.wall_gap
     half_wall = config.wall_thickness / 2
     crowding, kinds = 0, set()
     for seed in range(2):
-        rng, plan = np.random.default_rng(seed), _Plan()
-        _Structure(rng, config, plan).build()
-        furnisher = _Furnisher(rng, config, plan)
+        rng, plan = np.random.default_rng(seed), Plan()
+        Structure(rng, config, plan).build()
+        furnisher = Furnisher(rng, config, plan)
         furnisher.build()
-        _, reach = _connect(plan, furnisher, "crowded")
+        _, reach = connect(plan, furnisher, "crowded")
         rows, cols = reach.cell(np.asarray(plan.anchors)).T
         assert reach.reached[rows, cols].all()
         assert plan.crowded_doors

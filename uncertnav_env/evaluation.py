@@ -22,12 +22,12 @@ Metrics (over the K episodes):
   the straight-line distance, and the count of such episodes is reported.
 * **cost**: the sum of ``info["cost"]`` per episode (contact steps); **length**: steps per episode.
 
-Run alone: ``python -m uncertnav_env.evaluation --policy go_to_goal --env UncertNavTeaching-v0 --episodes 50``.
+The command ``uncertnav-evaluate --policy go_to_goal --env UncertNavTeaching-v0 --episodes 50``
+(:mod:`uncertnav_env.cli.evaluate`) runs a baseline alone.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import difflib
 import importlib
@@ -36,7 +36,6 @@ import io
 import json
 import math
 import os
-import sys
 import weakref
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -48,8 +47,8 @@ import gymnasium as gym
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.provenance import estimator_weights, provenance
-from uncertnav_env.safe_io import parse_yaml
+from uncertnav_env.models.registry import weights_files
+from uncertnav_env.provenance import provenance
 from uncertnav_env.stats import Z_95, wilson_interval
 from uncertnav_env.validate import is_int, short_repr
 
@@ -102,7 +101,7 @@ def env_provenance(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """:func:`uncertnav_env.provenance.provenance` of ``gym.make(env_id, **env_kwargs)``: the weights of its
     uncertainty channels (the registered options, overridden by ``env_kwargs``)."""
     kwargs = {**gym.spec(registered_id(env_id)).kwargs, **env_kwargs}
-    return provenance(estimator_weights([kwargs.get("uncertainty")], kwargs.get("weights")))
+    return provenance(weights_files([kwargs.get("uncertainty")], kwargs.get("weights")))
 
 
 def make_env(env_id: str = DEFAULT_ENV_ID, world: Any = None, **env_kwargs) -> gym.Env:
@@ -390,7 +389,7 @@ def evaluate_env(
         "episodes": episodes,
         "deterministic": bool(deterministic),
         "provenance": provenance(
-            estimator_weights([getattr(base, "uncertainty", None)], getattr(base, "weights", None))
+            weights_files([getattr(base, "uncertainty", None)], getattr(base, "weights", None))
         ),
     }
     return Evaluation({**info, **(setup or {})}, tuple(records))
@@ -473,82 +472,3 @@ def evaluate(
         )
     finally:
         env.close()
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Command line
-
-
-def parse_env_kwargs(items: Sequence[str], option: str = "--env-kwarg") -> dict[str, Any]:
-    """``["key=value", ...]`` -> dict, values read as YAML (``uncertainty=laplace``, ``goal_distance=[1, 4]``,
-    ``curriculum=true``); ValueError naming ``option`` otherwise."""
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"{option}: expected KEY=VALUE, got {short_repr(item)}")
-        out[key.strip()] = parse_yaml(text, f"{option} {key.strip()}")  # errors: "OPTION KEY: <yaml>: ..."
-    return out
-
-
-def add_env_arguments(parser: argparse.ArgumentParser, env_default: str | None = DEFAULT_ENV_ID) -> None:
-    """The ``--env``, ``--world`` and ``--env-kwarg`` options (shared with ``uncertnav-rl``)."""
-    parser.add_argument("--env", default=env_default, help=f"registered env id (default {env_default})")
-    parser.add_argument("--world", help="world name or world file (default: the id's world)")
-    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
-                        help="env option, value read as YAML (repeat: --env-kwarg uncertainty=laplace)")  # fmt: skip
-
-
-def add_evaluation_arguments(parser: argparse.ArgumentParser, seed_default: int = 0) -> None:
-    """The ``--episodes``, ``--seed``, ``--stochastic`` and ``--out`` options (shared with ``uncertnav-rl``)."""
-    parser.add_argument("--episodes", type=int, default=50, help="episodes (default 50)")
-    parser.add_argument("--seed", type=int, default=seed_default,
-                        help=f"episode i resets with seed + i (default {seed_default})")  # fmt: skip
-    parser.add_argument("--stochastic", action="store_true", help="sample a model's actions (default: mode)")
-    parser.add_argument("--out", type=Path, help="write OUT.json, OUT.csv and OUT_episodes.csv")
-
-
-def _parser() -> argparse.ArgumentParser:
-    from uncertnav_env.baselines import BASELINES
-
-    p = argparse.ArgumentParser(
-        prog="python -m uncertnav_env.evaluation",
-        description="Seeded evaluation of a baseline policy: success, collisions by material/part, SPL, cost, "
-        "length, Wilson 95%% intervals (trained models: uncertnav-rl eval).",
-    )
-    p.add_argument("--policy", default="go_to_goal", choices=sorted(BASELINES), help="baseline policy")
-    add_env_arguments(p)
-    add_evaluation_arguments(p)
-    return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = _parser()
-    args = p.parse_args(argv)
-    try:
-        result = evaluate(
-            args.policy,
-            args.env,
-            world=args.world,
-            env_kwargs=parse_env_kwargs(args.env_kwarg),
-            episodes=args.episodes,
-            seed=args.seed,
-            deterministic=not args.stochastic,
-            progress=sys.stderr.isatty(),
-        )
-    except ValueError as exc:
-        p.error(str(exc))
-    report(result, args.out)
-    return 0
-
-
-def report(result: Evaluation, out: Path | None) -> None:
-    """Print ``result`` and, with ``out``, write its files and say where (the command lines' output)."""
-    print(result.format())
-    if out is not None:
-        for path in result.write(out).values():
-            print(f"wrote {path}")
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

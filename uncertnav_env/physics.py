@@ -30,6 +30,7 @@ import numpy as np
 import pymunk
 import shapely
 
+from uncertnav_env.robot import RobotConfig
 from uncertnav_env.world.model import World
 
 MAX_SUBSTEP_TRAVEL = 0.02
@@ -54,34 +55,6 @@ FREE_MARGIN = 0.01
 
 _RESTING_OVERLAP = 1e-3
 """Overlap [m] left between the robot and a surface it is pressed against (keeps the contact alive)."""
-
-
-@dataclass(frozen=True)
-class RobotConfig:
-    """The robot: a disc of ``radius`` [m] and ``height`` H [m] (paper eq. 1) with velocity limits.
-
-    Defaults follow the TurtleBot 2 of the paper's experiment (docs/design.md section 5.1: robot_radius 0.18 m).
-    """
-
-    radius: float = 0.18
-    """Disc radius [m]."""
-    height: float = 1.2
-    """Robot height H [m]: solids with ``z_min < height`` are collidable."""
-    max_linear_speed: float = 1.0
-    """Largest forward/backward speed [m/s]."""
-    max_angular_speed: float = 2.0
-    """Largest turn rate [rad/s]."""
-
-    def __post_init__(self) -> None:
-        for name in ("radius", "height", "max_linear_speed", "max_angular_speed"):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not math.isfinite(value)
-                or value <= 0
-            ):
-                raise ValueError(f"RobotConfig.{name}: expected a positive finite number, got {value!r}")
 
 
 @dataclass(frozen=True)

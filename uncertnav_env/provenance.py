@@ -24,10 +24,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from uncertnav_env.models.registry import SHIPPED_WEIGHTS_DIR
+
 PACKAGE = "uncertnav_env"
 NOT_A_CHECKOUT = "not a checkout"
 _ROOT = Path(__file__).resolve().parent.parent
-_SHIPPED = Path(__file__).resolve().parent / "models" / "weights"
 
 
 def package_version() -> str:
@@ -80,19 +81,8 @@ def file_sha256(path: os.PathLike[str] | str) -> str:
 def weights_entry(path: os.PathLike[str] | str) -> tuple[str, dict[str, str]]:
     """``(file name, {"sha256", "folder"})`` of one weights file; ``folder`` is "shipped" for the package's own."""
     path = Path(path)
-    folder = "shipped" if path.resolve().parent == _SHIPPED else os.fspath(path.parent)
+    folder = "shipped" if path.resolve().parent == SHIPPED_WEIGHTS_DIR else os.fspath(path.parent)
     return path.name, {"sha256": file_sha256(path), "folder": folder}
-
-
-def estimator_weights(
-    names: Iterable[str | None], weights_dir: os.PathLike[str] | str | None = None
-) -> list[Path]:
-    """The weights files ``weights_dir/<name>.pt`` (default: the shipped ones) of the learned estimators among
-    ``names``; None, "oracle" and other names without weights are skipped."""
-    from uncertnav_env.models.registry import ESTIMATOR_NAMES  # torch-free
-
-    folder = Path(weights_dir) if weights_dir is not None else _SHIPPED
-    return [folder / f"{n}.pt" for n in dict.fromkeys(names) if n in ESTIMATOR_NAMES]
 
 
 def provenance(weights: Iterable[os.PathLike[str] | str] = ()) -> dict[str, Any]:

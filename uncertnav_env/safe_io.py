@@ -111,7 +111,7 @@ def parse_json(text: str, source: str, *, error: ErrorFactory = FileFormatError)
 def parse_yaml(text: str, source: str, *, error: ErrorFactory = FileFormatError) -> Any:
     """The YAML document ``text`` read from ``source``, safely (plain data only) and within the limits.
 
-    Text that is a JSON document (what :func:`~uncertnav_env.world.model.save_world` writes for big worlds) is read
+    Text that is a JSON document (what :func:`~uncertnav_env.world.fileformat.save_world` writes for big worlds) is read
     with the :mod:`json` parser: JSON is a subset of YAML, has no aliases, and a 12k-solid world parses in
     0.05 s instead of seconds. Malformed YAML, a bad value (``2020-02-30``) or nesting too deep is an ``error``
     at ``<yaml>``; aliases that expand beyond :data:`MAX_YAML_NODES` name the field they sit in."""

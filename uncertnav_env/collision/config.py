@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from uncertnav_env.collision.viewpoints import ViewpointConfig
+from uncertnav_env.mapping.rosmap import FREE_THRESH, OCCUPIED_THRESH
+from uncertnav_env.models.registry import SHIPPED_WEIGHTS_DIR
 from uncertnav_env.planning.costmap import CostmapParams
 
 
@@ -54,13 +56,9 @@ PLUS_METHODS: tuple[MapMethod, ...] = (
 """Beyond the paper: U on the sharper distance network H+ (the estimators ``gaussian+`` and ``laplace+``)."""
 
 
-SHIPPED_WEIGHTS = Path(__file__).resolve().parent.parent / "models" / "weights"
-"""The folder of the weights files that come with the package (``<estimator>.pt``; known without torch)."""
-
-
 def _shipped(name: str) -> bool:
     """Whether the package ships weights for estimator ``name`` (checked without importing torch)."""
-    return (SHIPPED_WEIGHTS / f"{name}.pt").is_file()
+    return (SHIPPED_WEIGHTS_DIR / f"{name}.pt").is_file()
 
 
 METHODS: dict[str, MapMethod] = {m.key: m for m in PAPER_METHODS + EXTRA_METHODS + PLUS_METHODS}
@@ -137,7 +135,7 @@ def check_seeds(seeds: Sequence[int], trip_order: str = "uniform") -> None:
 def check_weights(methods: Sequence[MapMethod], weights_dir: str | None) -> None:
     """Raise :class:`BenchmarkConfigError` (field ``weights_dir``) unless the weights folder (None: the
     shipped weights) holds ``<estimator>.pt`` for every learned estimator of ``methods``."""
-    folder = SHIPPED_WEIGHTS if weights_dir is None else Path(weights_dir)
+    folder = SHIPPED_WEIGHTS_DIR if weights_dir is None else Path(weights_dir)
     if not folder.is_dir():
         raise BenchmarkConfigError("weights_dir", f"no folder {str(folder)!r}")
     needed = {m.estimator: m.key for m in methods if m.estimator not in (None, "oracle")}
@@ -199,7 +197,7 @@ class BenchmarkConfig:
     tour_speed: float = 0.4
     pose_noise_xy: float = 0.0
     pose_noise_yaw: float = 0.0
-    slam_thresholds: tuple[float, float] = (0.65, 0.196)
+    slam_thresholds: tuple[float, float] = (OCCUPIED_THRESH, FREE_THRESH)
     uncertainty_thresholds: tuple[float, float] = (0.75, 0.02)
     costmap: CostmapParams = field(default_factory=CostmapParams)
     weights_dir: str | None = None

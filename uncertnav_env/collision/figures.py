@@ -17,6 +17,7 @@ from scipy import ndimage  # noqa: E402
 from uncertnav_env.collision.config import MapMethod  # noqa: E402
 from uncertnav_env.collision.scenario import Scenario  # noqa: E402
 from uncertnav_env.collision.trips import TripResult, densify  # noqa: E402
+from uncertnav_env.mapping.rosmap import FREE_THRESH, OCCUPIED_THRESH  # noqa: E402
 
 _RED = np.array([0.85, 0.05, 0.05])
 _GREEN = np.array([0.15, 0.75, 0.35])
@@ -26,7 +27,7 @@ _BLUE = "#1f5fd6"
 def _slam_gray(scenario: Scenario) -> np.ndarray:
     """RGB of the SLAM map: occupied black, free white, unknown grey (from its occupancy probability)."""
     occ = scenario.maps["slam"].occupancy()
-    g = np.where(occ > 0.65, 0.0, np.where(occ < 0.196, 1.0, 0.75))
+    g = np.where(occ > OCCUPIED_THRESH, 0.0, np.where(occ < FREE_THRESH, 1.0, 0.75))
     return np.repeat(g[..., None], 3, axis=2)
 
 

@@ -31,10 +31,11 @@ from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.laser_map import LaserOccupancyMap, perturb_poses
 from uncertnav_env.mapping.rosmap import RosMap
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
-from uncertnav_env.physics import Physics, RobotConfig
+from uncertnav_env.physics import Physics
 from uncertnav_env.planning.costmap import LETHAL_OBSTACLE
 from uncertnav_env.planning.expert import ground_truth_planner
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
+from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
 from uncertnav_env.world.model import World
 from uncertnav_env.world.raster import disc_cells, label_solids, rasterize_solids

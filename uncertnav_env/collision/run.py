@@ -15,9 +15,12 @@ from uncertnav_env.collision.outdir import ResultFolder
 from uncertnav_env.collision.report import write_outputs
 from uncertnav_env.collision.scenario import external_scenario
 from uncertnav_env.collision.trips import evaluate, obstacle_breakdown, pool_seeds
-from uncertnav_env.physics import Physics, RobotConfig
-from uncertnav_env.provenance import estimator_weights, provenance
-from uncertnav_env.world.model import World, load_world
+from uncertnav_env.models.registry import weights_files
+from uncertnav_env.physics import Physics
+from uncertnav_env.provenance import provenance
+from uncertnav_env.robot import RobotConfig
+from uncertnav_env.world.loader import load_world
+from uncertnav_env.world.model import World
 from uncertnav_env.world.reachability import (
     check_reachable,
     reachability,
@@ -99,7 +102,7 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
             "stage_seconds": timer.seconds,
             "wall_time_s": time.perf_counter() - t_start,
             "provenance": provenance(
-                estimator_weights([m.estimator for m in config.methods], config.weights_dir)
+                weights_files([m.estimator for m in config.methods], config.weights_dir)
             ),
         }
         staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips,
@@ -119,9 +122,9 @@ def benchmark_worlds(config: BenchmarkConfig) -> list[tuple[World, list[str]]]:
 def held_out_floor(floor_seed: int, index: int) -> World:
     """Generated floor ``index`` of procedural floor seed ``floor_seed``: :func:`~uncertnav_env.world.generate.generate_office`
     on ``default_rng([floor_seed, index])`` (the env's ``floor_seed`` convention). Floor seeds below the data
-    collector's :data:`~uncertnav_env.estimator_training.collect.TRAIN_FLOOR_SEED_BASE` are never trained on."""
-    from uncertnav_env.estimator_training.collect import TRAIN_FLOOR_SEED_BASE
-    from uncertnav_env.world.generate import generate_office
+    collector's :data:`~uncertnav_env.world.generate.config.TRAIN_FLOOR_SEED_BASE` are never trained on."""
+    from uncertnav_env.world.generate.config import TRAIN_FLOOR_SEED_BASE
+    from uncertnav_env.world.generate.office import generate_office
 
     if not 0 <= floor_seed < TRAIN_FLOOR_SEED_BASE:
         raise ValueError(

@@ -22,7 +22,7 @@ from uncertnav_env.planning.costmap import (
     CostmapParams,
     build_costmap,
 )
-from uncertnav_env.world.model import WorldFileError, load_goals
+from uncertnav_env.world.fileformat import WorldFileError, load_goals
 from uncertnav_env.world.raster import disc_cells
 from uncertnav_env.world.reachability import UnreachableGoalsWarning, flood_fill
 
@@ -88,7 +88,7 @@ def external_scenario(
 
     Every goal must lie in known free space of the SLAM map, outside the robot radius of its obstacles, and in
     one free region with the other goals (:func:`goal_problems`); unusable goals are a
-    :class:`~uncertnav_env.world.model.WorldFileError` listing them, or excluded with a warning when
+    :class:`~uncertnav_env.world.fileformat.WorldFileError` listing them, or excluded with a warning when
     ``config.allow_unreachable``."""
     if "slam" in uncertainty_maps:
         raise ValueError("'slam' names the SLAM map; give the uncertainty maps other names")

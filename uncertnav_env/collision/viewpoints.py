@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import spline_for
+from uncertnav_env.mapping.uncertainty_map import DEFAULT_CLAMP
 from uncertnav_env.sensing.lidar import Lidar, flagged_segments
 from uncertnav_env.sensing.raycast import build_segment_grid, cast_scan, stack_grids
 from uncertnav_env.world.model import World, solid_footprints
@@ -161,7 +162,7 @@ def solid_faces(
     return Faces(points[keep], normals[keep], np.concatenate(obs)[keep], np.concatenate(inv)[keep])
 
 
-def peak_vote(alpha: float, model: str = "laplace", clamp_high: float = 0.97) -> float:
+def peak_vote(alpha: float, model: str = "laplace", clamp_high: float = DEFAULT_CLAMP[1]) -> float:
     """The largest log-odds one beam adds to a cell in Algorithm 1: ``alpha * logit(H)`` at the peak of eq. 7,
     with ``H`` clamped to ``clamp_high``."""
     t = np.linspace(-4.0, 8.0, 2401)
@@ -169,7 +170,9 @@ def peak_vote(alpha: float, model: str = "laplace", clamp_high: float = 0.97) ->
     return alpha * math.log(peak / (1.0 - peak))
 
 
-def required_hits(alpha: float, occupied: float, model: str = "laplace", clamp_high: float = 0.97) -> int:
+def required_hits(
+    alpha: float, occupied: float, model: str = "laplace", clamp_high: float = DEFAULT_CLAMP[1]
+) -> int:
     """Fewest beams ending in a cell that lift its Algorithm-1 occupancy from 0.5 to ``occupied``: the
     threshold's log-odds over :func:`peak_vote`. Beams that pass through the cell only lower it, so this is a
     lower bound (32 for alpha 0.01 and 0.75)."""

@@ -246,7 +246,7 @@ class FloorPool:
         """``(world, lidar, free_space)`` of floor ``i`` in ``[0, count)``."""
         if i not in self._floors:
             from uncertnav_env.sensing.lidar import Lidar
-            from uncertnav_env.world.generate import generate_office
+            from uncertnav_env.world.generate.office import generate_office
 
             world = generate_office(np.random.default_rng([self.seed, i]))
             lidar = Lidar(world, self._lidar_config, self._robot.height)

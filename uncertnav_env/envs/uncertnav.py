@@ -20,10 +20,13 @@ from uncertnav_env.envs.tasks import (
     seen_free_space,
 )
 from uncertnav_env.models.registry import UNCERTAINTY_ESTIMATORS
-from uncertnav_env.physics import Collision, Physics, RobotConfig, check_dt
-from uncertnav_env.render.renderer import Renderer, Window
+from uncertnav_env.physics import Collision, Physics, check_dt
+from uncertnav_env.render.renderer import Renderer
+from uncertnav_env.render.window import Window
+from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
-from uncertnav_env.world.model import World, load_world
+from uncertnav_env.world.loader import load_world
+from uncertnav_env.world.model import World
 
 PROCEDURAL = "procedural"
 """``world`` value: a new generated floor at every reset (:func:`uncertnav_env.world.generate.generate_office`)."""
@@ -163,7 +166,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``world``: built-in world name, world-file path, a :class:`~uncertnav_env.world.model.World`, or
       ``"procedural"``; ``procedural_floors``, ``floor_seed``: see Starting State.
     * ``lidar``: :class:`~uncertnav_env.sensing.lidar.LidarConfig` (default ``LidarConfig()``).
-    * ``robot``: :class:`~uncertnav_env.physics.RobotConfig` (default ``RobotConfig()``).
+    * ``robot``: :class:`~uncertnav_env.robot.RobotConfig` (default ``RobotConfig()``).
     * ``uncertainty``: ``None``, ``"laplace"``, ``"gaussian"``, ``"mc_dropout"`` or, on H+ (beyond the paper),
       ``"laplace+"`` / ``"gaussian+"`` (:mod:`uncertnav_env.models.registry`): adds ``hallucinated`` and
       ``uncertainty`` from the shipped estimator (:func:`uncertnav_env.models.load_estimator`), loaded on first
@@ -270,17 +273,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._init_world(world, procedural_floors, floor_seed, max_goal_distance)
         self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
         self._build(*(self._pool.floor(0) if self._pool else (self.world,)))
-        self._estimator = None
-        self.weights = None if weights is None else os.fspath(weights)
-        if weights is not None and uncertainty in (None, ORACLE):
-            raise ValueError(
-                f"UncertNavEnv: weights={self.weights!r} needs a learned uncertainty, got {uncertainty!r}"
-            )
-        if uncertainty not in (None, ORACLE):
-            from uncertnav_env.models import weights_path
-
-            # fail now on missing weights; load on first use (fork safety)
-            weights_path(uncertainty, self.weights)
+        self._init_weights(weights)
         self._init_spaces()
         self._goal = np.zeros(2)
         self._goal_distance = 0.0
@@ -293,6 +286,20 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._window: Window | None = None
         self._reset_failed = False
         """Whether the last reset raised after it began changing the state (then :meth:`step` raises)."""
+
+    def _init_weights(self, weights: str | os.PathLike[str] | None) -> None:
+        """Check the weights of the uncertainty channels now (a missing file fails here); they load on first use
+        (fork safety)."""
+        self._estimator = None
+        self.weights = None if weights is None else os.fspath(weights)
+        if weights is not None and self.uncertainty in (None, ORACLE):
+            raise ValueError(
+                f"UncertNavEnv: weights={self.weights!r} needs a learned uncertainty, got {self.uncertainty!r}"
+            )
+        if self.uncertainty not in (None, ORACLE):
+            from uncertnav_env.models import weights_path
+
+            weights_path(self.uncertainty, self.weights)
 
     def _init_world(self, world, procedural_floors, floor_seed, max_goal_distance) -> None:
         """The world (or the procedural floor pool) and the observed goal-distance bound D."""
@@ -312,7 +319,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                     int(procedural_floors), int(floor_seed), self.lidar_config, self.robot_config
                 )
         if self.procedural:
-            from uncertnav_env.world.generate import OfficeGenConfig, generate_office
+            from uncertnav_env.world.generate.config import OfficeGenConfig
+            from uncertnav_env.world.generate.office import generate_office
 
             self._generate = generate_office
             self.world = self._pool.floor(0)[0] if self._pool else generate_office(np.random.default_rng(0))

@@ -34,7 +34,8 @@ from gymnasium.vector.utils import batch_space
 
 from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, check_actions, oracle_channels
 from uncertnav_env.sensing.lidar import LidarBatch
-from uncertnav_env.world.model import World, load_world
+from uncertnav_env.world.loader import load_world
+from uncertnav_env.world.model import World
 
 
 class UncertNavVectorEnv(VectorEnv):

@@ -15,8 +15,8 @@ pose, the noisy laser ``x`` and the true distance ``y`` of :class:`~uncertnav_en
 
 Seed ranges: the generated training floors (:func:`training_floor`) use the diverse generator configuration
 :data:`~uncertnav_env.world.generate.DIVERSE_OFFICE` on procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed``
-(1,000,000 for the shipped data, dataset seed 0), floor ``i`` from ``default_rng([floor seed, i])`` as the
-env's ``floor_seed`` numbers them. Floor seeds ``0 <= floor_seed < 1,000,000`` are therefore held out from
+(:data:`~uncertnav_env.world.generate.config.TRAIN_FLOOR_SEED_BASE`; 1,000,000 for the shipped data, dataset seed
+0), floor ``i`` from ``default_rng([floor seed, i])`` as the env's ``floor_seed`` numbers them. Floor seeds ``0 <= floor_seed < 1,000,000`` are therefore held out from
 training: the env's procedural floors and the generalisation benchmark use them.
 
 Dataset file (``<split>.npz``, numpy ``savez_compressed``, written atomically; format
@@ -54,22 +54,20 @@ import numpy as np
 import scipy.ndimage
 
 from uncertnav_env.atomic import atomic_write_bytes
-from uncertnav_env.physics import Physics, RobotConfig
+from uncertnav_env.physics import Physics
+from uncertnav_env.robot import RobotConfig
 from uncertnav_env.safe_io import parse_json
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
-from uncertnav_env.world.generate import DIVERSE_OFFICE, generate_office
-from uncertnav_env.world.model import World, load_world
+from uncertnav_env.world.generate.config import DIVERSE_OFFICE, TRAIN_FLOOR_SEED_BASE
+from uncertnav_env.world.generate.office import generate_office
+from uncertnav_env.world.loader import load_world
+from uncertnav_env.world.model import World
 
 DATASET_FORMAT = "uncertnav-scans"
 DATASET_VERSION = 1
 TRAIN_FLOORS = ("university_floor", "office_floor3")
 VALIDATION_FLOORS = {"val2f": "university_floor", "val3f": "office_floor3"}
 """The paper's Val2F / Val3F: new trajectories in the two training floors."""
-TRAIN_FLOOR_SEED_BASE = 1_000_000
-"""The collector's generated floors are procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed`` (floors 0 to
-``n_generated - 1``, ``default_rng([floor seed, index])`` as in the env's ``floor_seed``), so floor seeds
-``0 <= floor_seed < TRAIN_FLOOR_SEED_BASE`` (the env's and the generalisation benchmark's) are never trained
-on."""
 
 
 class DatasetError(ValueError):
@@ -78,6 +76,20 @@ class DatasetError(ValueError):
     def __init__(self, path: os.PathLike[str] | str, message: str):
         self.path = str(path)
         super().__init__(f"{self.path}: {message}")
+
+
+WANDER_CORRELATION_S = 2.0
+"""Correlation time [s] of the Ornstein-Uhlenbeck wander on the turn rate."""
+PROGRESS_STEP = 0.05
+"""A trip makes progress when the robot gets this much [m] closer to its target than ever before."""
+ARRIVAL_DISTANCE = 0.3
+"""Distance [m] to the target at which a trip ends."""
+SPIN_RATE_FRACTION = (0.5, 1.0)
+"""Range of the look-around turn rate, as fractions of ``max_turn_rate``."""
+SPIN_TURNS = (0.3, 1.0)
+"""Range of the look-around angle, in full turns."""
+BACK_OFF_SPEED = -0.1
+"""Speed [m/s] of backing off when something is closer than ``stop_distance``."""
 
 
 @dataclass(frozen=True)
@@ -273,8 +285,7 @@ class _Driver:
 
     def command(self, pose: np.ndarray, y: np.ndarray) -> tuple[float, float]:
         d, rng = self.drive, self.rng
-        # Ornstein-Uhlenbeck wander with a 2 s correlation time.
-        a = math.exp(-d.dt / 2.0)
+        a = math.exp(-d.dt / WANDER_CORRELATION_S)  # Ornstein-Uhlenbeck wander
         self.wander = a * self.wander + math.sqrt(1 - a * a) * d.wander_std * float(rng.standard_normal())
         self.trip_time += d.dt
         if self.spin_left > 0:
@@ -284,14 +295,16 @@ class _Driver:
             return 0.0, self.spin_rate
         target = self.planner.centre(self.target)
         dist = float(np.hypot(*(target - pose[:2])))
-        if dist < self.best - 0.05:
+        if dist < self.best - PROGRESS_STEP:
             self.best, self.since_best = dist, 0.0
         else:
             self.since_best += d.dt
-        if dist < 0.3 or self.trip_time > d.trip_timeout or self.since_best > d.stuck_time:
+        if dist < ARRIVAL_DISTANCE or self.trip_time > d.trip_timeout or self.since_best > d.stuck_time:
             if rng.random() < d.look_around_probability:
-                self.spin_rate = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0) * d.max_turn_rate)
-                self.spin_left = float(rng.uniform(0.3, 1.0)) * 2 * math.pi / abs(self.spin_rate)
+                self.spin_rate = float(
+                    rng.choice([-1.0, 1.0]) * rng.uniform(*SPIN_RATE_FRACTION) * d.max_turn_rate
+                )
+                self.spin_left = float(rng.uniform(*SPIN_TURNS)) * 2 * math.pi / abs(self.spin_rate)
             else:
                 self.new_trip(pose)
             return 0.0, 0.0
@@ -306,7 +319,7 @@ class _Driver:
         )
         if ahead < d.stop_distance:
             # Too close to something the robot could hit: back off a little and turn to the freer side.
-            v = -0.1
+            v = BACK_OFF_SPEED
             w = d.max_turn_rate * (1.0 if y[self.left].mean() > y[self.right].mean() else -1.0)
         return v, float(np.clip(w, -d.max_turn_rate, d.max_turn_rate))
 
@@ -475,7 +488,7 @@ def training_floor(seed: int, index: int) -> World:
     """Generated training floor ``index`` of dataset ``seed``: :func:`~uncertnav_env.world.generate.generate_office`
     with :data:`~uncertnav_env.world.generate.DIVERSE_OFFICE` on ``default_rng([TRAIN_FLOOR_SEED_BASE + seed,
     index])``, i.e. floor ``index`` of procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed`` (see
-    :data:`TRAIN_FLOOR_SEED_BASE`)."""
+    :data:`~uncertnav_env.world.generate.config.TRAIN_FLOOR_SEED_BASE`)."""
     if not 0 <= seed < TRAIN_FLOOR_SEED_BASE:
         raise ValueError(f"seed: expected 0 <= seed < {TRAIN_FLOOR_SEED_BASE}, got {seed}")
     return generate_office(np.random.default_rng([TRAIN_FLOOR_SEED_BASE + seed, index]), DIVERSE_OFFICE)

@@ -45,6 +45,10 @@ MapMode = Literal["trinary", "scale", "raw"]
 MODES = ("trinary", "scale", "raw")
 _REQUIRED = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
 _FIELDS = (*_REQUIRED, "mode")
+OCCUPIED_THRESH = 0.65
+"""map_saver's default ``occupied_thresh``: a cell with P(occupied) above it is occupied."""
+FREE_THRESH = 0.196
+"""map_saver's default ``free_thresh``: a cell with P(occupied) below it is free (between the two: unknown)."""
 UNKNOWN_GREY = 205
 """Pixel value map_saver writes for unknown cells (occ = 50/255 = 0.196, between the default thresholds)."""
 
@@ -74,8 +78,8 @@ class RosMap:
     grid: GridSpec
     mode: MapMode = "trinary"
     negate: bool = False
-    occupied_thresh: float = 0.65
-    free_thresh: float = 0.196
+    occupied_thresh: float = OCCUPIED_THRESH
+    free_thresh: float = FREE_THRESH
 
     def __post_init__(self) -> None:
         img = self.image
@@ -99,8 +103,8 @@ class RosMap:
         occupancy: np.ndarray,
         grid: GridSpec,
         mode: MapMode = "scale",
-        occupied_thresh: float = 0.65,
-        free_thresh: float = 0.196,
+        occupied_thresh: float = OCCUPIED_THRESH,
+        free_thresh: float = FREE_THRESH,
         negate: bool = False,
     ) -> RosMap:
         """Encode P(occupied) ``(rows, cols)`` in [0, 1] (NaN = unknown) as ``v = round(255 (1 - occ))``

@@ -51,11 +51,11 @@ from uncertnav_env.models.networks import (
     UncertaintyNet,
     inference_network,
 )
-from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS
+from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS, SHIPPED_WEIGHTS_DIR
 
 WEIGHTS_FORMAT = "uncertnav-estimator"
 WEIGHTS_VERSION = 1
-WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+WEIGHTS_DIR = SHIPPED_WEIGHTS_DIR
 """Where the shipped weights live: ``<name>.pt`` for every name in :data:`ESTIMATOR_NAMES`."""
 NETWORK_CLASSES: dict[str, type[nn.Module]] = {
     "HallucinationNet": HallucinationNet,

@@ -20,6 +20,7 @@ trained on its outputs, kept beside the paper's H.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -60,3 +61,12 @@ ESTIMATOR_NAMES = tuple(ESTIMATORS)
 """Every estimator (a weights file ``<name>.pt`` each)."""
 UNCERTAINTY_ESTIMATORS = tuple(name for name, kind in ESTIMATORS.items() if kind.spline is not None)
 """The estimators that give an uncertainty u-hat (the env's ``uncertainty`` channels)."""
+SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+"""The folder of the weights files that come with the package (``<estimator>.pt``)."""
+
+
+def weights_files(names, weights_dir=None) -> list[Path]:
+    """The weights files ``weights_dir/<name>.pt`` (default: the shipped ones) of the learned estimators among
+    ``names``, each once; None, ``"oracle"`` and other names without weights are skipped. Not checked to exist."""
+    folder = Path(weights_dir) if weights_dir is not None else SHIPPED_WEIGHTS_DIR
+    return [folder / f"{n}.pt" for n in dict.fromkeys(names) if n in ESTIMATORS]

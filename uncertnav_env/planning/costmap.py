@@ -35,6 +35,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.robot import ROBOT_RADIUS
 
 FREE_SPACE = 0
 INSCRIBED_INFLATED_OBSTACLE = 253
@@ -57,7 +58,7 @@ class CostmapParams:
         cost_scaling_factor: decay rate [1/m] of the inflated cost beyond the inscribed radius.
     """
 
-    robot_radius: float = 0.18
+    robot_radius: float = ROBOT_RADIUS
     inflation_radius: float = 0.4
     cost_scaling_factor: float = 5.0
 

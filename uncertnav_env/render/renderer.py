@@ -1,17 +1,14 @@
-"""Top-down pictures of a world, the robot, its goal, one scan and optionally a map and plans (numpy + Pillow;
-pygame only for windows).
+"""Top-down pictures of a world, the robot, its goal, one scan and optionally a map and plans, as ``(H, W, 3)``
+uint8 arrays (numpy + Pillow; the window is :mod:`~uncertnav_env.render.window`).
 
 The renderer only reads state: it never touches the simulation. What one frame shows is a
 :class:`FrameState` (the robot's pose, its goal, the scan, optional map and plans) filtered by :class:`Layers`
 (which of them to draw). The static layers (floor, solids, legend) are drawn once per renderer.
 
-Solids are coloured by what the lidar makes of them (paper Fig. 1): opaque walls and blocks (grey), glass panes
-(bright blue, drawn at least 4 px thick: the lidar sees them only near normal incidence), metal mullions and
-posts and table/bench legs that the scan plane does see (dark), and table tops, bench seats and shelf boards
-that it passes under (hatched orange). Per beam: ``x`` (laser) and ``y`` (true distance, eq. 1) end points,
-``y-hat`` and the ``y-hat +- u-hat`` band (half transparent, under the outlines of the geometry, so it never
-hides a pane or a table). A map layer shows P(occupied) of an occupancy grid: red for occupied, green for free,
-nothing where it is 0.5 (unknown).
+The colours are :mod:`~uncertnav_env.render.palette`'s. Glass panes are drawn at least 4 px thick (the lidar
+sees them only near normal incidence); table tops, bench seats and shelf boards are hatched. The ``y-hat +-
+u-hat`` band is half transparent and lies under the outlines of the geometry, so it never hides a pane or a
+table. A map layer shows P(occupied) of an occupancy grid, nothing where it is 0.5 (unknown).
 """
 
 from __future__ import annotations
@@ -24,69 +21,30 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.render.palette import (
+    BAND_ALPHA,
+    BEAM,
+    FLOOR,
+    GOAL,
+    GOAL_POINT,
+    HALLUCINATED,
+    LASER,
+    LEGEND,
+    PANE_EDGE,
+    PART_COLOURS,
+    PATH,
+    PLAN,
+    RGB,
+    ROBOT,
+    SLAM_PLAN,
+    TEXT,
+    TOP_EDGE,
+    TRUE,
+    UNCERTAINTY,
+    map_rgb,
+)
 from uncertnav_env.world.model import World
 
-RGB = tuple[int, int, int]
-
-FLOOR: RGB = (250, 250, 247)
-PART_COLOURS: dict[str, RGB] = {
-    "wall": (70, 70, 70),
-    "block": (120, 120, 120),
-    "pane": (0, 150, 255),
-    "mullion": (20, 40, 110),
-    "post": (20, 40, 110),
-    "leg": (110, 60, 20),
-    "top": (255, 214, 150),
-    "seat": (255, 214, 150),
-    "board": (255, 214, 150),
-}
-"""Fill colour of each solid part."""
-PANE_EDGE: RGB = (0, 70, 160)
-"""Outline of glass panes."""
-TOP_EDGE: RGB = (215, 120, 0)
-"""Outline and hatching of table tops, bench seats and shelf boards."""
-LASER: RGB = (220, 30, 30)
-BEAM: RGB = (248, 205, 205)
-TRUE: RGB = (0, 150, 60)
-HALLUCINATED: RGB = (150, 40, 200)
-UNCERTAINTY: RGB = (190, 120, 235)
-MAP_OCCUPIED: RGB = (235, 20, 20)
-MAP_FREE: RGB = (110, 200, 120)
-PLAN: RGB = (255, 120, 0)
-SLAM_PLAN: RGB = (90, 90, 90)
-ROBOT: RGB = (30, 90, 220)
-GOAL: RGB = (240, 0, 160)
-GOAL_POINT: RGB = (200, 120, 180)
-PATH: RGB = (120, 160, 240)
-TEXT: RGB = (20, 20, 20)
-
-BAND_ALPHA = 0.5
-"""Opacity of the y-hat +- u-hat band."""
-MAP_MAX_ALPHA = (220, 110)
-"""Opacity (0-255) of the map layer at P(occupied) >= 0.85 (red) and <= 0.05 (green); it fades to nothing
-from 0.55 and 0.45 towards 0.5, so weak evidence does not tint the whole floor."""
-
-_LEGEND: tuple[tuple[str, RGB, str], ...] = (
-    ("wall / block", PART_COLOURS["wall"], "box"),
-    ("glass pane (seen head-on only)", PART_COLOURS["pane"], "box"),
-    ("mullion / post", PART_COLOURS["mullion"], "box"),
-    ("table top / seat / board", PART_COLOURS["top"], "hatch"),
-    ("  (the lidar passes under)", PART_COLOURS["top"], "none"),
-    ("leg", PART_COLOURS["leg"], "box"),
-    ("lidar beam", BEAM, "line"),
-    ("laser return x", LASER, "dot"),
-    ("true distance y", TRUE, "dot"),
-    ("hallucinated y-hat (H)", HALLUCINATED, "dot"),
-    ("y-hat +- u-hat (U)", UNCERTAINTY, "line"),
-    ("map: occupied", MAP_OCCUPIED, "box"),
-    ("map: free", MAP_FREE, "box"),
-    ("plan on the uncertainty map", PLAN, "line"),
-    ("plan on the SLAM map", SLAM_PLAN, "line"),
-    ("robot", ROBOT, "dot"),
-    ("robot path", PATH, "line"),
-    ("goal", GOAL, "dot"),
-    ("other goals", GOAL_POINT, "dot"),
-)
 _THIN_PARTS = ("pane", "leg", "mullion", "post")
 _UNDER_PARTS = ("top", "seat", "board")
 # Draw order: large invisible slabs first, then what stands on or through them.
@@ -209,38 +167,6 @@ class _MapPlace:
     cols: slice
 
 
-def _map_colours(p: np.ndarray) -> np.ndarray:
-    """RGB ``(len(p), 3)`` uint8 of P(occupied) ``p`` drawn over the floor: red (occupied) or green (free), more
-    opaque the surer the map; the floor colour where ``p`` is 0.5 (unknown)."""
-    occ = np.clip((p - 0.55) / 0.3, 0.0, 1.0) * MAP_MAX_ALPHA[0] / 255
-    free = np.clip((0.45 - p) / 0.4, 0.0, 1.0) * MAP_MAX_ALPHA[1] / 255
-    alpha = np.maximum(occ, free)[:, None]
-    colour = np.where((p > 0.5)[:, None], MAP_OCCUPIED, MAP_FREE)
-    return np.rint(np.asarray(FLOOR) * (1 - alpha) + colour * alpha).astype(np.uint8)
-
-
-_P_LEVELS = 256
-_P_LUT = _map_colours(np.arange(_P_LEVELS) / (_P_LEVELS - 1))
-"""Map colour of ``round(255 P)``."""
-_LOG_ODDS_RANGE, _LOG_ODDS_LEVELS = 8.0, 1024
-_LOG_ODDS_LUT = _map_colours(
-    1.0 / (1.0 + np.exp(-np.linspace(-_LOG_ODDS_RANGE, _LOG_ODDS_RANGE, _LOG_ODDS_LEVELS)))
-)
-"""Map colour of log-odds quantised to 1024 levels over [-8, 8]."""
-
-
-def _map_rgb(occupancy: np.ndarray | None, log_odds: np.ndarray | None) -> np.ndarray:
-    if log_odds is not None:
-        levels, lut = _LOG_ODDS_LEVELS, _LOG_ODDS_LUT
-        idx = log_odds * ((levels - 1) / (2 * _LOG_ODDS_RANGE))
-        idx += (levels - 1) / 2 + 0.5  # + 0.5: truncation rounds
-    else:
-        levels, lut = _P_LEVELS, _P_LUT
-        idx = occupancy * (levels - 1) + 0.5
-    np.clip(idx, 0, levels - 1, out=idx)
-    return np.take(lut, idx.astype(np.int16), axis=0)
-
-
 @dataclass(frozen=True)
 class _Sprite:
     """The opaque pixels of an RGBA layer: flat pixel indices and their colours (fast to stamp on a frame)."""
@@ -302,7 +228,7 @@ class Renderer:
         h = round(h_m * self.scale)
         self.map_size = (w, h)
         """``(width, height)`` [px] of the map area (the legend is to its right)."""
-        height = max(h, self.row * len(_LEGEND) + 12) if legend else h
+        height = max(h, self.row * len(LEGEND) + 12) if legend else h
         floor = Image.new("RGB", (w + legend_w, height), FLOOR)
         if legend:
             self._draw_legend(ImageDraw.Draw(floor), w)
@@ -407,14 +333,14 @@ class Renderer:
     @staticmethod
     def legend_height(text_size: int = 12) -> int:
         """Height [px] of the legend drawn by :meth:`draw_legend` at ``text_size``."""
-        return (text_size + 7) * len(_LEGEND)
+        return (text_size + 7) * len(LEGEND)
 
     @staticmethod
     def draw_legend(draw: ImageDraw.ImageDraw, at: tuple[int, int], text_size: int = 12) -> int:
         """Draw the colour legend with its top-left corner at ``at`` [px]; returns its height [px]."""
         f, row = font(text_size), text_size + 7
         s = text_size / 12
-        for i, (label, colour, mark) in enumerate(_LEGEND):
+        for i, (label, colour, mark) in enumerate(LEGEND):
             cx, cy = at[0] + round(10 * s), at[1] + round(row / 2) + i * row
             r = round(6 * s)
             if mark == "box":
@@ -429,7 +355,7 @@ class Renderer:
             elif mark == "dot":
                 draw.ellipse((cx - r + 2, cy - r + 2, cx + r - 2, cy + r - 2), fill=colour)
             draw.text((cx + r + 8, cy), label, fill=TEXT, font=f, anchor="lm")
-        return row * len(_LEGEND)
+        return row * len(LEGEND)
 
     # -- dynamic layers --------------------------------------------------------------------------------------
 
@@ -471,9 +397,9 @@ class Renderer:
         stride = max(1, math.floor(1.0 / (grid.resolution * self.scale)))  # cells per pixel
         cells = values[place.rows, place.cols][::-1][::stride, ::stride]
         if state.map_log_odds is not None:
-            rgb = _map_rgb(None, cells)
+            rgb = map_rgb(None, cells)
         else:
-            rgb = _map_rgb(cells, None)
+            rgb = map_rgb(cells, None)
         size = (right - left, bottom - top)
         img = np.asarray(Image.fromarray(rgb, "RGB").resize(size, Image.NEAREST))
         w, h = self.map_size  # whole cells may overhang the map area by a pixel: clip
@@ -574,56 +500,3 @@ def _dashed(draw: ImageDraw.ImageDraw, px: np.ndarray, colour: RGB, width: int, 
     xe, ye = np.interp(stops, arc, px[:, 0]), np.interp(stops, arc, px[:, 1])
     for a, b, c, d in zip(xs, ys, xe, ye, strict=True):
         draw.line((a, b, c, d), fill=colour, width=width)
-
-
-class Window:
-    """A pygame window showing frames (``render_mode="human"``); pygame is imported here, not at import.
-
-    Closing the window (its close button) closes it; the env goes on without a window."""
-
-    def __init__(self, title: str, fps: int):
-        self._pygame = import_pygame('render_mode="human"')
-        self.title, self.fps = title, fps
-        self._screen = None
-        self._clock = self._pygame.time.Clock()
-        self.closed = False
-        """Whether the user closed the window."""
-
-    def show(self, frame: np.ndarray) -> None:
-        pg = self._pygame
-        if self.closed:
-            return
-        if self._screen is None:
-            pg.display.init()  # the display only: no audio or joystick subsystems
-            pg.display.set_caption(self.title)
-            self._screen = pg.display.set_mode((frame.shape[1], frame.shape[0]))
-        if any(event.type == pg.QUIT for event in pg.event.get()):
-            self.close()
-            self.closed = True
-            return
-        self._screen.blit(to_surface(pg, frame), (0, 0))
-        pg.display.flip()
-        self._clock.tick(self.fps)
-
-    def close(self) -> None:
-        if self._screen is not None:
-            self._pygame.display.quit()
-            self._pygame.quit()
-            self._screen = None
-
-
-def import_pygame(what: str, extra: str = "human"):
-    """``import pygame``, or an ImportError that names the extra to install."""
-    try:
-        import pygame
-    except ImportError as exc:
-        raise ImportError(
-            f'{what} needs pygame: install it with `pip install "uncertnav_env[{extra}]"`'
-        ) from exc
-    return pygame
-
-
-def to_surface(pygame, frame: np.ndarray):
-    """A pygame surface of an ``(H, W, 3)`` uint8 frame (no copy of the pixels beyond one buffer)."""
-    frame = np.ascontiguousarray(frame)
-    return pygame.image.frombuffer(frame.data, (frame.shape[1], frame.shape[0]), "RGB")

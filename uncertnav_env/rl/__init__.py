@@ -1,10 +1,16 @@
-"""Reinforcement learning on the env with Stable-Baselines3: hyper-parameters, run folders and checkpoints,
-the training loop and the evaluation of runs (``uncertnav-rl``). Names load on first use."""
+"""Reinforcement learning on the env with Stable-Baselines3: hyper-parameters and run configuration (config),
+training and evaluation envs (envs), checkpoints (checkpoints), training runs (training) and the evaluation of
+runs (run_evaluation); the command ``uncertnav-rl`` lives in :mod:`uncertnav_env.cli.rl`. Names load on first
+use."""
 
 from uncertnav_env.lazy import homes_of, lazy_getattr
 
 _HOMES = homes_of(
-    core="TrainConfig PPOParams SACParams ALGORITHMS HyperparameterError CheckpointError TrainedPolicy train evaluate_run load_checkpoint load_policy make_training_env make_evaluation_env",
+    config="TrainConfig SB3Params PPOParams SACParams ALGORITHMS HyperparameterError",
+    envs="make_training_env make_evaluation_env evaluation_env_kwargs",
+    checkpoints="CheckpointError TrainedPolicy checkpoint_dir load_checkpoint load_policy",
+    training="train phase_threads_callback",
+    run_evaluation="evaluate_run",
 )
 __getattr__ = lazy_getattr(__name__, _HOMES)
 __all__ = sorted(_HOMES)

@@ -2,7 +2,7 @@
 
 * :class:`~uncertnav_env.teaching.session.TeachSession`: the robot, its own maps and plans, and the picture;
 * :mod:`~uncertnav_env.teaching.lesson`: the scripted lesson ``glass`` in ``teaching_room``;
-* :mod:`~uncertnav_env.teaching.app`: the pygame window and the command line;
+* :mod:`~uncertnav_env.teaching.app`: the pygame window (its command line is :mod:`uncertnav_env.cli.teach`);
 * :mod:`~uncertnav_env.teaching.keys`: every key binding, in one table.
 """
 

@@ -10,8 +10,8 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw
 
-from uncertnav_env.render import renderer as render
-from uncertnav_env.render.renderer import Renderer, font
+from uncertnav_env.render import palette
+from uncertnav_env.render.renderer import Layers, Renderer, font
 from uncertnav_env.teaching.keys import help_lines
 
 HUD_HEIGHT = 48
@@ -24,10 +24,10 @@ PLOT_HEIGHT = 300
 """Height [px] of the scan plot at the top of the side panel."""
 MISSED = 0.25
 """A beam whose laser range exceeds the true distance by more than this [m] is shaded as missed."""
-BAR: render.RGB = (32, 36, 44)
-BAR_TEXT: render.RGB = (235, 235, 235)
-ON: render.RGB = (120, 220, 120)
-OFF: render.RGB = (120, 120, 120)
+BAR: palette.RGB = (32, 36, 44)
+BAR_TEXT: palette.RGB = (235, 235, 235)
+ON: palette.RGB = (120, 220, 120)
+OFF: palette.RGB = (120, 120, 120)
 
 
 @dataclass(frozen=True)
@@ -95,25 +95,25 @@ class ScanPlot:
         d = ImageDraw.Draw(img)
         left, top, right, bottom = self.box
         d.text(
-            (self.size[0] / 2, 4), "scan: range [m] per beam", fill=render.TEXT, font=self.font, anchor="mt"
+            (self.size[0] / 2, 4), "scan: range [m] per beam", fill=palette.TEXT, font=self.font, anchor="mt"
         )
         for r in range(0, int(self.max_range) + 1, 2):
             y = float(self._y(r))
             d.line((left, y, right, y), fill=(232, 232, 232))
-            d.text((left - 6, y), str(r), fill=render.TEXT, font=self.font, anchor="rm")
+            d.text((left - 6, y), str(r), fill=palette.TEXT, font=self.font, anchor="rm")
         lo, hi = self.angles[0], self.angles[-1]
         for a in range(int(math.ceil(lo / 45) * 45), int(hi) + 1, 45):
             x = float(self._x(a))
             d.line((x, top, x, bottom), fill=(232, 232, 232))
-            d.text((x, bottom + 4), f"{a:+d}" if a else "0", fill=render.TEXT, font=self.font, anchor="mt")
+            d.text((x, bottom + 4), f"{a:+d}" if a else "0", fill=palette.TEXT, font=self.font, anchor="mt")
         d.text(
             ((left + right) / 2, self.size[1] - 2), "beam angle [deg], + = left",
-            fill=render.TEXT, font=self.font, anchor="mb",
+            fill=palette.TEXT, font=self.font, anchor="mb",
         )  # fmt: skip
         d.rectangle((left, top, right, bottom), outline=(150, 150, 150))
         return img
 
-    def draw(self, laser, true_distance, hallucinated, uncertainty, layers: render.Layers) -> Image.Image:
+    def draw(self, laser, true_distance, hallucinated, uncertainty, layers: Layers) -> Image.Image:
         """The plot of one scan (any range may be None) with the chosen ``layers``."""
         img = self._background.copy()
         d = ImageDraw.Draw(img)
@@ -130,22 +130,22 @@ class ScanPlot:
             lower = np.stack([x, self._y(np.maximum(y_hat - u_hat, 0.0))], axis=1)[::-1]
             d.polygon([tuple(p) for p in np.vstack([upper, lower])], fill=(228, 205, 246))
         for ranges, on, colour, width in (
-            (true_distance, layers.true_distance, render.TRUE, 3),
-            (hallucinated, layers.hallucinated, render.HALLUCINATED, 2),
+            (true_distance, layers.true_distance, palette.TRUE, 3),
+            (hallucinated, layers.hallucinated, palette.HALLUCINATED, 2),
         ):
             if on and ranges is not None:
                 d.line([tuple(p) for p in np.stack([x, self._y(ranges)], axis=1)], fill=colour, width=width)
         if layers.laser and laser is not None:
             for px, py in np.stack([x, self._y(laser)], axis=1):
-                d.rectangle((px - 1.5, py - 1.5, px + 1.5, py + 1.5), fill=render.LASER)
+                d.rectangle((px - 1.5, py - 1.5, px + 1.5, py + 1.5), fill=palette.LASER)
         return img
 
 
-_PIECES: dict[tuple[str, render.RGB, int], Image.Image] = {}
+_PIECES: dict[tuple[str, palette.RGB, int], Image.Image] = {}
 """Rendered HUD text pieces (text rendering is the costly part of a HUD; most pieces repeat)."""
 
 
-def _piece(text: str, colour: render.RGB, text_size: int, height: int) -> Image.Image:
+def _piece(text: str, colour: palette.RGB, text_size: int, height: int) -> Image.Image:
     key = (text, colour, text_size)
     img = _PIECES.get(key)
     if img is None:
@@ -159,7 +159,7 @@ def _piece(text: str, colour: render.RGB, text_size: int, height: int) -> Image.
     return img
 
 
-def text_bar(size: tuple[int, int], rows: list[list[tuple[str, render.RGB]]], text_size: int) -> Image.Image:
+def text_bar(size: tuple[int, int], rows: list[list[tuple[str, palette.RGB]]], text_size: int) -> Image.Image:
     """A dark bar with rows of coloured text pieces."""
     img = Image.new("RGB", size, BAR)
     row_h = size[1] // max(len(rows), 1)
@@ -192,7 +192,7 @@ def caption_bar(size: tuple[int, int], text: str, text_size: int) -> Image.Image
     step = text_size + 4
     y0 = size[1] / 2 - step * (len(lines) - 1) / 2
     for i, ln in enumerate(lines):
-        d.text((12, y0 + i * step), ln, fill=render.TEXT, font=f, anchor="lm")
+        d.text((12, y0 + i * step), ln, fill=palette.TEXT, font=f, anchor="lm")
     d.line((0, 0, size[0], 0), fill=(180, 180, 180))
     return img
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -467,11 +466,3 @@ class TeachSession:
         if fps is not None:
             row2.append((f"{fps:.0f} fps", grey))
         return [row1, row2]
-
-
-def save_png(frame: np.ndarray, path: str | os.PathLike[str]) -> Path:
-    """Write a frame as PNG."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(frame).save(path)
-    return path

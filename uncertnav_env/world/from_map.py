@@ -27,7 +27,8 @@ import numpy as np
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, read_ros_map
-from uncertnav_env.world.model import MATERIALS, World, WorldFileError, load_goals, world_from_dict
+from uncertnav_env.world.fileformat import WorldFileError, load_goals, world_from_dict
+from uncertnav_env.world.model import MATERIALS, World
 from uncertnav_env.world.reachability import check_reachable
 
 TOP_Z = (0.70, 0.75)

@@ -1,7 +1,7 @@
 """Where a disc robot can go in a world: the free configuration space reachable from the start.
 
 One raster serves every user: loading a world checks that the start and every goal are reachable
-(:func:`check_reachable`, called by :func:`uncertnav_env.world.model.load_world`), the benchmark excludes unreachable
+(:func:`check_reachable`, called by :func:`uncertnav_env.world.loader.load_world`), the benchmark excludes unreachable
 goals on request (:func:`without_unreachable_goals`), the procedural generator validates its floors
 (:mod:`uncertnav_env.world.generate`), and tasks can be sampled over reachable free space
 (:meth:`Reachability.points`, :meth:`Reachability.sample`).
@@ -17,7 +17,7 @@ up to 0.035 m closer at its cell centre), when a clear straight segment leads to
 A margin of cells around the world lets an unenclosed world leak to the raster border (``enclosed`` False).
 
 This module imports only numpy and shapely (the flood fill joins the raster's row runs with numpy), so the
-check adds about 50 ms to :func:`~uncertnav_env.world.model.load_world` on the built-in floors and no heavy imports.
+check adds about 50 ms to :func:`~uncertnav_env.world.loader.load_world` on the built-in floors and no heavy imports.
 """
 
 from __future__ import annotations
@@ -30,8 +30,9 @@ import numpy as np
 import shapely
 
 from uncertnav_env.mapping.grid import GridSpec
-from uncertnav_env.physics import RobotConfig
-from uncertnav_env.world.model import World, WorldFileError, solid_footprints
+from uncertnav_env.robot import RobotConfig
+from uncertnav_env.world.fileformat import WorldFileError
+from uncertnav_env.world.model import World, solid_footprints
 from uncertnav_env.world.raster import rasterize_solids
 
 _ROBOT = RobotConfig()
@@ -169,7 +170,7 @@ def reachability(
     robot_height: float = _ROBOT.height,
 ) -> Reachability:
     """Which places of ``world`` a disc robot of ``robot_radius`` [m] and ``robot_height`` [m] reaches from the
-    start, on a raster of ``resolution`` [m] (module docstring). Defaults: :class:`~uncertnav_env.physics.RobotConfig`.
+    start, on a raster of ``resolution`` [m] (module docstring). Defaults: :class:`~uncertnav_env.robot.RobotConfig`.
     """
     x0, y0, x1, y1 = world.bounds
     margin = robot_radius + 2 * resolution
@@ -215,7 +216,7 @@ def unreachable_places(world: World, reach: Reachability | None = None) -> list[
 def check_reachable(
     world: World, robot_radius: float = _ROBOT.radius, robot_height: float = _ROBOT.height
 ) -> None:
-    """Raise :class:`UnreachableError` (a :class:`~uncertnav_env.world.model.WorldFileError`) listing the start and goals
+    """Raise :class:`UnreachableError` (a :class:`~uncertnav_env.world.fileformat.WorldFileError`) listing the start and goals
     a robot of ``robot_radius`` [m] and ``robot_height`` [m] cannot reach."""
     places = unreachable_places(world, reachability(world, robot_radius, robot_height=robot_height))
     if places:
