@@ -50,6 +50,17 @@ def test_commit_and_dirty_flag_follow_the_checkout(tmp_path, monkeypatch):
     assert prov.git_state() == (head.strip(), False)
     (repo / "untracked.txt").write_text("x")  # untracked files do not make a checkout dirty
     assert prov.git_state() == (head.strip(), False)
+    for name in ("benchmarks/results/r.json", "docs/d.md", "NOTES.md"):  # results and docs: not code
+        (repo / name).parent.mkdir(parents=True, exist_ok=True)
+        (repo / name).write_text("1")
+        _git(repo, "add", name)
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "two")
+    head = subprocess.run(
+        ["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True
+    ).stdout
+    for name in ("benchmarks/results/r.json", "docs/d.md", "NOTES.md"):
+        (repo / name).write_text("2")
+    assert prov.git_state() == (head.strip(), False)
     (repo / "pyproject.toml").write_text("[project]\nname = 'x'\n")
     assert prov.git_state() == (head.strip(), True)
 

@@ -8,7 +8,8 @@ evaluation JSON, each sweep cell) carries :func:`provenance` under the key ``"pr
      "weights": {"laplace+.pt": {"sha256": "...", "folder": "shipped"}}}
 
 ``commit`` is the ``HEAD`` of the git checkout the package is imported from, and ``dirty`` says whether that
-checkout had uncommitted changes to tracked files when the result was written; an installed wheel is "not a
+checkout had uncommitted changes to tracked code (anything but ``benchmarks/results/``, ``docs/`` and Markdown)
+when the result was written; an installed wheel is "not a
 checkout". A weights file is named by its file name, its folder ("shipped" for the weights inside the package,
 else the folder as given) and the sha256 of its bytes, so a result names its weights even after the file moved.
 """
@@ -50,16 +51,21 @@ def _git(*args: str) -> str | None:
     return done.stdout.strip() if done.returncode == 0 else None
 
 
+_NOT_CODE = (":(exclude)benchmarks/results", ":(exclude)docs", ":(exclude)*.md")
+"""What does not make a result (results and documentation): edits there leave a checkout clean."""
+
+
 def git_state() -> tuple[str, bool | None]:
     """``(commit, dirty)`` of the checkout the package is imported from; ``("not a checkout", None)`` for an
-    installed package. ``dirty``: tracked files differ from ``HEAD`` (untracked files do not count)."""
+    installed package. ``dirty``: tracked files other than results and documentation differ from ``HEAD``
+    (untracked files do not count), so a run that rewrites committed results does not mark the next one dirty."""
     top = _git("rev-parse", "--show-toplevel")
     if top is None or Path(top).resolve() != _ROOT or not (_ROOT / "pyproject.toml").is_file():
         return NOT_A_CHECKOUT, None
     commit = _git("rev-parse", "HEAD")
     if commit is None:
         return NOT_A_CHECKOUT, None
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", ".", *_NOT_CODE)
     return commit, None if status is None else bool(status)
 
 
