@@ -112,3 +112,40 @@ def test_the_checker_finds_broken_files_and_anchors(tmp_path):
 )  # fmt: skip
 def test_slugs_follow_github(heading, expected):
     assert slug(heading.lstrip("# ")) == expected
+
+
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), ROOT / "worlds" / "README.md"]
+"""The pages that describe the code as it is now (CHANGELOG.md names old paths on purpose)."""
+
+
+def resolves(dotted: str) -> bool:
+    """Whether ``uncertnav_env.a.b.c`` names an importable module, or an attribute of one."""
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for name in parts[i:]:
+                obj = getattr(obj, name)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+@pytest.mark.parametrize("doc", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_named_modules_and_files_exist(doc):
+    text = doc.read_text()
+    dotted = sorted(set(re.findall(r"uncertnav_env(?:\.[A-Za-z_]\w*)+", text)))
+    paths = sorted(set(re.findall(r"uncertnav_env/[\w/]+\.py", text)))
+    assert [d for d in dotted if not resolves(d)] == []
+    assert [p for p in paths if not (ROOT / p).is_file()] == []
+
+
+def test_the_name_check_finds_a_moved_module():
+    assert resolves("uncertnav_env.world.loader.load_world") and resolves("uncertnav_env.sensing.lidar")
+    assert not resolves("uncertnav_env.worldgen") and not resolves("uncertnav_env.world.loader.no_such_name")
