@@ -6,11 +6,17 @@ channels did not owe it to its own; a policy that stays low with the channels an
 held back by its training, not by what the channels show. Writes one JSON file: success, collision and SPL per
 run and weights folder.
 
+The archived result (benchmarks/results/archive/5578c85/rl/channel_swap_hplus_q0.240_first_second.json) was
+made with ``shipped`` the second 0.240-quantile H+, since replaced, and with the runs' checkpoints, which are
+not committed (retrain the runs first). With both earlier H+ restored from git:
+
+    A=benchmarks/results/archive; mkdir -p /tmp/second_hplus /tmp/quantile_hplus
+    git show a202afa:uncertnav_env/models/weights/laplace+.pt > /tmp/second_hplus/laplace+.pt
     git show 4fa706a:uncertnav_env/models/weights/laplace+.pt > /tmp/quantile_hplus/laplace+.pt
-    python benchmarks/rl_channel_swap.py --weights shipped /tmp/quantile_hplus --runs \\
-        benchmarks/results/rl/room_15min_quantile_hplus/runs/laplace_plus_seed0 \\
-        benchmarks/results/rl/room_15min_shipped_hplus/runs/laplace_plus_seed0 \\
-        --out benchmarks/results/rl/channel_swap.json
+    python benchmarks/rl_channel_swap.py --weights /tmp/second_hplus /tmp/quantile_hplus --runs \\
+        $A/5578c85/rl/room_15min_hplus_q0.240_first/runs/laplace_plus_seed0 \\
+        $A/aca2c45/rl/room_15min_hplus_q0.240_second/runs/laplace_plus_seed0 \\
+        --out /tmp/channel_swap.json
 """
 
 from __future__ import annotations

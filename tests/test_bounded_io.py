@@ -270,3 +270,33 @@ def test_no_module_parses_yaml_json_or_images_around_the_bounded_reader():
     assert _direct_reads(
         ast.parse((PACKAGE / "safe_io.py").read_text(encoding="utf-8"))
     )  # the scan sees them
+
+
+def test_binary_reads_are_bounded_too(tmp_path, monkeypatch):
+    """Weights files, a checkpoint's pickled statistics and zip archives (datasets, SB3 models) have limits."""
+    from uncertnav_env.estimator_training.collect import DatasetError, load_dataset
+    from uncertnav_env.models.estimators import WeightsFileError, load_estimator_file
+
+    weights = tmp_path / "laplace.pt"
+    weights.write_bytes(b"\0" * 4096)
+    monkeypatch.setattr(safe_io, "MAX_BINARY_BYTES", 1024)
+    monkeypatch.setattr("uncertnav_env.models.estimators.MAX_BINARY_BYTES", 1024)
+    with pytest.raises(
+        WeightsFileError, match=r"laplace\.pt: 4096 bytes, larger than the limit of 1024 bytes"
+    ):
+        load_estimator_file(weights)
+
+    dataset = tmp_path / "train.npz"  # 64 MB of zeros compress to about 60 kB: a small zip bomb
+    np.savez_compressed(dataset, x=np.zeros(16 * 2**20, np.float32))
+    assert dataset.stat().st_size < 2**20
+    monkeypatch.setattr(safe_io, "MAX_ARCHIVE_BYTES", 2**20)
+    with pytest.raises(
+        DatasetError,
+        match=r"train\.npz: not a readable \.npz file \(unpacks to \d+ bytes, more than the limit of 1048576",
+    ):
+        load_dataset(dataset)
+    (tmp_path / "not.npz").write_bytes(b"PK but not a zip")
+    with pytest.raises(
+        DatasetError, match=r"not\.npz: not a readable \.npz file \(not a readable zip archive"
+    ):
+        load_dataset(tmp_path / "not.npz")

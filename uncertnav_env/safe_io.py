@@ -43,6 +43,12 @@ MAX_YAML_NODES = 2_000_000
 MAX_IMAGE_PIXELS = 8192 * 8192
 """Most pixels (width x height) of an image read; the environment variable :data:`IMAGE_PIXELS_ENV`
 overrides it. Below Pillow's own warning limit, so a map that passes never warns."""
+MAX_BINARY_BYTES = 256 * 2**20
+"""Largest binary file read whole [bytes]: a weights file (the shipped ones are below 1.5 MiB) or a
+checkpoint's pickled normalisation statistics (256 MiB)."""
+MAX_ARCHIVE_BYTES = 8 * 2**30
+"""Most bytes a zip archive (a dataset ``.npz``, an SB3 ``model.zip``) may unpack to, counted from its
+directory before anything is unpacked (stops zip bombs; a 120k-scan recording unpacks to about 130 MB)."""
 IMAGE_PIXELS_ENV = "UNCERTNAV_MAX_IMAGE_PIXELS"
 """The environment variable that sets the image limit: a whole number of pixels >= 1."""
 
@@ -58,23 +64,41 @@ class FileFormatError(ValueError):
         super().__init__(f"{source}: {field_path}: {message}")
 
 
-def read_bytes(path: Any, *, error: ErrorFactory = FileFormatError) -> bytes:
+def read_bytes(path: Any, *, limit: int | None = None, error: ErrorFactory = FileFormatError) -> bytes:
     """The content of ``path`` (a :class:`~pathlib.Path` or an :mod:`importlib.resources` file), at most
-    :data:`MAX_FILE_BYTES`; a folder, an unreadable file or a bigger one is an ``error`` at ``<file>``."""
-    source = str(path)
+    ``limit`` bytes (default :data:`MAX_FILE_BYTES`); a folder, an unreadable file or a bigger one is an
+    ``error`` at ``<file>``."""
+    source, limit = str(path), MAX_FILE_BYTES if limit is None else limit
     if isinstance(path, Path) and path.is_dir():
         raise error(source, "<file>", "is a directory, not a file")
     try:
         size = path.stat().st_size if isinstance(path, Path) else None
-        if size is not None and size > MAX_FILE_BYTES:
-            raise error(source, "<file>", f"{size} bytes, larger than the limit of {MAX_FILE_BYTES} bytes")
+        if size is not None and size > limit:
+            raise error(source, "<file>", f"{size} bytes, larger than the limit of {limit} bytes")
         with path.open("rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
+            raw = fh.read(limit + 1)
     except OSError as exc:
         raise error(source, "<file>", f"cannot read: {exc.strerror or exc}") from exc
-    if len(raw) > MAX_FILE_BYTES:
-        raise error(source, "<file>", f"larger than the limit of {MAX_FILE_BYTES} bytes")
+    if len(raw) > limit:
+        raise error(source, "<file>", f"larger than the limit of {limit} bytes")
     return raw
+
+
+def check_archive(path: Path, *, limit: int | None = None, error: ErrorFactory = FileFormatError) -> None:
+    """Raise ``error`` unless ``path`` is a regular zip file whose members unpack to at most ``limit`` bytes in
+    all (default :data:`MAX_ARCHIVE_BYTES`), read from its directory before anything is unpacked."""
+    import zipfile
+
+    source, limit = str(path), MAX_ARCHIVE_BYTES if limit is None else limit
+    if not path.is_file():
+        raise error(source, "<file>", "is not a regular file")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            unpacked = sum(member.file_size for member in archive.infolist())
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise error(source, "<file>", f"not a readable zip archive ({exc})") from exc
+    if unpacked > limit:
+        raise error(source, "<file>", f"unpacks to {unpacked} bytes, more than the limit of {limit} bytes")
 
 
 def read_text(path: Any, *, error: ErrorFactory = FileFormatError) -> str:

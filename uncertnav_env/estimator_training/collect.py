@@ -56,7 +56,7 @@ import scipy.ndimage
 from uncertnav_env.atomic import atomic_write_bytes
 from uncertnav_env.physics import Physics
 from uncertnav_env.robot import RobotConfig
-from uncertnav_env.safe_io import parse_json
+from uncertnav_env.safe_io import check_archive, parse_json
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
 from uncertnav_env.world.generate.config import DIVERSE_OFFICE, TRAIN_FLOOR_SEED_BASE
 from uncertnav_env.world.generate.office import generate_office
@@ -439,6 +439,9 @@ def load_dataset(path: os.PathLike[str] | str) -> ScanDataset:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(path, "dataset file not found")
+    check_archive(
+        path, error=lambda _, __, message: DatasetError(path, f"not a readable .npz file ({message})")
+    )
     try:
         with np.load(path, allow_pickle=False) as npz:
             raw = {k: npz[k] for k in npz.files}

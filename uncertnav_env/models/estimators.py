@@ -52,6 +52,7 @@ from uncertnav_env.models.networks import (
     inference_network,
 )
 from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS, SHIPPED_WEIGHTS_DIR
+from uncertnav_env.safe_io import MAX_BINARY_BYTES, read_bytes
 
 WEIGHTS_FORMAT = "uncertnav-estimator"
 WEIGHTS_VERSION = 1
@@ -264,8 +265,11 @@ def load_estimator_file(path: os.PathLike[str] | str, threads: int | None = 1) -
     path = Path(path)
     if not path.is_file():
         raise WeightsFileError(path, "weights file not found")
+    raw = read_bytes(
+        path, limit=MAX_BINARY_BYTES, error=lambda _, __, message: WeightsFileError(path, message)
+    )
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
+        data = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for truncated/garbled/unsafe pickles
         raise WeightsFileError(path, f"not a readable weights file ({type(exc).__name__}: {exc})") from exc
     if not isinstance(data, Mapping) or data.get("format") != WEIGHTS_FORMAT:

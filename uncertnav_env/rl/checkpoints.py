@@ -19,7 +19,7 @@ import numpy as np
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
 from uncertnav_env.evaluation import to_jsonable
 from uncertnav_env.rl.config import TrainConfig, sb3_class
-from uncertnav_env.safe_io import read_json_file
+from uncertnav_env.safe_io import MAX_BINARY_BYTES, check_archive, read_bytes, read_json_file
 
 CHECKPOINT_NAME = re.compile(r"step_\d{9,}")
 """The name of a checkpoint folder: ``step_`` and the env steps done, nine digits or more."""
@@ -126,8 +126,10 @@ def load_checkpoint(path: str | os.PathLike[str], venv=None, device: str = "cpu"
         stats = folder / "vecnormalize.pkl"
         if not stats.is_file():
             raise CheckpointError(f"checkpoint: {stats} does not exist")
+        raw = read_bytes(stats, limit=MAX_BINARY_BYTES, error=lambda _, __, message: CheckpointError(
+            f"checkpoint: {stats}: {message}"))  # fmt: skip
         try:
-            vec_normalize = pickle.loads(stats.read_bytes())
+            vec_normalize = pickle.loads(raw)
         except Exception as exc:  # a truncated or foreign pickle raises many kinds of error
             raise CheckpointError(f"checkpoint: {stats} is corrupt ({type(exc).__name__}: {exc})") from exc
         if venv is not None:
@@ -135,12 +137,12 @@ def load_checkpoint(path: str | os.PathLike[str], venv=None, device: str = "cpu"
             venv = vec_normalize
         else:
             vec_normalize.training = False
+    unreadable = f"checkpoint: {model_path} is not a readable SB3 {config.algo} model"
+    check_archive(model_path, error=lambda _, __, message: CheckpointError(f"{unreadable} ({message})"))
     try:
         model = sb3_class(config.algo).load(model_path, env=venv, device=device)
     except Exception as exc:  # SB3 raises zipfile, pickle, torch and key errors on a damaged file
-        raise CheckpointError(
-            f"checkpoint: {model_path} is not a readable SB3 {config.algo} model ({type(exc).__name__}: {exc})"
-        ) from exc
+        raise CheckpointError(f"{unreadable} ({type(exc).__name__}: {exc})") from exc
     return model, vec_normalize, state
 
 
