@@ -103,6 +103,8 @@ def test_pose_noise_must_be_finite_and_not_negative_in_the_benchmark_as_in_the_s
         (["--seeds", "-1"], "--seeds -1: ", "integer >= 0"),
         (["--tour-speed", "inf"], "--tour-speed inf: ", "finite number > 0"),
         (["--scan-period", "nan"], "--scan-period nan: ", "finite number > 0"),
+        (["--scan-period", "2"], "--scan-period 2: ", "must lie in [0.001, 1] s"),
+        (["--viewpoint-rounds", "-1"], "--viewpoint-rounds -1: ", "integer >= 0"),
         (["--mc-dropout-passes", "100000"], "--mc-dropout-passes 100000: ", f"2 to {collision.MAX_MC_DROPOUT_PASSES}"),
         (["--world", "procedural", "--floors", "1000000"], "--floors 1000000: ", f"1 to {collision.MAX_GENERATED_FLOORS}"),
         (["--floors", "3"], "--floors: ", "only with --world procedural"),

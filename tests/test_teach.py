@@ -430,6 +430,7 @@ def test_command_line_errors_name_the_option(capsys):
         (["--record", "out.avi"], ".gif or .mp4"),
         (["--lesson", "glass", "--world", "university_floor"], "plays in teaching_room"),
         (["--width", "640"], "--width must be >= 800"),
+        (["--screenshot-dir", "no/such/folder"], "--screenshot-dir no/such/folder: no such folder"),
     ):
         with pytest.raises(SystemExit) as exit_:
             main(argv)
@@ -456,3 +457,22 @@ def test_window_without_pygame_names_the_extra(fresh, monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` fail
     with pytest.raises(ImportError, match=r"uncertnav_env\[teach\]"):
         App(fresh)
+
+
+def test_screenshots_never_replace_a_file(tmp_path, monkeypatch):
+    """A new session numbers its screenshots after what the folder holds; a taken name is skipped, not replaced."""
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    pygame = pytest.importorskip("pygame")
+    from uncertnav_env.teaching.app import App
+
+    app = App.__new__(App)  # the screenshot alone: no session, no window
+    app.pg, app.screenshot_dir, app.shots = pygame, tmp_path, 0
+    app.screen = pygame.Surface((8, 6))
+    (tmp_path / "uncertnav-teach-0001.png").write_bytes(b"an earlier session's")
+    (tmp_path / "uncertnav-teach-0003.png").write_bytes(b"someone's")
+    made = [app.screenshot() for _ in range(3)]
+    assert [p.name for p in made] == [f"uncertnav-teach-{n:04d}.png" for n in (2, 4, 5)]
+    assert (tmp_path / "uncertnav-teach-0001.png").read_bytes() == b"an earlier session's"
+    assert (tmp_path / "uncertnav-teach-0003.png").read_bytes() == b"someone's"
+    assert all(Image.open(p).size == (8, 6) for p in made)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"uncertnav-teach-{n:04d}.png" for n in range(1, 6)]

@@ -174,6 +174,8 @@ def _simulator_run(args: argparse.Namespace, common: dict) -> tuple[list[dict], 
         raise ValueError(f"{', '.join(procedural_only)}: only with --world procedural")
     if args.methods is not None and args.paper_only:
         raise ValueError("--methods and --paper-only: give one of them")
+    if args.viewpoint_rounds is not None and args.viewpoint_rounds < 0:
+        raise ValueError(f"--viewpoint-rounds {args.viewpoint_rounds}: must be an integer >= 0")
     viewpoints = {"rounds": args.viewpoint_rounds, "faces": args.viewpoint_faces}
     noise = args.pose_noise or (None, None)
     config = _benchmark_config(

@@ -61,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.world not in (None, lesson.WORLD):
             p.error(f"--lesson {args.lesson} plays in {lesson.WORLD}, not {args.world}")
+    if not args.screenshot_dir.is_dir():
+        p.error(f"--screenshot-dir {args.screenshot_dir}: no such folder")
     lock = nullcontext()
     try:  # the video appears whole under its name at the end (a temporary name beside it until then)
         if args.record is not None:

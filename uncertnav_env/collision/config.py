@@ -10,6 +10,7 @@ from pathlib import Path
 from uncertnav_env.collision.viewpoints import ViewpointConfig
 from uncertnav_env.mapping.rosmap import FREE_THRESH, OCCUPIED_THRESH
 from uncertnav_env.models.registry import SHIPPED_WEIGHTS_DIR
+from uncertnav_env.physics import DT_RANGE
 from uncertnav_env.planning.costmap import CostmapParams
 
 
@@ -162,7 +163,8 @@ class BenchmarkConfig:
             not repeat, nor (with ``trip_order="paper"``) be both 0 and 1 (:func:`check_seeds`).
         resolution: map cell size [m] (paper: 0.05).
         alpha: Algorithm 1's correlation factor (paper: 0.01).
-        scan_period: time between recorded scans in the mapping run [s] (finite, > 0).
+        scan_period: time between recorded scans in the mapping run [s] (the physics step: within
+            :data:`~uncertnav_env.physics.DT_RANGE`).
         tour_speed: top speed of the mapping run [m/s] (finite, > 0).
         pose_noise_xy / pose_noise_yaw: std of odometry-like pose noise on the mapping poses [m] / [rad]
             (0: known poses, like the paper's amcl-registered poses; finite, >= 0).
@@ -228,6 +230,11 @@ class BenchmarkConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise BenchmarkConfigError(name, f"must be a finite number > 0, got {value!r}")
+        lo, hi = DT_RANGE  # the mapping run steps the physics once per scan
+        if not lo <= self.scan_period <= hi:
+            raise BenchmarkConfigError(
+                "scan_period", f"must lie in [{lo:g}, {hi:g}] s, got {self.scan_period!r}"
+            )
         check_pose_noise(self.pose_noise_xy, self.pose_noise_yaw)
         keys = [m.key for m in self.methods]
         if "slam" not in keys or len(set(keys)) != len(keys):

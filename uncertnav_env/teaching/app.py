@@ -67,14 +67,21 @@ class App:
             self.screen = None
 
     def screenshot(self) -> Path:
-        """Save what the window shows now as a PNG."""
-        self.shots += 1
-        self.screenshot_dir.mkdir(parents=True, exist_ok=True)
-        path = self.screenshot_dir / f"uncertnav-teach-{self.shots:04d}.png"
-        tmp = path.with_name(path.stem + ".tmp.png")
+        """Save what the window shows now as a PNG: the next ``uncertnav-teach-NNNN.png`` of the screenshot folder
+        that does not exist yet (a file already there, an earlier session's or anyone's, is never replaced)."""
+        tmp = self.screenshot_dir / f".uncertnav-teach.{os.getpid()}.tmp.png"
         self.pg.image.save(self.screen, str(tmp))
-        os.replace(tmp, path)  # whoever waits for the file sees it whole
-        return path
+        try:
+            while True:
+                self.shots += 1
+                path = self.screenshot_dir / f"uncertnav-teach-{self.shots:04d}.png"
+                try:
+                    os.link(tmp, path)  # whole under its name at once, and refused where the name is taken
+                    return path
+                except FileExistsError:
+                    continue
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def handle_events(self) -> None:
         pg = self.pg
