@@ -11,12 +11,12 @@ import pytest
 from uncertnav_env.estimator_training import collect as data_mod
 from uncertnav_env.estimator_training.collect import (
     DatasetError,
-    DriveConfig,
     collect_split,
     collect_world,
     load_dataset,
     save_dataset,
 )
+from uncertnav_env.estimator_training.driver import DriveConfig
 from uncertnav_env.sensing.lidar import Lidar
 from uncertnav_env.world.loader import load_world
 

@@ -8,11 +8,11 @@ import torch
 
 from uncertnav_env.estimator_training.collect import (
     VALIDATION_FLOORS,
-    DriveConfig,
     collect_split,
     load_dataset,
     save_dataset,
 )
+from uncertnav_env.estimator_training.driver import DriveConfig
 from uncertnav_env.estimator_training.fit import (
     MODEL_DEFAULTS,
     TrainConfig,

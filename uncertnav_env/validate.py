@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import reprlib
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -23,3 +24,16 @@ def short_repr(value: Any, limit: int = 200) -> str:
     shortener.maxlevel, shortener.maxlist, shortener.maxstring = 3, 8, limit
     text = shortener.repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_fields(config: Any, positive: Iterable[str] = (), counts: Iterable[str] = ()) -> None:
+    """Raise a ``ValueError`` naming ``<Class>.<field>`` unless each ``positive`` field is a number > 0 and
+    each ``counts`` field an integer >= 1 (the check of the collector's and the trainer's configs)."""
+    cls = type(config).__name__
+    for name in positive:
+        if not getattr(config, name) > 0:
+            raise ValueError(f"{cls}.{name}: expected a positive number, got {getattr(config, name)!r}")
+    for name in counts:
+        value = getattr(config, name)
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{cls}.{name}: expected an integer >= 1, got {value!r}")

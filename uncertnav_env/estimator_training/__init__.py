@@ -1,10 +1,12 @@
-"""Training the distance and uncertainty networks: the data collector's recordings (:mod:`.collect`) and the fit
-(:mod:`.fit`) that makes the shipped weights. Names load on first use."""
+"""Training the distance and uncertainty networks: the data collector's recordings (:mod:`.collect`), its
+teleop-like driver (:mod:`.driver`) and the fit (:mod:`.fit`) that makes the shipped weights. Names load on first
+use."""
 
 from uncertnav_env.lazy import homes_of, lazy_getattr
 
 _HOMES = homes_of(
-    collect="ScanDataset DriveConfig collect_datasets load_dataset save_dataset DatasetError",
+    collect="ScanDataset collect_datasets load_dataset save_dataset DatasetError",
+    driver="DriveConfig",
     fit="TrainConfig train_model MODEL_NAMES",
 )
 __getattr__ = lazy_getattr(__name__, _HOMES)

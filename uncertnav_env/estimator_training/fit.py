@@ -49,7 +49,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from uncertnav_env.estimator_training.collect import ScanDataset, check_fields, load_dataset
+from uncertnav_env.estimator_training.collect import ScanDataset, load_dataset
 from uncertnav_env.models.distributions import get_distribution
 from uncertnav_env.models.estimators import (
     WEIGHTS_DIR,
@@ -62,6 +62,7 @@ from uncertnav_env.models.estimators import (
 )
 from uncertnav_env.models.networks import HallucinationNet, HallucinationPlusNet, UncertaintyNet
 from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS
+from uncertnav_env.validate import check_fields
 
 MODEL_NAMES = ESTIMATOR_NAMES
 
