@@ -300,3 +300,12 @@ def test_binary_reads_are_bounded_too(tmp_path, monkeypatch):
         DatasetError, match=r"not\.npz: not a readable \.npz file \(not a readable zip archive"
     ):
         load_dataset(tmp_path / "not.npz")
+
+
+def test_is_number_refuses_bools_and_numbers_beyond_the_float_range():
+    from uncertnav_env.validate import is_number
+
+    assert is_number(1) and is_number(2.5) and not is_number(True) and not is_number("1")
+    assert not is_number(float("nan")) and is_number(float("nan"), finite=False)
+    assert not is_number(10**400) and is_number(10**400, finite=False)  # JSON can write such an int
+    assert not is_number(np.float32(1.0)) and is_number(np.float32(1.0), numpy=True)

@@ -31,6 +31,7 @@ import pymunk
 import shapely
 
 from uncertnav_env.robot import RobotConfig
+from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.world.model import World
 
 MAX_SUBSTEP_TRAVEL = 0.02
@@ -93,7 +94,7 @@ def check_dt(dt: object, owner: str) -> float:
     """``dt`` [s] as a float when it is a number within :data:`DT_RANGE`, else ``ValueError`` naming ``owner``,
     the value and the range."""
     lo, hi = DT_RANGE
-    if isinstance(dt, bool) or not isinstance(dt, int | float) or not lo <= dt <= hi:  # NaN fails too
+    if not is_number(dt, finite=False) or not lo <= dt <= hi:  # NaN fails too
         raise ValueError(f"{owner}: dt must be a number of seconds in [{lo:g}, {hi:g}], got {dt!r}")
     return float(dt)
 
@@ -123,7 +124,7 @@ class Physics:
                     f"dt or a slower robot"
                 )
             substeps = max(1, math.ceil(needed))
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
+        if not is_int(substeps) or not 1 <= substeps <= MAX_SUBSTEPS:
             raise ValueError(
                 f"Physics: substeps must be an integer in [1, {MAX_SUBSTEPS}] (MAX_SUBSTEPS), got {substeps!r}"
             )

@@ -6,8 +6,9 @@ the physics all read one robot radius, :data:`ROBOT_RADIUS`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from uncertnav_env.validate import is_number
 
 ROBOT_RADIUS = 0.18
 """Disc radius [m] of the TurtleBot 2 of the paper's experiment (docs/design.md section 5.1: robot_radius 0.18 m):
@@ -33,10 +34,5 @@ class RobotConfig:
     def __post_init__(self) -> None:
         for name in ("radius", "height", "max_linear_speed", "max_angular_speed"):
             value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not math.isfinite(value)
-                or value <= 0
-            ):
+            if not is_number(value) or value <= 0:
                 raise ValueError(f"RobotConfig.{name}: expected a positive finite number, got {value!r}")

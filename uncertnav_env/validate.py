@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import reprlib
 from collections.abc import Iterable
 from typing import Any
@@ -15,6 +16,20 @@ def is_int(value: Any, *, numpy: bool = False) -> bool:
     if isinstance(value, bool):
         return False
     return isinstance(value, int | np.integer) if numpy else isinstance(value, int)
+
+
+def is_number(value: Any, *, finite: bool = True, numpy: bool = False) -> bool:
+    """Whether ``value`` is a real number and not a bool, and finite unless ``finite=False`` (finite as a float:
+    an int beyond the float range, as JSON can write, is not); with ``numpy``, numpy integer and floating scalars
+    count too."""
+    if isinstance(value, bool):
+        return False
+    if not isinstance(value, (int, float, np.integer, np.floating) if numpy else (int, float)):
+        return False
+    try:
+        return not finite or math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def short_repr(value: Any, limit: int = 200) -> str:

@@ -12,6 +12,7 @@ from uncertnav_env.mapping.rosmap import FREE_THRESH, OCCUPIED_THRESH
 from uncertnav_env.models.registry import SHIPPED_WEIGHTS_DIR
 from uncertnav_env.physics import DT_RANGE
 from uncertnav_env.planning.costmap import CostmapParams
+from uncertnav_env.validate import is_int, is_number
 
 
 @dataclass(frozen=True)
@@ -99,11 +100,7 @@ def check_pose_noise(xy: float, yaw: float) -> None:
         ("pose_noise_xy", xy, "the xy std [m]"),
         ("pose_noise_yaw", yaw, "the yaw std [rad]"),
     ):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not (math.isfinite(value) and value >= 0)
-        ):
+        if not is_number(value) or value < 0:
             raise BenchmarkConfigError(name, f"{what} must be a finite number >= 0, got {value!r}")
 
 
@@ -115,7 +112,7 @@ def check_seeds(seeds: Sequence[int], trip_order: str = "uniform") -> None:
         raise BenchmarkConfigError("seeds", "must name at least one seed")
     first: dict[int, int] = {}  # trip sequence -> its first seed
     for i, seed in enumerate(seeds):
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        if not is_int(seed) or seed < 0:
             raise BenchmarkConfigError(f"seeds[{i}]", f"expected an integer >= 0, got {seed!r}")
         sequence = 1 if trip_order == "paper" and seed == 0 else seed
         if sequence in first:

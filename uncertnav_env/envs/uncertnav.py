@@ -25,6 +25,7 @@ from uncertnav_env.render.renderer import Renderer
 from uncertnav_env.render.window import Window
 from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
+from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.model import World
 
@@ -44,7 +45,7 @@ _OPTION_KEYS = frozenset({"start", "goal"})
 
 
 def _weight(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+    if not is_number(value) or value < 0:
         raise ValueError(f"UncertNavEnv: {name} must be a finite number >= 0, got {value!r}")
     return float(value)
 
@@ -312,7 +313,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 ("procedural_floors", procedural_floors, 1),
                 ("floor_seed", floor_seed, 0),
             ):
-                if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+                if not is_int(value, numpy=True) or value < low:
                     raise ValueError(f"UncertNavEnv: {name} must be an integer >= {low}, got {value!r}")
             if self.procedural:  # other worlds: unused (a preset's held-out world)
                 self._pool = floor_pool(

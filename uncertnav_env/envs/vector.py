@@ -34,6 +34,7 @@ from gymnasium.vector.utils import batch_space
 
 from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, check_actions, oracle_channels
 from uncertnav_env.sensing.lidar import LidarBatch
+from uncertnav_env.validate import is_int
 from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.model import World
 
@@ -63,12 +64,10 @@ class UncertNavVectorEnv(VectorEnv):
         threads: int | str = 1,
         **env_kwargs: Any,
     ):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+        if not is_int(num_envs, numpy=True) or num_envs < 1:
             raise ValueError(f"UncertNavVectorEnv: num_envs must be an integer >= 1, got {num_envs!r}")
         if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
+            not is_int(max_episode_steps, numpy=True) or max_episode_steps < 1
         ):
             raise ValueError(
                 f"UncertNavVectorEnv: max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
@@ -142,7 +141,7 @@ class UncertNavVectorEnv(VectorEnv):
         ``RuntimeError("step: reset failed; call reset")`` until a reset succeeds."""
         seeds = self._per_env("seed", seed, lambda s: [s + i for i in range(self.num_envs)])
         for i, s in enumerate(seeds):
-            if s is not None and (isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0):
+            if s is not None and (not is_int(s, numpy=True) or s < 0):
                 raise ValueError(
                     f"reset: seed must be None, an int >= 0 or a sequence of num_envs={self.num_envs} of those, "
                     f"got {s!r} for robot {i}"
@@ -236,7 +235,7 @@ class UncertNavVectorEnv(VectorEnv):
         if value is None:
             return [None] * self.num_envs
         if isinstance(value, dict) or np.isscalar(value):
-            if name == "seed" and (isinstance(value, bool) or not isinstance(value, int | np.integer)):
+            if name == "seed" and not is_int(value, numpy=True):
                 raise ValueError(
                     f"reset: seed must be an int, a sequence of {self.num_envs} ints or None, got {value!r}"
                 )

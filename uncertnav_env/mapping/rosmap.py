@@ -26,7 +26,6 @@ Only axis-aligned maps are supported: a non-zero origin yaw is an error.
 from __future__ import annotations
 
 import io
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,7 @@ from PIL import Image, UnidentifiedImageError
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.safe_io import open_image, read_yaml_file
-from uncertnav_env.validate import short_repr
+from uncertnav_env.validate import is_number, short_repr
 
 MapMode = Literal["trinary", "scale", "raw"]
 MODES = ("trinary", "scale", "raw")
@@ -197,7 +196,7 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
             raise RosMapError(path, key, "missing required field")
 
     def number(key: str, value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        if not is_number(value):
             raise RosMapError(path, key, f"expected a finite number, got {short_repr(value)}")
         return float(value)
 

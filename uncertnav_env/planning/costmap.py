@@ -36,6 +36,7 @@ from scipy.ndimage import distance_transform_edt
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.robot import ROBOT_RADIUS
+from uncertnav_env.validate import is_number
 
 FREE_SPACE = 0
 INSCRIBED_INFLATED_OBSTACLE = 253
@@ -65,7 +66,7 @@ class CostmapParams:
     def __post_init__(self) -> None:
         for name in ("robot_radius", "inflation_radius", "cost_scaling_factor"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            if not is_number(v) or v < 0:
                 raise ValueError(f"CostmapParams.{name} must be a finite number >= 0, got {v!r}")
         if self.inflation_radius < self.robot_radius:
             raise ValueError(

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uncertnav_env.validate import is_number
+
 
 @dataclass(frozen=True)
 class FollowerConfig:
@@ -50,7 +52,7 @@ class FollowerConfig:
             v = getattr(self, name)
             if v is None and name == "max_shortcut":
                 continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            if not is_number(v) or v <= 0:
                 raise ValueError(f"FollowerConfig.{name} must be a finite number > 0, got {v!r}")
 
 

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any, ClassVar
 
 from uncertnav_env.evaluation import DEFAULT_ENV_ID, to_jsonable
-from uncertnav_env.validate import is_int
+from uncertnav_env.validate import is_int, is_number
 
 
 class HyperparameterError(ValueError):
@@ -26,10 +26,6 @@ class HyperparameterError(ValueError):
 
 _Check = Callable[[Any], str | None]
 """A hyper-parameter's check: None for a good value, else why it is not."""
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _got(value: Any) -> str:
@@ -47,7 +43,7 @@ def _integer(low: int, *also: int) -> _Check:
     wanted = f"an integer >= {low}" + "".join(f" or {a}" for a in also)
 
     def check(value: Any) -> str | None:
-        ok = isinstance(value, int) and not isinstance(value, bool) and (value >= low or value in also)
+        ok = is_int(value) and (value >= low or value in also)
         return None if ok else f"expected {wanted}, {_got(value)}"
 
     return check
@@ -61,7 +57,7 @@ def _number(low: float, high: float = math.inf, *, above: bool = True) -> _Check
         wanted = f"a number in {'(' if above else '['}{low:g}, {high:g}]"
 
     def check(value: Any) -> str | None:
-        ok = _is_number(value) and (value > low if above else value >= low) and value <= high
+        ok = is_number(value) and (value > low if above else value >= low) and value <= high
         return None if ok else f"expected {wanted}, {_got(value)}"
 
     return check

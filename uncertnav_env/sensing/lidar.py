@@ -39,7 +39,7 @@ from uncertnav_env.sensing.raycast import (
     merge_collinear,
     stack_grids,
 )
-from uncertnav_env.validate import is_int
+from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.world.model import World
 
 GRID_CELL_SIZE = 1.0
@@ -106,7 +106,7 @@ class LidarConfig:
 
 def _real(value: object) -> float:
     """``value`` as a float, NaN for non-numbers and non-finite values (so that every range check fails)."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+    if not is_number(value, finite=False, numpy=True):
         return math.nan
     value = float(value)
     return value if math.isfinite(value) else math.nan

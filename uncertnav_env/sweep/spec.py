@@ -59,7 +59,7 @@ from uncertnav_env.collision.config import (
     check_seeds,
 )
 from uncertnav_env.safe_io import read_text, read_yaml_file
-from uncertnav_env.validate import is_int
+from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.validate import short_repr as _short
 from uncertnav_env.world.loader import WORLDS_DIR, available_worlds, load_world
 
@@ -242,11 +242,7 @@ def check_unique(src: str, key: str, values: Sequence, what: str = "entries") ->
 
 
 def _noise(src: str, key: str, v: Any) -> tuple[float, float]:
-    ok = (
-        isinstance(v, list)
-        and len(v) == 2
-        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-    )
+    ok = isinstance(v, list) and len(v) == 2 and all(is_number(x, finite=False) for x in v)
     if not ok:
         raise SweepFileError(src, key, f"expected [xy std in m, yaw std in rad], both >= 0, got {_short(v)}")
     try:

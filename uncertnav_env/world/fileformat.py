@@ -23,7 +23,7 @@ import yaml
 
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.safe_io import read_yaml_file
-from uncertnav_env.validate import is_int
+from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.validate import short_repr as _short
 from uncertnav_env.world.model import MATERIALS, Goal, Solid, World, rectangle, solid_bounds
 
@@ -86,7 +86,7 @@ class _Fields:
 
 
 def _number(f: _Fields, key: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
+    if not is_number(v):
         raise f.error(key, f"expected a finite number, got {_short(v)}")
     return float(v)
 
@@ -116,14 +116,6 @@ def _text(f: _Fields, key: str, v: Any) -> str:
     return v
 
 
-def _finite(value: int | float) -> bool:
-    """Whether a number is finite as a float (an int beyond the float range, as JSON can write, is not)."""
-    try:
-        return math.isfinite(value)
-    except OverflowError:
-        return False
-
-
 _PLAIN_NUMBERS = (float, int)
 
 
@@ -151,10 +143,7 @@ def _points(f: _Fields, key: str, v: Any, n: int | None = None, min_n: int = 1) 
         if np.isfinite(arr).all() and np.abs(arr).max() <= MAX_COORDINATE:
             return arr
     if not isinstance(v, list) or any(
-        not isinstance(p, list | tuple)
-        or len(p) != 2
-        or any(isinstance(c, bool) or not isinstance(c, int | float) or not _finite(c) for c in p)
-        for p in v
+        not isinstance(p, list | tuple) or len(p) != 2 or not all(is_number(c) for c in p) for p in v
     ):
         raise f.error(key, f"expected a list of [x, y] number pairs, got {_short(v)}")
     far = next((c for p in v for c in p if abs(c) > MAX_COORDINATE), None)
