@@ -89,3 +89,15 @@ def test_an_evaluation_records_the_weights_of_its_channels(tmp_path, uncertainty
     assert record == env_provenance("UncertNavTeaching-v0", kwargs)
     assert sorted(record["weights"]) == ([] if uncertainty is None else ["laplace.pt"])
     assert record["commit"] == prov.git_state()[0]
+
+
+def test_provenance_is_taken_when_the_run_starts(monkeypatch):
+    """A run records the code it started with, not what the checkout holds when it ends."""
+    import uncertnav_env.evaluation as evaluation
+
+    started = []
+    run_episode = evaluation._run_episode
+    monkeypatch.setattr(evaluation, "_run_episode", lambda *a: started.append(1) or run_episode(*a))
+    monkeypatch.setattr(prov, "git_state", lambda: ("after" if started else "before", False))
+    result = evaluate("random", "UncertNavTeaching-v0", episodes=1, env_kwargs={"max_episode_steps": 3})
+    assert started and result.setup["provenance"]["commit"] == "before"

@@ -372,6 +372,7 @@ def evaluate_env(
         raise ValueError(f"seed: expected an int, got {short_repr(seed)}")
     act = as_action_function(policy, env, deterministic)
     base = env.unwrapped
+    made_by = provenance(weights_files([getattr(base, "uncertainty", None)], getattr(base, "weights", None)))
     records = []
     iterator = range(episodes)
     if progress:
@@ -388,9 +389,7 @@ def evaluate_env(
         "seed": int(seed),
         "episodes": episodes,
         "deterministic": bool(deterministic),
-        "provenance": provenance(
-            weights_files([getattr(base, "uncertainty", None)], getattr(base, "weights", None))
-        ),
+        "provenance": made_by,
     }
     return Evaluation({**info, **(setup or {})}, tuple(records))
 

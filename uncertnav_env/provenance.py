@@ -7,7 +7,8 @@ evaluation JSON, each sweep cell) carries :func:`provenance` under the key ``"pr
      "commit": "bbd7afc...", "dirty": false,           # or "commit": "not a checkout", "dirty": null
      "weights": {"laplace+.pt": {"sha256": "...", "folder": "shipped"}}}
 
-``commit`` is the ``HEAD`` of the git checkout the package is imported from, and ``dirty`` says whether that
+It is taken when the run starts (the code a run executes is the code it started with). ``commit`` is the ``HEAD``
+of the git checkout the package is imported from, and ``dirty`` says whether that
 checkout had uncommitted changes to tracked code (anything but ``benchmarks/results/``, ``docs/`` and Markdown)
 when the result was written; an installed wheel is "not a
 checkout". A weights file is named by its file name, its folder ("shipped" for the weights inside the package,

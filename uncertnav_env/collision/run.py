@@ -53,6 +53,9 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
     ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`). A weights
     file the methods need but ``config.weights_dir`` lacks is an error before anything runs."""
     check_weights(config.methods, config.weights_dir)
+    made_by = provenance(
+        weights_files([m.estimator for m in config.methods], config.weights_dir)
+    )  # at the start
     with ResultFolder(out_dir) as folder:
         t_start = time.perf_counter()
         worlds = benchmark_worlds(config)
@@ -101,9 +104,7 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
             "coverage": coverage,
             "stage_seconds": timer.seconds,
             "wall_time_s": time.perf_counter() - t_start,
-            "provenance": provenance(
-                weights_files([m.estimator for m in config.methods], config.weights_dir)
-            ),
+            "provenance": made_by,
         }
         staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips,
                                breakdown=breakdown, write_maps=len(runs) == 1)  # fmt: skip
@@ -166,7 +167,7 @@ def run_external_benchmark(
     """The benchmark on externally supplied maps; scores (a), (b), success and SPL (no driving). ``out_dir`` is
     locked and replaced at once, as in :func:`run_benchmark`."""
     with ResultFolder(out_dir) as folder:
-        t_start = time.perf_counter()
+        t_start, made_by = time.perf_counter(), provenance()
         scenario, methods = external_scenario(slam_map, uncertainty_maps, ground_truth, goals_file, config)
         rows: list[dict] = []
         per_seed, breakdown = [], []
@@ -188,7 +189,7 @@ def run_external_benchmark(
             "config": _jsonable(asdict(config)),
             "world": scenario.name,
             "wall_time_s": time.perf_counter() - t_start,
-            "provenance": provenance(),
+            "provenance": made_by,
         }
         staged = write_outputs(folder.staging, rows, meta, scenario, methods, plans, trips, breakdown=breakdown,
                                write_maps=False)  # fmt: skip

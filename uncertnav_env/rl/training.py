@@ -310,6 +310,7 @@ def _train(
     import torch
 
     config, folder = _run_config(config, out, resume)
+    made_by = env_provenance(config.env_id, training_env_kwargs(config))  # the code and weights at the start
     torch.set_num_threads(config.torch_threads)
     numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
     venv = make_training_env(config)
@@ -345,7 +346,7 @@ def _train(
         "training_s_this_session": learn_s,
         "env_steps_per_s": (step - start_step) / learn_s if learn_s > 0 else None,
         "final_evaluation": final.summary(),
-        "provenance": env_provenance(config.env_id, training_env_kwargs(config)),
+        "provenance": made_by,
     }
     atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
     return result
