@@ -174,3 +174,14 @@ def test_module_runs_standalone(monkeypatch):
     listed = [s for a in parser._actions for s in a.option_strings] + sorted(BASELINES)
     assert [s for s in listed if s not in out.stdout] == []
     assert {"--policy", "--env", "--world", "--env-kwarg", "--episodes", "--seed", "--out"} <= set(listed)
+
+
+def test_the_former_module_command_says_where_it_went():
+    """``python -m uncertnav_env.evaluation`` (the command before ``uncertnav-evaluate``) fails and names it."""
+    out = subprocess.run(
+        [sys.executable, "-m", "uncertnav_env.evaluation", "--policy", "random"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 1 and "uncertnav-evaluate" in out.stderr and out.stdout == ""

@@ -471,3 +471,10 @@ def evaluate(
         )
     finally:
         env.close()
+
+
+if __name__ == "__main__":  # the command moved to the command-line layer; say where instead of doing nothing
+    raise SystemExit(
+        "python -m uncertnav_env.evaluation: the command is now uncertnav-evaluate "
+        "(python -m uncertnav_env.cli.evaluate)"
+    )
