@@ -3,12 +3,12 @@
 Each FOLDER holds a benchmark's ``results.json``; its ``meta.config`` is turned back into a
 :class:`~uncertnav_env.collision.config.BenchmarkConfig` and the benchmark runs again into that folder (replaced
 whole, as every benchmark run replaces its folder), so the new ``results.json`` also records the provenance
-(package version, commit, weights sha256) of the code that reproduced it. The report (JSON, ``--report``) lists per
+(package version, commit, weights sha256) of the code that reproduced it. The report (JSON, ``--out``) lists per
 folder whether every count of every row (collisions by the three scores, no-plan trips, trips) is the same as
 before, the rows and fields that differ, and the configuration fields of the old file that the current code no
 longer has (they are dropped; a field that changed behaviour would show as a count that differs).
 
-    python benchmarks/reproduce_collision_results.py benchmarks/results/collision benchmarks/results/collision_seeds_1_2
+    python benchmarks/reproduce_collision_results.py benchmarks/results/collision --out reproduction.json
 """
 
 from __future__ import annotations
@@ -20,11 +20,12 @@ import sys
 import time
 from pathlib import Path
 
+from _out import locked_out
+
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.collision.config import BenchmarkConfig, MapMethod
 from uncertnav_env.collision.run import run_benchmark
 from uncertnav_env.collision.viewpoints import ViewpointConfig
-from uncertnav_env.outpaths import check_file
 from uncertnav_env.planning.costmap import CostmapParams
 from uncertnav_env.provenance import provenance
 from uncertnav_env.safe_io import read_json_file
@@ -85,12 +86,12 @@ def reproduce(folder: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folders", nargs="+", type=Path, help="result folders holding a results.json")
-    parser.add_argument("--report", type=Path, required=True, help="write the JSON report here")
+    parser.add_argument("--out", type=Path, required=True, help="write the JSON report here")
     args = parser.parse_args(argv)
-    check_file(args.report, "--report")
-    results = [reproduce(folder) for folder in args.folders]
-    report = {"provenance": provenance(), "results": results}
-    atomic_write_text(args.report, json.dumps(report, indent=1) + "\n")
+    with locked_out(parser, args.out):
+        made_by = provenance()
+        results = [reproduce(folder) for folder in args.folders]
+        atomic_write_text(args.out, json.dumps({"provenance": made_by, "results": results}, indent=1) + "\n")
     for r in results:
         print(
             f"{r['folder']}: {'reproduced' if r['reproduced'] else 'DIFFERS'} ({r['rows']} rows, {r['wall_s']:.0f} s)"

@@ -48,3 +48,15 @@ def test_every_committed_collision_result_is_a_config_the_code_can_run():
     for path in files:
         config, dropped = script.config_from_record(json.loads(path.read_text())["meta"]["config"])
         assert isinstance(config, BenchmarkConfig) and set(dropped) <= {"max_no_plan_pct"}, path
+
+
+def test_the_report_follows_the_output_convention(tmp_path, monkeypatch, capsys):
+    """A folder given as ``--out`` is refused before any benchmark runs."""
+    import pytest
+
+    script = _script()
+    monkeypatch.setattr(script, "reproduce", lambda folder: pytest.fail("a benchmark ran"))
+    with pytest.raises(SystemExit) as exit_:
+        script.main([str(tmp_path), "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and f"--out {tmp_path}: is a folder" in err

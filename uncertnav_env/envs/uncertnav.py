@@ -563,7 +563,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """Everything :meth:`step` does before the scan: the action, the physics, the reward."""
         if self._reset_failed:
             raise RuntimeError("step: reset failed; call reset")
-        v, w = check_actions(action, (2,)).tolist()
+        v, w = action_pair(action)
         (v_lo, w_lo), (v_hi, w_hi), (v_scale, w_scale) = self._action_limits
         v = min(max(v, v_lo), v_hi) * v_scale
         w = min(max(w, w_lo), w_hi) * w_scale
@@ -772,6 +772,17 @@ def _real_vector(value: Any, n: int, what: str) -> np.ndarray:
     if a is None or flags or a.dtype.kind not in "fiu" or a.shape != (n,) or not np.all(np.isfinite(a)):
         raise ValueError(f"reset: {what}, got {value!r:.80}")
     return a.astype(np.float64)
+
+
+def action_pair(action: Any) -> tuple[float, float]:
+    """One robot's action as ``(v, w)`` floats, by :func:`check_actions`' rules; the common case (a finite float
+    array of shape (2,), what policies give) skips the general check, which costs ~2 us of a ~50 us step."""
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+        v, w = action.tolist()
+        if math.isfinite(v) and math.isfinite(w):
+            return v, w
+    v, w = check_actions(action, (2,)).tolist()
+    return v, w
 
 
 def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:

@@ -19,6 +19,8 @@ trained on its outputs, kept beside the paper's H.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,7 +67,9 @@ SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 """The folder of the weights files that come with the package (``<estimator>.pt``)."""
 
 
-def weights_files(names, weights_dir=None) -> list[Path]:
+def weights_files(
+    names: Iterable[str | None], weights_dir: os.PathLike[str] | str | None = None
+) -> list[Path]:
     """The weights files ``weights_dir/<name>.pt`` (default: the shipped ones) of the learned estimators among
     ``names``, each once; None, ``"oracle"`` and other names without weights are skipped. Not checked to exist."""
     folder = Path(weights_dir) if weights_dir is not None else SHIPPED_WEIGHTS_DIR
