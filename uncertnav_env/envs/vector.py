@@ -101,6 +101,15 @@ class UncertNavVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._batch = LidarBatch(threads)
+        beams = first.lidar_config.n_beams
+        channels = first.uncertainty is not None
+        self.poses = np.zeros((self.num_envs, 3))
+        """Pose of every robot at the last observation: (N, 3) float64 (x [m], y [m], yaw [rad])."""
+        self.last_scans = tuple(
+            np.zeros((self.num_envs, beams), np.float32) if k < 2 or channels else None for k in range(4)
+        )
+        """``(x, y, y_hat, u_hat)`` of the last observation: (N, B) float32 [m] each, clipped to [0, max_range]
+        (``y_hat``, ``u_hat`` None without ``uncertainty``)."""
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs)
@@ -227,6 +236,10 @@ class UncertNavVectorEnv(VectorEnv):
             env.observe(x[j], y[j], None if y_hat is None else y_hat[j], None if u_hat is None else u_hat[j])
             for j, env in enumerate(envs)
         ]
+        self.poses[indices] = poses
+        for full, part in zip(self.last_scans, (x, y, y_hat, u_hat), strict=True):
+            if full is not None:
+                full[indices] = part
         obs = {key: np.stack([o[key] for o, _ in rows]) for key in self.single_observation_space.spaces}
         return obs, [info for _, info in rows]
 
