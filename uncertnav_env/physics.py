@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 import shapely
+from numba import njit
 
 from uncertnav_env.robot import RobotConfig
 from uncertnav_env.validate import is_int, is_number
@@ -187,6 +188,19 @@ class Physics:
         self._free: tuple[float, float, float] | None = None
         """The pose while driving free of obstacles (:meth:`_drive_free`); None when the body holds it."""
 
+    def free_state(self) -> tuple[float, float, float, float, float, float] | None:
+        """``(x [m], y [m], angle [rad], cx [m], cy [m], r [m])`` while the robot touches no surface: its
+        unwrapped pose and the free disc of :meth:`_clear_of_obstacles` (what a batch of robots keeps in arrays
+        for :func:`drive_free_batch`); None while it rests against a surface (Pymunk holds the state)."""
+        if self._normals:
+            return None
+        x, y, angle = self._free if self._free is not None else (*self.body.position, self.body.angle)
+        return x, y, angle, *self._free_centre, self._free_radius
+
+    def set_free_state(self, x: float, y: float, angle: float, cx: float, cy: float, r: float) -> None:
+        """Take back a :meth:`free_state` that :func:`drive_free_batch` advanced."""
+        self._free, self._free_centre, self._free_radius, self._pose = (x, y, angle), (cx, cy), r, None
+
     def obstacle_near(self, xy, margin: float = 0.0) -> Collision | None:
         """The obstacle nearest to ``xy`` [m] if a robot placed there would be within ``margin`` [m] of it."""
         hit = self.space.point_query_nearest(
@@ -264,3 +278,33 @@ class Physics:
             angle += w * h
             heading += 2.0 * half
         self._free = (x, y, angle)
+
+
+@njit(cache=True)
+def drive_free_batch(state, v, w, active, dt, substeps, moved) -> None:
+    """Advance every ``active`` robot whose free disc holds its whole step, as :meth:`Physics.step` drives a
+    free robot (the same operations in the same order: the same bits), and mark it in ``moved``.
+
+    ``state``: (N, 6) float64 rows of :meth:`Physics.free_state` (updated in place); ``v`` [m/s], ``w``
+    [rad/s]: (N,) commands; ``dt`` [s] and ``substeps`` as the robots' :class:`Physics`. A robot left unmoved
+    (inactive, or its step may leave the disc) needs :meth:`Physics.step`. The disc test keeps 1 nm to spare, so
+    it never passes where the Python test would not."""
+    h = dt / substeps
+    for i in range(state.shape[0]):
+        moved[i] = False
+        if not active[i]:
+            continue
+        x, y, angle = state[i, 0], state[i, 1], state[i, 2]
+        dx, dy = x - state[i, 3], y - state[i, 4]
+        if not math.sqrt(dx * dx + dy * dy) + abs(v[i]) * dt <= state[i, 5] - 1e-9:
+            continue
+        half = 0.5 * w[i] * h
+        chord = v[i] * (math.sin(half) / half if half != 0.0 else 1.0)
+        heading = angle + half
+        for _ in range(substeps):
+            x += chord * math.cos(heading) * h
+            y += chord * math.sin(heading) * h
+            angle += w[i] * h
+            heading += 2.0 * half
+        state[i, 0], state[i, 1], state[i, 2] = x, y, angle
+        moved[i] = True

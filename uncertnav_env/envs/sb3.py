@@ -13,7 +13,7 @@ PPO("MultiInputPolicy", venv).learn(100_000)
 
 SB3 resets a finished env inside the step that ends it and passes the last observation of the episode as
 ``infos[i]["terminal_observation"]`` (and ``"TimeLimit.truncated"`` for time-outs): the adapter needs the vector
-env in ``SameStep`` autoreset mode (:func:`sb3_vec_env` builds one). Infos are the per-robot dicts of the env.
+env in ``SameStep`` autoreset mode (:func:`sb3_vec_env` builds one). Infos are the per-robot dicts of the env (made from the vector env's batched infos).
 
 :class:`SB3ProcessVecEnv` (``sb3_vec_env(..., processes=K)``) splits the robots over K worker processes, each
 stepping a native vector env of its share, so that the physics and lidar of the robots use K cores while
@@ -35,7 +35,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from uncertnav_env.envs.vector import UncertNavVectorEnv
+from uncertnav_env.envs.vector import UncertNavVectorEnv, info_rows
 from uncertnav_env.validate import is_int
 
 
@@ -54,7 +54,6 @@ class SB3VecEnv(VecEnv):
                 "envs in the same step)"
             )
         self.venv = venv
-        base.batch_info_rows = False  # the rows are read from last_infos / final_infos below
         self.render_mode = base.render_mode
         super().__init__(base.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
@@ -62,8 +61,8 @@ class SB3VecEnv(VecEnv):
     def reset(self):
         seeds = None if all(s is None for s in self._seeds) else self._seeds
         options = self._options if any(self._options) else None
-        obs, _ = self.venv.reset(seed=seeds, options=options)
-        self.reset_infos = [dict(info) for info in self.venv.unwrapped.last_infos]
+        obs, infos = self.venv.reset(seed=seeds, options=options)
+        self.reset_infos = info_rows(infos, self.num_envs)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -73,20 +72,21 @@ class SB3VecEnv(VecEnv):
 
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
-        rows = [dict(info) for info in self.venv.unwrapped.last_infos]
+        rows = info_rows(infos, self.num_envs)
         dones = terminated | truncated
-        for i in np.flatnonzero(dones):
+        for i in np.flatnonzero(dones).tolist():
+            self.reset_infos[i] = rows[i]
             rows[i] = dict(self.venv.unwrapped.final_infos[i])
             rows[i]["terminal_observation"] = infos["final_obs"][i]
             rows[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            self.reset_infos[i] = dict(self.venv.unwrapped.last_infos[i])
         return obs, rewards.astype(np.float32), dones, rows
 
     def close(self) -> None:
         self.venv.close()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        return [env.render_frame() for env in self.venv.unwrapped.envs]
+        base = self.venv.unwrapped
+        return [base.sync(i).render_frame() for i in range(self.num_envs)]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(env, attr_name) for env in self._targets(indices)]
@@ -102,8 +102,8 @@ class SB3VecEnv(VecEnv):
         return [False for _ in self._targets(indices)]  # the robots are bare envs
 
     def _targets(self, indices: VecEnvIndices):
-        envs = self.venv.unwrapped.envs
-        return [envs[i] for i in self._get_indices(indices)]
+        base = self.venv.unwrapped
+        return [base.sync(i) for i in self._get_indices(indices)]
 
 
 def sb3_vec_env(

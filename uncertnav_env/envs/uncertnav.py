@@ -25,6 +25,7 @@ from uncertnav_env.render.renderer import Renderer
 from uncertnav_env.render.window import Window
 from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
+from uncertnav_env.sensing.noise import draw_key, scan_noise
 from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.model import World
@@ -285,6 +286,12 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._step_result: tuple[float, bool, Collision | None, dict[str, float]] | None = None
         self._last: dict[str, np.ndarray] = {}
         self._window: Window | None = None
+        self._noise_key = np.zeros(1, np.int64)
+        """Key of this episode's lidar noise stream (:mod:`uncertnav_env.sensing.noise`), drawn at reset."""
+        self._noise_count = np.zeros(1, np.int64)
+        """Scans taken this episode (the noise stream's counter)."""
+        noisy = self.lidar_config.noise_std > 0.0
+        self._noise = np.zeros((1, self.lidar_config.n_beams) if noisy else (0, 0), np.float32)
         self._reset_failed = False
         """Whether the last reset raised after it began changing the state (then :meth:`step` raises)."""
 
@@ -484,12 +491,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._goal = self._choose_goal(goal, start)
         self.physics.reset(start)
         pose = self.physics.pose
-        self._goal_distance = math.hypot(self._goal[0] - pose[0], self._goal[1] - pose[1])
+        self._goal_distance = _distance(self._goal[0] - pose[0], self._goal[1] - pose[1])
         if self.progress_mode == "geodesic":
             self._goal_field = self.free_space.goal_field(self._goal, pose[:2])
         if self.waypoint is not None:
             self._plan_field = self.plan_space.goal_field(self._goal, pose[:2])
         self._potential = self._goal_field(pose) if self.progress_mode == "geodesic" else self._goal_distance
+        self._noise_key[0], self._noise_count[0] = draw_key(self.np_random), 0
         self._success = False
         self._step_result = None
         self._reset_failed = False
@@ -570,7 +578,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         collision = self.physics.step(v, w)
         pose = self.physics.pose
         gx, gy = self._goal
-        distance = math.hypot(gx - pose[0], gy - pose[1])
+        distance = _distance(gx - pose[0], gy - pose[1])
         self._goal_distance = distance
         potential = self._goal_field(pose) if self.progress_mode == "geodesic" else distance
         progress, self._potential = self._potential - potential, potential
@@ -588,7 +596,11 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The scan at the current pose: ``(x, y, y_hat, u_hat)`` float32 (N,) [m] (channels None without
         ``uncertainty``); lidar noise and MC Dropout masks come from ``np_random``."""
-        x, y = self.lidar.scan(self.physics.pose, self.np_random)
+        noise = self._noise
+        if noise.size:
+            scan_noise(self._noise_key, self._noise_count, noise)
+            self._noise_count[0] += 1
+        x, y = self.lidar.scan_with_noise(self.physics.pose, noise)
         if self.uncertainty == ORACLE:
             return x, y, *oracle_channels(y)
         est = self.estimator
@@ -609,7 +621,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if y_hat is not None:
             obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
         if self.waypoint is not None:
-            target = self._plan_field.waypoint(pose, self._waypoint_cells)
+            target = self.plan_target(pose)
             obs["waypoint"] = _distance_bearing(pose, target, WAYPOINT_REACH * self.waypoint)
         obs = self.scale_observation(obs)
         self._last = obs
@@ -630,6 +642,10 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "reward_terms": dict(terms),
         }
         return obs, info
+
+    def plan_target(self, pose: np.ndarray) -> tuple[float, float]:
+        """The ``waypoint`` channel's point (x [m], y [m]) for the robot at ``pose`` (see Observation Space)."""
+        return self._plan_field.waypoint(pose, self._waypoint_cells)
 
     @property
     def last_scan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -712,7 +728,13 @@ def _distance_bearing(pose: tuple[float, float, float], target, reach: float) ->
     tx, ty = float(target[0]), float(target[1])
     bearing = math.atan2(ty - pose[1], tx - pose[0]) - pose[2]
     bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
-    return np.array((min(math.hypot(tx - pose[0], ty - pose[1]), reach), bearing), dtype=np.float32)
+    return np.array((min(_distance(tx - pose[0], ty - pose[1]), reach), bearing), dtype=np.float32)
+
+
+def _distance(dx: float, dy: float) -> float:
+    """``sqrt(dx^2 + dy^2)`` [m] as the vector env's kernels compute it (to the bit; ``math.hypot`` rounds
+    differently)."""
+    return math.sqrt(dx * dx + dy * dy)
 
 
 def _lookahead(value: Any) -> float | None:

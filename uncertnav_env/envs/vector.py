@@ -1,16 +1,27 @@
-"""The native vector env: N robots stepped in one process, with one lidar call and one network forward for
-all of them per step.
+"""The native vector env: N robots whose state lives in arrays, each phase of a step one batched operation.
 
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)`` builds
-:class:`UncertNavVectorEnv` for every registered id. Each robot is a full :class:`~.uncertnav.UncertNavEnv`
-(its own Pymunk space, generator, goal and episode) whose step is split in three phases: the physics and
-reward of every robot, then ONE :class:`~uncertnav_env.sensing.lidar.LidarBatch` kernel call (numba; over the cores
-with ``threads``) for all scans and ONE batched estimator forward (H + U, or the 50 MC Dropout passes of all scans),
-then each robot's observation and info.
+:class:`UncertNavVectorEnv` for every registered id. Per step:
+
+1. the actions are checked, clipped and scaled as arrays;
+2. the kinematics and clearance test of every robot clear of obstacles run in ONE compiled call
+   (:func:`~uncertnav_env.physics.drive_free_batch`); only robots whose step may touch a solid (or that rest
+   against one) go through their Pymunk :class:`~uncertnav_env.physics.Physics` (exact contacts and material
+   attribution);
+3. goal distances, rewards, flags and time limits are array operations;
+4. ONE noise call (:mod:`uncertnav_env.sensing.noise`), ONE lidar kernel call for all scans and ONE batched
+   estimator forward (H + U, or the MC Dropout passes of all scans); observations and infos are built as batch
+   arrays once, with no per-robot dicts.
+
+Each robot keeps a :class:`~.uncertnav.UncertNavEnv` for what is rare and per episode: resets (start, goal,
+procedural floors, curriculum), the geodesic reward field and the waypoint plan. Its attributes are brought up to
+date from the arrays only when read through :meth:`UncertNavVectorEnv.sync` (rendering and SB3's ``get_attr``
+do so); the arrays :attr:`~UncertNavVectorEnv.poses` and :attr:`~UncertNavVectorEnv.last_scans` hold the state of
+the last observation.
 
 Equivalence: with the same seeds (``seed + i`` for robot ``i``, as gymnasium's vector envs) the observations,
 rewards, flags and infos equal those of ``gymnasium.vector.SyncVectorEnv`` over N single envs: bit for bit on
-the laser (each robot draws its lidar noise from its own generator) and to float tolerance on the network
+the laser (each robot's lidar noise is its own counter-based stream) and to float tolerance on the network
 channels (batched convolutions round differently). MC Dropout draws one mask set for the whole batch from a
 generator seeded by every robot's draw, so its channels follow the same distribution as the single envs' but
 are not equal to them.
@@ -24,6 +35,7 @@ Stable-Baselines3 expects, see :mod:`.sb3`). Time limit: ``max_episode_steps`` (
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,16 +43,29 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
-from uncertnav_env.envs.uncertnav import ORACLE, PROCEDURAL, UncertNavEnv, check_actions, oracle_channels
+from uncertnav_env.envs.uncertnav import (
+    ORACLE,
+    PROCEDURAL,
+    WAYPOINT_REACH,
+    UncertNavEnv,
+    check_actions,
+    oracle_channels,
+)
+from uncertnav_env.physics import drive_free_batch
 from uncertnav_env.sensing.lidar import LidarBatch
+from uncertnav_env.sensing.noise import scan_noise
 from uncertnav_env.validate import is_int
 from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.model import World
 
+_TERMS = ("progress", "time", "success", "collision")
+"""The keys of ``info["reward_terms"]``."""
+
 
 class UncertNavVectorEnv(VectorEnv):
-    """``num_envs`` :class:`~.uncertnav.UncertNavEnv` robots stepped together (module docstring).
+    """``num_envs`` robots of :class:`~.uncertnav.UncertNavEnv` stepped together as arrays (module docstring).
 
     Args:
         num_envs: number of robots, an integer >= 1.
@@ -93,38 +118,50 @@ class UncertNavVectorEnv(VectorEnv):
         if not first.procedural:
             for env in self.envs[1:]:
                 env.lidar = first.lidar  # read-only: one grid for all robots, the kernel's fast path
-        self.num_envs = int(num_envs)
+        self.num_envs = n = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
         self._batch = LidarBatch(threads)
+        self._lidars = [env.lidar for env in self.envs]
         beams = first.lidar_config.n_beams
         channels = first.uncertainty is not None
-        self.poses = np.zeros((self.num_envs, 3))
+        self.poses = np.zeros((n, 3))
         """Pose of every robot at the last observation: (N, 3) float64 (x [m], y [m], yaw [rad])."""
-        self.last_scans = tuple(
-            np.zeros((self.num_envs, beams), np.float32) if k < 2 or channels else None for k in range(4)
-        )
+        self.last_scans = tuple(np.zeros((n, beams), np.float32) if k < 2 or channels else None for k in range(4))
         """``(x, y, y_hat, u_hat)`` of the last observation: (N, B) float32 [m] each, clipped to [0, max_range]
         (``y_hat``, ``u_hat`` None without ``uncertainty``)."""
-        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
-        self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._all = np.arange(self.num_envs)
+        self._state = np.zeros((n, 6))
+        """Rows of :meth:`~uncertnav_env.physics.Physics.free_state` of the robots in :attr:`_free`."""
+        self._free = np.zeros(n, dtype=bool)
+        """Whether the robot's pose lives in :attr:`_state` (clear of surfaces) rather than in its Physics."""
+        self._goals = np.zeros((n, 2))
+        self._goal_distance = np.zeros(n)
+        self._potential = np.zeros(n)
+        self._success = np.zeros(n, dtype=bool)
+        self._stepped = np.zeros(n, dtype=bool)
+        """Whether the robot has stepped since its reset (its curriculum records the episode's outcome)."""
+        self._keys = np.zeros(n, dtype=np.int64)
+        self._counters = np.zeros(n, dtype=np.int64)
+        self._noise = np.zeros((n, beams) if first.lidar_config.noise_std > 0.0 else (0, 0), np.float32)
+        self._terms = np.zeros((len(_TERMS), n))
+        """The reward terms of the last step, one row per key of :data:`_TERMS`."""
+        self._elapsed = np.zeros(n, dtype=np.int64)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._all = np.arange(n)
+        self._last_obs: dict[str, np.ndarray] = {}
+        self._last_info: dict[str, Any] = {}
+        self._synced = np.zeros(n, dtype=bool)
+        """Whether ``envs[i]`` holds robot i's current state (:meth:`sync`)."""
         self._reset_failed = False
         """Whether the last reset raised after it began resetting robots (then :meth:`step` raises)."""
-        self.last_infos: list[dict[str, Any]] = []
-        """The per-robot info dicts of the last reset or step (what :func:`batch_infos` batched)."""
         self.final_infos: dict[int, dict[str, Any]] = {}
         """``SameStep`` mode: robot index -> the info its episode ended with in the last step."""
         self.final_scans: dict[int, tuple] = {}
         """``SameStep`` mode: robot index -> ``(pose, (x, y, y_hat, u_hat))`` its episode ended with."""
-        self.batch_info_rows = True
-        """False: ``reset`` and ``step`` leave the per-robot info rows out of the returned infos (only
-        ``final_obs``/``final_info`` remain); a consumer that reads :attr:`last_infos` and :attr:`final_infos`
-        itself (:class:`~.sb3.SB3VecEnv`) saves batching them every step."""
 
     @property
     def estimator(self):
@@ -135,6 +172,9 @@ class UncertNavVectorEnv(VectorEnv):
             for env in self.envs[1:]:
                 env._estimator = est
         return est
+
+    # ---------------------------------------------------------------------------------------------------
+    # reset and step
 
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict | Sequence | None = None
@@ -159,89 +199,237 @@ class UncertNavVectorEnv(VectorEnv):
         for env, o in zip(self.envs, per_options, strict=True):
             env.check_options(o)
         self._reset_failed = True
-        for env, s, o in zip(self.envs, seeds, per_options, strict=True):
-            env.begin_reset(seed=None if s is None else int(s), options=o)
+        for i, (s, o) in enumerate(zip(seeds, per_options, strict=True)):
+            self._reset_robot(i, seed=None if s is None else int(s), options=o)
         self._elapsed[:] = 0
         self._autoreset[:] = False
-        obs, rows = self._observe(self._all)
-        self.last_infos = rows
+        obs = self._observe(self._all)
+        infos = self._infos({})
         self._reset_failed = False
-        return obs, self._batched(rows)
+        self._remember(obs, infos)
+        return obs, infos
 
     def step(self, actions):
         if self._reset_failed:
             raise RuntimeError("step: reset failed; call reset")
-        actions = check_actions(actions, (self.num_envs, 2))
-        rewards = np.zeros(self.num_envs, dtype=np.float64)
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        for i, env in enumerate(self.envs):
-            if self._autoreset[i]:
-                env.begin_reset()
-                self._elapsed[i] = 0
-                continue
-            env.begin_step(actions[i])
-            rewards[i], terminated[i] = env._step_result[:2]
-            self._elapsed[i] += 1
-        truncated = np.zeros(self.num_envs, dtype=bool)
+        n, first = self.num_envs, self.envs[0]
+        a = check_actions(actions, (n, 2)).astype(np.float64)  # float64: the single env's arithmetic
+        (v_lo, w_lo), (v_hi, w_hi), (v_scale, w_scale) = first._action_limits
+        v = np.minimum(np.maximum(a[:, 0], v_lo), v_hi) * v_scale
+        w = np.minimum(np.maximum(a[:, 1], w_lo), w_hi) * w_scale
+        resetting = np.flatnonzero(self._autoreset)
+        active = ~self._autoreset
+        for i in resetting:
+            self._reset_robot(int(i))
+        self._elapsed[resetting] = 0
+        self._elapsed[active] += 1
+        hits = self._drive(v, w, active)
+        rewards, terminated = self._rewards(active, hits)
+        truncated = np.zeros(n, dtype=bool)
         if self.max_episode_steps is not None:
-            truncated[:] = (self._elapsed >= self.max_episode_steps) & ~self._autoreset
-        obs, rows = self._observe(self._all)
+            truncated = (self._elapsed >= self.max_episode_steps) & active
+        obs = self._observe(self._all)
+        infos = self._infos(hits)
         done = np.flatnonzero(terminated | truncated)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.size:
-            final_obs = [{k: v[i].copy() for k, v in obs.items()} for i in done]
-            final_rows = [rows[i] for i in done]
-            self.final_scans = {int(i): (self.envs[i].physics.pose, self.envs[i].last_scan) for i in done}
-            for i in done:
-                self.envs[i].begin_reset()
-                self._elapsed[i] = 0
-            new_obs, new_rows = self._observe(done)
-            for key, value in new_obs.items():
-                obs[key][done] = value
-            for j, i in enumerate(done):
-                rows[i] = new_rows[j]
-            self.last_infos = rows
-            self.final_infos = {int(i): final_rows[j] for j, i in enumerate(done)}
-            infos = self._batched(rows)
-            for j, i in enumerate(done):
-                infos = self._add_info(
-                    infos, {"final_obs": final_obs[j], "final_info": final_rows[j]}, int(i)
-                )
+        self.final_infos, self.final_scans = {}, {}
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            if done.size:
+                infos = self._reset_finished(obs, infos, done, hits)
         else:
             self._autoreset = terminated | truncated
-            self.last_infos, self.final_infos = rows, {}
-            infos = self._batched(rows)
+        self._remember(obs, infos)
         return obs, rewards, terminated, truncated, infos
 
-    def _batched(self, rows: list[dict[str, Any]]) -> dict[str, Any]:
-        return batch_infos(rows) if self.batch_info_rows else {}
+    def _reset_robot(self, i: int, seed: int | None = None, options: dict | None = None) -> None:
+        """Reset robot ``i`` through its env (seed, world, start, goal, curriculum) and take its state."""
+        env = self.envs[i]
+        if self._stepped[i]:  # the curriculum records the outcome of the finished episode
+            env._success, env._step_result = bool(self._success[i]), ()
+        env.begin_reset(seed=seed, options=options)
+        if env.lidar is not self._lidars[i]:
+            self._lidars[i] = env.lidar
+        state = env.physics.free_state()
+        self._free[i] = state is not None
+        if state is not None:
+            self._state[i] = state
+        self._goals[i] = env._goal
+        self._goal_distance[i], self._potential[i] = env._goal_distance, env._potential
+        self._success[i] = self._stepped[i] = False
+        self._keys[i], self._counters[i] = env._noise_key[0], env._noise_count[0]
+        self.poses[i] = env.physics.pose
+        self._terms[:, i] = 0.0
+        self._synced[i] = False
 
-    def _observe(self, indices: np.ndarray) -> tuple[dict[str, np.ndarray], list[dict[str, Any]]]:
-        """One lidar call and one estimator forward for the robots ``indices``, then each one's observation
-        (batched) and info (one dict per robot)."""
-        envs = [self.envs[i] for i in indices]
-        noise = [env.lidar.draw_noise(env.np_random) for env in envs]
-        noise = np.vstack(noise) if noise[0].size else noise[0]
-        poses = np.array([env.physics.pose for env in envs])
-        x, y = self._batch.scan([env.lidar for env in envs], poses, noise)
+    def _drive(self, v: np.ndarray, w: np.ndarray, active: np.ndarray) -> dict[int, Any]:
+        """Drive every ``active`` robot for ``dt`` (module docstring, phase 2); its new pose goes into
+        :attr:`poses`. Returns robot index -> :class:`~uncertnav_env.physics.Collision` of the robots that
+        touched a solid."""
+        physics = self.envs[0].physics
+        moved = np.empty(self.num_envs, dtype=bool)
+        drive_free_batch(self._state, v, w, active & self._free, physics.dt, physics.substeps, moved)
+        hits = {}
+        vs, ws = v.tolist(), w.tolist()
+        for i in np.flatnonzero(active & ~moved).tolist():
+            physics = self.envs[i].physics
+            if self._free[i]:
+                physics.set_free_state(*self._state[i].tolist())
+            hit = physics.step(vs[i], ws[i])
+            if hit is not None:
+                hits[i] = hit
+            state = physics.free_state()
+            self._free[i] = state is not None
+            if state is None:
+                self.poses[i] = physics.pose
+            else:
+                self._state[i] = state
+        _wrap_poses(self._state, active & self._free, self.poses)
+        return hits
+
+    def _rewards(self, active: np.ndarray, hits: dict[int, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Rewards, their terms (:attr:`_terms`) and terminations of the ``active`` robots (the single env's
+        arithmetic, element by element); the others get reward 0 and no termination."""
+        first = self.envs[0]
+        poses, goals = self.poses, self._goals
+        dx, dy = goals[:, 0] - poses[:, 0], goals[:, 1] - poses[:, 1]
+        distance = np.sqrt(dx * dx + dy * dy)
+        if first.progress_mode == "geodesic":
+            potential = self._potential.copy()
+            for i in np.flatnonzero(active).tolist():
+                potential[i] = self.envs[i]._goal_field(poses[i])
+        else:
+            potential = distance
+        progress = self._potential - potential
+        self._goal_distance = np.where(active, distance, self._goal_distance)
+        self._potential = np.where(active, potential, self._potential)
+        success = active & (distance <= first.goal_tolerance)
+        self._success = success
+        hit = np.zeros(self.num_envs, dtype=bool)
+        hit[list(hits)] = True
+        terms = self._terms
+        terms[0] = first.progress_weight * progress if first.reward_mode == "dense" else 0.0
+        terms[1] = -first.time_penalty
+        terms[2] = np.where(success, first.success_reward, 0.0)
+        terms[3] = np.where(hit, -first.collision_penalty, 0.0)
+        terms[:, ~active] = 0.0
+        rewards = np.where(active, terms[0] + terms[1] + terms[2] + terms[3], 0.0)
+        terminated = success | (hit & (first.collision_mode == "terminate"))
+        self._stepped |= active
+        return rewards, terminated
+
+    def _observe(self, indices: np.ndarray) -> dict[str, np.ndarray]:
+        """The observation of the robots ``indices`` at :attr:`poses` (module docstring, phase 4); their scans go
+        into :attr:`last_scans`."""
+        first = self.envs[0]
+        every = indices.size == self.num_envs
+        poses = self.poses if every else self.poses[indices]
+        noise = self._noise
+        if noise.size:
+            noise = noise if every else noise[indices]
+            scan_noise(self._keys[indices], self._counters[indices], noise)
+            self._counters[indices] += 1
+        lidars = self._lidars if every else [self._lidars[i] for i in indices]
+        x, y = self._batch.scan(lidars, poses, noise)
         y_hat = u_hat = None
         est = self.estimator
-        if envs[0].uncertainty == ORACLE:
+        if first.uncertainty == ORACLE:
             y_hat, u_hat = oracle_channels(y)
         elif est is not None:
             rng = None
             if est.stochastic:  # each robot draws its seed, as a single env does per call
-                rng = np.random.default_rng([int(env.np_random.integers(0, 2**63 - 1)) for env in envs])
+                rng = np.random.default_rng(
+                    [int(self.envs[i].np_random.integers(0, 2**63 - 1)) for i in indices.tolist()]
+                )
             y_hat, u_hat = est.predict(x, rng)
-        rows = [
-            env.observe(x[j], y[j], None if y_hat is None else y_hat[j], None if u_hat is None else u_hat[j])
-            for j, env in enumerate(envs)
-        ]
-        self.poses[indices] = poses
+        if y_hat is not None:  # a scale beyond the range says nothing more
+            r = first.lidar_config.max_range
+            np.clip(y_hat, 0.0, r, out=y_hat)
+            np.clip(u_hat, 0.0, r, out=u_hat)
         for full, part in zip(self.last_scans, (x, y, y_hat, u_hat), strict=True):
             if full is not None:
                 full[indices] = part
-        obs = {key: np.stack([o[key] for o, _ in rows]) for key in self.single_observation_space.spaces}
-        return obs, [info for _, info in rows]
+        goal = np.empty((indices.size, 2), np.float32)
+        _distance_bearing(poses, self._goals if every else self._goals[indices], first.max_goal_distance, goal)
+        obs = {"laser": x, "goal": goal}
+        if y_hat is not None:
+            obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
+        if first.waypoint is not None:
+            targets = np.array([self.envs[i].plan_target(self.poses[i]) for i in indices.tolist()])
+            waypoint = np.empty((indices.size, 2), np.float32)
+            _distance_bearing(poses, targets, WAYPOINT_REACH * first.waypoint, waypoint)
+            obs["waypoint"] = waypoint
+        self._synced[indices] = False
+        obs = first.scale_observation(obs)
+        return {key: obs[key] for key in self.single_observation_space.spaces}
+
+
+    def _infos(self, hits: dict[int, Any]) -> dict[str, Any]:
+        """The batched infos of the last observation, built from the arrays: what ``gymnasium``'s vector envs
+        make of the single envs' info dicts (an array per key, ``"_key"`` masks, nested ``reward_terms``);
+        ``hits``: robot index -> its collision this step."""
+        n = self.num_envs
+        material = np.full(n, "", dtype=object)
+        part = np.full(n, "", dtype=object)
+        obstacle = np.full(n, -1, dtype=np.int64)
+        hit = np.zeros(n, dtype=bool)
+        for i, collision in hits.items():
+            hit[i] = True
+            material[i], part[i], obstacle[i] = collision.material, collision.part, collision.obstacle
+        values = {
+            "true_distance": self.last_scans[1].copy(),
+            "pose": self.poses.copy(),
+            "goal_xy": self._goals.copy(),
+            "goal_distance": self._goal_distance.copy(),
+            "collision": hit,
+            "collision_material": material,
+            "collision_part": part,
+            "collision_obstacle": obstacle,
+            "cost": hit.astype(np.float64),
+            "is_success": self._success.copy(),
+            "reward_terms": {key: self._terms[k].copy() for k, key in enumerate(_TERMS)},
+        }
+        return _with_masks(values, n)
+
+    def _reset_finished(self, obs: dict, infos: dict, done: np.ndarray, hits: dict[int, Any]) -> dict[str, Any]:
+        """``SameStep`` mode: reset the robots ``done`` in the step that ended their episodes; their rows of
+        ``obs`` (in place) and of the returned infos show the new episode, ``final_obs`` / ``final_info`` the
+        old one."""
+        final_obs = [{key: value[i].copy() for key, value in obs.items()} for i in done]
+        final_rows = [info_row(infos, int(i)) for i in done]
+        for i in done.tolist():
+            self.final_scans[i] = (
+                self.poses[i].copy(),
+                tuple(None if s is None else s[i].copy() for s in self.last_scans),
+            )
+            self._reset_robot(i)
+            self._elapsed[i] = 0
+        new = self._observe(done)
+        for key, value in new.items():
+            obs[key][done] = value
+        infos = self._infos({i: hit for i, hit in hits.items() if i not in self.final_scans})
+        for j, i in enumerate(done.tolist()):
+            self.final_infos[i] = final_rows[j]
+            infos = self._add_info(infos, {"final_obs": final_obs[j], "final_info": final_rows[j]}, i)
+        return infos
+
+    def _remember(self, obs: dict[str, np.ndarray], infos: dict[str, Any]) -> None:
+        self._last_obs, self._last_info = obs, infos
+
+    def sync(self, i: int) -> UncertNavEnv:
+        """``envs[i]`` with robot ``i``'s current state written back from the arrays (pose, goal distance,
+        last observation and scan): for reading it as a single env (rendering, ``last_scan``, attributes)."""
+        env = self.envs[i]
+        if not self._synced[i]:
+            if self._free[i]:
+                env.physics.set_free_state(*self._state[i].tolist())
+            env._goal_distance, env._potential = float(self._goal_distance[i]), float(self._potential[i])
+            env._success = bool(self._success[i])
+            env._noise_count[0] = self._counters[i]
+            env._last = {key: value[i].copy() for key, value in self._last_obs.items()}
+            env._last_pose = self.poses[i].copy()
+            env._last_scan = tuple(None if s is None else s[i].copy() for s in self.last_scans)
+            env._last_y = env._last_scan[1]
+            self._synced[i] = True
+        return env
 
     def _per_env(self, name: str, value: Any, broadcast) -> list:
         """``value`` for every robot: a sequence of ``num_envs`` entries, or one value ``broadcast``."""
@@ -265,33 +453,74 @@ class UncertNavVectorEnv(VectorEnv):
         if self.render_mode is None:
             gym.logger.warn('render() called without a render_mode (use render_mode="rgb_array")')
             return None
-        return self.envs[0].render_frame()
+        return self.sync(0).render_frame()
 
     def close_extras(self, **kwargs):
         for env in self.envs:
             env.close()
 
 
-def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
-    """The per-robot ``infos`` (same keys, types and shapes: the env's contract) batched as gymnasium's
-    vector envs do (``VectorEnv._add_info``): an array per key (object arrays for strings), nested dicts
-    recursively, and a ``"_key"`` mask per key (all True)."""
+def _with_masks(values: dict[str, Any], n: int) -> dict[str, Any]:
+    """``values`` (arrays of ``n`` rows, nested dicts) with gymnasium's ``"_key"`` mask (all True) after each key."""
     out: dict[str, Any] = {}
-    n = len(infos)
-    for key, first in infos[0].items():
-        values = [info[key] for info in infos]
-        if isinstance(first, dict):
-            out[key] = batch_infos(values)
-        elif isinstance(first, np.ndarray):
-            out[key] = np.stack(values)
-        elif type(first) in (int, float, bool) or isinstance(first, np.number):
-            out[key] = np.array(values, dtype=type(first))
-        else:
-            array = np.empty(n, dtype=object)
-            array[:] = values
-            out[key] = array
+    for key, value in values.items():
+        out[key] = _with_masks(value, n) if isinstance(value, dict) else value
         out["_" + key] = np.ones(n, dtype=bool)
     return out
+
+
+def info_row(infos: dict[str, Any], i: int) -> dict[str, Any]:
+    """Robot ``i``'s info dict (the single env's types: Python scalars, arrays for vectors) from batched
+    ``infos``; the ``"_key"`` masks and gymnasium's ``final_obs`` / ``final_info`` are left out."""
+    row: dict[str, Any] = {}
+    for key, value in infos.items():
+        if key.startswith("_") or key in ("final_obs", "final_info"):
+            continue
+        if isinstance(value, dict):
+            row[key] = info_row(value, i)
+        elif value.ndim > 1:
+            row[key] = value[i]
+        else:
+            row[key] = value[i].item() if value.dtype != object else value[i]
+    return row
+
+
+def info_rows(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """Every robot's info dict from batched ``infos`` (:func:`info_row` for ``i`` in ``range(n)``), converting
+    each array once."""
+    columns = {}
+    for key, value in infos.items():
+        if key.startswith("_") or key in ("final_obs", "final_info"):
+            continue
+        if isinstance(value, dict):
+            columns[key] = info_rows(value, n)
+        elif value.ndim > 1:
+            columns[key] = list(value)
+        else:
+            columns[key] = value.tolist()
+    return [{key: column[i] for key, column in columns.items()} for i in range(n)]
+
+
+@njit(cache=True)
+def _wrap_poses(state, rows, poses) -> None:
+    """``poses[i]`` = the pose of ``state[i]`` with yaw wrapped to [-pi, pi) (as :attr:`Physics.pose`) where
+    ``rows[i]``."""
+    for i in range(state.shape[0]):
+        if rows[i]:
+            poses[i, 0], poses[i, 1] = state[i, 0], state[i, 1]
+            poses[i, 2] = (state[i, 2] + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _distance_bearing(poses, targets, reach, out) -> None:
+    """Rows ``(distance [m], bearing [rad])`` float32 of ``targets[i]`` from ``poses[i]``, as the single env's
+    ``_distance_bearing`` computes them (distance capped at ``reach``, bearing in [-pi, pi))."""
+    for i in range(poses.shape[0]):
+        dx, dy = targets[i, 0] - poses[i, 0], targets[i, 1] - poses[i, 1]
+        bearing = math.atan2(dy, dx) - poses[i, 2]
+        bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+        out[i, 0] = min(math.sqrt(dx * dx + dy * dy), reach)
+        out[i, 1] = bearing
 
 
 def make_vector_env(num_envs: int, **kwargs: Any) -> UncertNavVectorEnv:
@@ -299,4 +528,4 @@ def make_vector_env(num_envs: int, **kwargs: Any) -> UncertNavVectorEnv:
     return UncertNavVectorEnv(num_envs, **kwargs)
 
 
-__all__ = ["UncertNavVectorEnv", "make_vector_env"]
+__all__ = ["UncertNavVectorEnv", "info_row", "info_rows", "make_vector_env"]

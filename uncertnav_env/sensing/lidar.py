@@ -189,6 +189,13 @@ class Lidar:
         x, y = self._cast(p, self._pool, noise, self._no_world, self._stack, cast_scan)
         return (x[0], y[0]) if np.ndim(poses) == 1 else (x, y)
 
+    def scan_with_noise(self, poses: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`scan` with the standard normal draws ``noise`` (R, n_beams) float32 given (e.g. from
+        :func:`~uncertnav_env.sensing.noise.scan_noise`; empty: noise-free)."""
+        p = _poses(poses)
+        x, y = self._cast(p, self._pool, noise, self._no_world, self._stack, cast_scan)
+        return (x[0], y[0]) if np.ndim(poses) == 1 else (x, y)
+
     def native_scan(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free ``(x, y)`` float32 [m] per native beam: ``(native_beams,)`` or ``(R, native_beams)``."""
         x, y = self._cast(_poses(poses), 1, self._no_noise, self._no_world, self._stack, cast_scan)
