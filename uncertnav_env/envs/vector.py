@@ -131,7 +131,9 @@ class UncertNavVectorEnv(VectorEnv):
         channels = first.uncertainty is not None
         self.poses = np.zeros((n, 3))
         """Pose of every robot at the last observation: (N, 3) float64 (x [m], y [m], yaw [rad])."""
-        self.last_scans = tuple(np.zeros((n, beams), np.float32) if k < 2 or channels else None for k in range(4))
+        self.last_scans = tuple(
+            np.zeros((n, beams), np.float32) if k < 2 or channels else None for k in range(4)
+        )
         """``(x, y, y_hat, u_hat)`` of the last observation: (N, B) float32 [m] each, clipped to [0, max_range]
         (``y_hat``, ``u_hat`` None without ``uncertainty``)."""
         self._state = np.zeros((n, 6))
@@ -348,7 +350,9 @@ class UncertNavVectorEnv(VectorEnv):
             if full is not None:
                 full[indices] = part
         goal = np.empty((indices.size, 2), np.float32)
-        _distance_bearing(poses, self._goals if every else self._goals[indices], first.max_goal_distance, goal)
+        _distance_bearing(
+            poses, self._goals if every else self._goals[indices], first.max_goal_distance, goal
+        )
         obs = {"laser": x, "goal": goal}
         if y_hat is not None:
             obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
@@ -360,7 +364,6 @@ class UncertNavVectorEnv(VectorEnv):
         self._synced[indices] = False
         obs = first.scale_observation(obs)
         return {key: obs[key] for key in self.single_observation_space.spaces}
-
 
     def _infos(self, hits: dict[int, Any]) -> dict[str, Any]:
         """The batched infos of the last observation, built from the arrays: what ``gymnasium``'s vector envs
@@ -389,7 +392,9 @@ class UncertNavVectorEnv(VectorEnv):
         }
         return _with_masks(values, n)
 
-    def _reset_finished(self, obs: dict, infos: dict, done: np.ndarray, hits: dict[int, Any]) -> dict[str, Any]:
+    def _reset_finished(
+        self, obs: dict, infos: dict, done: np.ndarray, hits: dict[int, Any]
+    ) -> dict[str, Any]:
         """``SameStep`` mode: reset the robots ``done`` in the step that ended their episodes; their rows of
         ``obs`` (in place) and of the returned infos show the new episode, ``final_obs`` / ``final_info`` the
         old one."""
