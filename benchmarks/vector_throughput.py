@@ -1,12 +1,15 @@
 """Env-steps per second against the number of robots N, side by side in one run: a single env, gymnasium's
 SyncVectorEnv and AsyncVectorEnv over single envs, and the native vector env (one lidar call and one network
-forward per step for all robots; ``native`` on one thread, ``native_mt`` with ``threads="auto"``), for laser-only, laplace, gaussian and mc_dropout channels and with the map
-wrapper; plus the start-up time of AsyncVectorEnv(2) with channels under fork.
+forward per step for all robots; ``native`` on one thread, ``native_mt`` with ``threads="auto"``), for laser-only,
+laplace, laplace+, gaussian and mc_dropout channels and with the map wrapper; plus the start-up time of
+AsyncVectorEnv(2) with channels under fork. The headline cells (:data:`TARGETS`) are measured at threads 1, 2 and
+``"auto"``, idle and beside one other CPU-bound process (``--load``), so that the thread rule can be checked: no
+thread setting may be more than 10% slower than one thread under load.
 
 Seeded; writes JSON (``--out``) and a PNG plot beside it. Robots drive random forward-biased actions with
 ``collision="continue"`` on the default floor, so every step costs a full physics step and scan.
 
-    python benchmarks/vector_throughput.py [--quick] [--out benchmarks/results/vector_throughput.json]
+    python benchmarks/vector_throughput.py [--quick] [--load both] [--out benchmarks/results/vector_throughput.json]
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _load import cpu_load, load_conditions
 from _out import locked_out
 
 import uncertnav_env  # noqa: F401  (registers the ids)
@@ -27,14 +31,33 @@ from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.envs.map_wrapper import UncertaintyMapVectorWrapper, UncertaintyMapWrapper
 
 ENV_ID = "UncertNav-v0"
-CHANNELS = {"laser": None, "laplace": "laplace", "gaussian": "gaussian", "mc_dropout": "mc_dropout"}
+CHANNELS = {
+    "laser": None,
+    "laplace": "laplace",
+    "laplace+": "laplace+",
+    "gaussian": "gaussian",
+    "mc_dropout": "mc_dropout",
+}
+HEADLINE = {
+    "single_laser": ("single", 1, "laser", False),
+    "native_laser_n256": ("native", 256, "laser", False),
+    "native_laplace+_n64": ("native", 64, "laplace+", False),
+    "native_mc_dropout_n64": ("native", 64, "mc_dropout", False),
+    "native_map_laplace+_n64": ("native", 64, "laplace+", True),
+}
+"""The cells the targets are about: name -> (mode, N, channels, map wrapper)."""
+THREADS = (1, 2, "auto")
 TARGETS = {
-    "native_laser_best_steps_per_s": 40_000,
-    "native_laplace_n64_steps_per_s": 10_000,
-    "native_mc_dropout_n64_steps_per_s": 1_000,
-    "native_map_laplace_n64_steps_per_s": 2_000,
+    "single_laser_steps_per_s": 20_000,
+    "native_laser_n256_1thread_steps_per_s": 45_000,
+    "native_laser_n256_2threads_steps_per_s": 80_000,
+    "native_laplace+_n64_best_steps_per_s": 15_000,
+    "native_mc_dropout_n64_best_steps_per_s": 1_000,
+    "native_map_laplace+_n64_best_steps_per_s": 5_000,
     "async2_fork_laplace_start_s": 10.0,
 }
+THREAD_RULE = 0.9
+"""Under load, every thread setting must reach at least this fraction of the one-thread rate."""
 
 
 def measure(venv, n: int, seconds: float, seed: int) -> float:
@@ -59,13 +82,14 @@ def measure(venv, n: int, seconds: float, seed: int) -> float:
     return max(n, 1) * steps / elapsed
 
 
-def make(mode: str, n: int, channels: str | None, wrap: bool):
+def make(mode: str, n: int, channels: str | None, wrap: bool, threads: int | str | None = None):
     kwargs = {"collision": "continue"} | ({"uncertainty": channels} if channels else {})
     if mode == "single":
         env = gym.make(ENV_ID, **kwargs)
         return UncertaintyMapWrapper(env) if wrap else env
     if mode in ("native", "native_mt"):
-        threads = "auto" if mode == "native_mt" else 1
+        if threads is None:
+            threads = "auto" if mode == "native_mt" else 1
         venv = gym.make_vec(ENV_ID, n, vectorization_mode="vector_entry_point", threads=threads, **kwargs)
         return UncertaintyMapVectorWrapper(venv) if wrap else venv
     wrappers = [UncertaintyMapWrapper] if wrap else []
@@ -91,7 +115,14 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=1.5, help="measuring time per cell [s]")
     p.add_argument("--quick", action="store_true", help="fewer cells (a smoke run)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--load", default="both", help="headline cells idle (0), beside one busy process (1) or both"
+    )
     args = p.parse_args()
+    try:
+        conditions = load_conditions(args.load)
+    except ValueError as exc:
+        p.error(str(exc))
     with locked_out(p, args.out):
         native_ns = [1, 4, 16, 64] if args.quick else [1, 4, 16, 64, 128, 256]
         sync_ns = [4, 16] if args.quick else [4, 16, 64]
@@ -130,10 +161,16 @@ def main() -> None:
             cell("sync", n, "laplace", wrap=True)
         start = async_fork_start("laplace")
         print(f"AsyncVectorEnv(2, fork) with laplace channels: first observation after {start:.2f} s")
+        headline = {}
+        for load in conditions:
+            with cpu_load(load):
+                headline["idle" if load == 0 else "load"] = headline_cells(args.seconds, args.seed, load)
 
-        figures = headline_figures(results, start)
+        figures = headline_figures(headline.get("idle", {}), start)
         met = {k: (v <= TARGETS[k] if k.endswith("_s") and not k.endswith("per_s") else v >= TARGETS[k])
                for k, v in figures.items()}  # fmt: skip
+        if "load" in headline:
+            met["thread_rule_under_load"] = thread_rule(headline["load"])
         out = {
             "benchmark": "vector_throughput",
             "env_id": ENV_ID,
@@ -145,6 +182,8 @@ def main() -> None:
                 "cpus": os.cpu_count(),
             },
             "results": results,
+            "headline": headline,
+            "thread_rule": f"under load every thread setting >= {THREAD_RULE:g} x the one-thread rate",
             "figures": figures,
             "targets": TARGETS,
             "meets_targets": met,
@@ -155,25 +194,40 @@ def main() -> None:
         print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
 
 
-def headline_figures(results: list[dict], fork_start_s: float) -> dict[str, float]:
-    """The figures of :data:`TARGETS`: best native rates (over N, or at N = 64) and the fork start-up time."""
+def headline_cells(seconds: float, seed: int, load: int) -> dict[str, dict[str, float]]:
+    """Env-steps/s of each :data:`HEADLINE` cell at each of :data:`THREADS` (the single env: one row)."""
+    cells: dict[str, dict[str, float]] = {}
+    for name, (mode, n, channels, wrap) in HEADLINE.items():
+        cells[name] = {}
+        for threads in (1,) if mode == "single" else THREADS:
+            venv = make(mode, n, CHANNELS[channels], wrap, threads)
+            rate = measure(venv, 0 if mode == "single" else n, seconds, seed)
+            cells[name][str(threads)] = round(rate, 1)
+            print(
+                f"{'load' if load else 'idle'} {name:>24} threads={threads!s:>4} {rate:10.0f} steps/s",
+                flush=True,
+            )
+    return cells
 
-    def best(channels, wrap=False, n=None):
-        rows = [
-            r
-            for r in results
-            if r["mode"].startswith("native") and r["channels"] == channels and r["map_wrapper"] == wrap
-        ]
-        rows = [r for r in rows if n is None or r["num_envs"] == n]
-        return max(r["env_steps_per_s"] for r in rows)
 
+def headline_figures(idle: dict[str, dict[str, float]], fork_start_s: float) -> dict[str, float]:
+    """The figures of :data:`TARGETS` from the idle headline cells ("best": the fastest thread setting)."""
+    if not idle:
+        return {"async2_fork_laplace_start_s": round(fork_start_s, 2)}
     return {
-        "native_laser_best_steps_per_s": best("laser"),
-        "native_laplace_n64_steps_per_s": best("laplace", n=64),
-        "native_mc_dropout_n64_steps_per_s": best("mc_dropout", n=64),
-        "native_map_laplace_n64_steps_per_s": best("laplace", True, 64),
+        "single_laser_steps_per_s": idle["single_laser"]["1"],
+        "native_laser_n256_1thread_steps_per_s": idle["native_laser_n256"]["1"],
+        "native_laser_n256_2threads_steps_per_s": idle["native_laser_n256"]["2"],
+        "native_laplace+_n64_best_steps_per_s": max(idle["native_laplace+_n64"].values()),
+        "native_mc_dropout_n64_best_steps_per_s": max(idle["native_mc_dropout_n64"].values()),
+        "native_map_laplace+_n64_best_steps_per_s": max(idle["native_map_laplace+_n64"].values()),
         "async2_fork_laplace_start_s": round(fork_start_s, 2),
     }
+
+
+def thread_rule(loaded: dict[str, dict[str, float]]) -> bool:
+    """Whether, under load, every thread setting of every cell reaches :data:`THREAD_RULE` x its one-thread rate."""
+    return all(rate >= THREAD_RULE * rates["1"] for rates in loaded.values() for rate in rates.values())
 
 
 def plot(results: list[dict], path: Path) -> None:
@@ -183,7 +237,7 @@ def plot(results: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
-    colours = {"laser": "C0", "laplace": "C1", "gaussian": "C2", "mc_dropout": "C3"}
+    colours = {"laser": "C0", "laplace": "C1", "laplace+": "C4", "gaussian": "C2", "mc_dropout": "C3"}
     styles = {"native": "-o", "native_mt": "-.D", "sync": "--s", "async": ":^"}
     for ax, wrap in zip(axes, (False, True), strict=True):
         for name, colour in colours.items():

@@ -8,7 +8,8 @@
    (:func:`~uncertnav_env.physics.drive_free_batch`); only robots whose step may touch a solid (or that rest
    against one) go through their Pymunk :class:`~uncertnav_env.physics.Physics` (exact contacts and material
    attribution);
-3. goal distances, rewards, flags and time limits are array operations;
+3. goal distances, the geodesic reward potentials (:mod:`.goal_potentials`), rewards, flags and time limits are
+   array operations;
 4. ONE noise call (:mod:`uncertnav_env.sensing.noise`), ONE lidar kernel call for all scans and ONE batched
    estimator forward (H + U, or the MC Dropout passes of all scans); observations and infos are built as batch
    arrays once, with no per-robot dicts.
@@ -45,6 +46,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit
 
+from uncertnav_env.envs.goal_potentials import GoalFieldBatch
 from uncertnav_env.envs.uncertnav import (
     ORACLE,
     PROCEDURAL,
@@ -141,6 +143,8 @@ class UncertNavVectorEnv(VectorEnv):
         self._free = np.zeros(n, dtype=bool)
         """Whether the robot's pose lives in :attr:`_state` (clear of surfaces) rather than in its Physics."""
         self._goals = np.zeros((n, 2))
+        self._goal_fields = GoalFieldBatch(n)
+        """Every robot's geodesic reward field (``progress="geodesic"``)."""
         self._goal_distance = np.zeros(n)
         self._potential = np.zeros(n)
         self._success = np.zeros(n, dtype=bool)
@@ -256,6 +260,8 @@ class UncertNavVectorEnv(VectorEnv):
             self._state[i] = state
         self._goals[i] = env._goal
         self._goal_distance[i], self._potential[i] = env._goal_distance, env._potential
+        if env._goal_field is not None:
+            self._goal_fields.set(i, env._goal_field)
         self._success[i] = self._stepped[i] = False
         self._keys[i], self._counters[i] = env._noise_key[0], env._noise_count[0]
         self.poses[i] = env.physics.pose
@@ -296,8 +302,7 @@ class UncertNavVectorEnv(VectorEnv):
         distance = np.sqrt(dx * dx + dy * dy)
         if first.progress_mode == "geodesic":
             potential = self._potential.copy()
-            for i in np.flatnonzero(active).tolist():
-                potential[i] = self.envs[i]._goal_field(poses[i])
+            self._goal_fields(poses, active, potential)
         else:
             potential = distance
         progress = self._potential - potential
