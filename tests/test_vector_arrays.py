@@ -106,3 +106,22 @@ def test_sync_and_info_rows_give_each_robots_single_env_view():
         assert rows[i]["reward_terms"] == info_row(infos, i)["reward_terms"]
     frame = base.envs[0].render_frame()
     assert frame.ndim == 3
+
+
+def test_goal_field_batch_equals_goal_fields_to_the_bit():
+    from uncertnav_env.envs.goal_potentials import GoalFieldBatch
+    from uncertnav_env.envs.tasks import FreeSpace
+
+    world = load_world("university_floor")
+    space = FreeSpace(world, 0.18, 1.2)
+    rng = np.random.default_rng(2)
+    fields = [space.goal_field(space.sample_start(rng)[:2], np.asarray(world.start[:2])) for _ in range(3)]
+    batch = GoalFieldBatch(3)
+    for i, field in enumerate(fields):
+        batch.set(i, field)
+    x0, y0, x1, y1 = world.bounds
+    for _ in range(200):  # anywhere on the floor: inside walls, off the window, on free cells
+        poses = np.column_stack([rng.uniform(x0 - 1, x1 + 1, 3), rng.uniform(y0 - 1, y1 + 1, 3), np.zeros(3)])
+        out = np.zeros(3)
+        batch(poses, np.ones(3, dtype=bool), out)
+        assert out.tolist() == [f(p) for f, p in zip(fields, poses, strict=True)]
