@@ -45,6 +45,8 @@ MAX_SUBSTEPS = 1_000
 """Most Pymunk substeps per step (a few ms of work): the default count for ``dt`` at the robot's top speed, or an
 explicit ``substeps``, beyond this is refused instead of stalling every step."""
 
+_contact_point_set = pymunk._chipmunk_cffi.lib.cpArbiterGetContactPointSet
+
 _ROBOT, _OBSTACLE = 1, 2
 """Collision types and filter categories of robot and obstacles (only robot-obstacle pairs collide)."""
 
@@ -74,7 +76,8 @@ class Collision:
 def _record_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, contacts: list) -> None:
     """Pymunk ``pre_solve`` callback: record the obstacle, the robot-to-obstacle normal and the overlap depth
     [m]; the contact is resolved by :meth:`Physics.step`, not by Pymunk's impulse solver."""
-    depth = -min(p.distance for p in arbiter.contact_point_set.points)
+    points = _contact_point_set(arbiter._arbiter)  # the struct ContactPointSet wraps, without its objects
+    depth = -min(points.points[i].distance for i in range(points.count))
     contacts.append((arbiter.shapes[1].collision, arbiter.normal, depth))
     arbiter.process_collision = False
 
