@@ -266,6 +266,18 @@ class Evaluation:
             "episodes": [asdict(e) for e in self.episodes],
         }
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Evaluation:
+        """The evaluation of :meth:`to_dict` (a ``PATH.json`` that :meth:`write` wrote, read back); KeyError or
+        TypeError for anything else."""
+        return cls(
+            data["setup"],
+            tuple(
+                EpisodeRecord(**{**e, "start": tuple(e["start"]), "goal": tuple(e["goal"])})
+                for e in data["episodes"]
+            ),
+        )
+
     def summary_rows(self) -> list[dict[str, Any]]:
         """The summary as flat ``metric, value, ci95_low, ci95_high`` rows (the CSV file)."""
         rows = []

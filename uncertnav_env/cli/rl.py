@@ -1,8 +1,10 @@
-"""``uncertnav-rl train|eval`` (or ``python -m uncertnav_env.cli.rl``): a thin parser over
+"""``uncertnav-rl train|eval|report`` (or ``python -m uncertnav_env.cli.rl``): a thin parser over
 :func:`uncertnav_env.rl.training.train` (a run folder: periodic evaluation, checkpoints, CSV/TensorBoard logs,
-``--resume``) and :func:`uncertnav_env.rl.run_evaluation.evaluate_run` (a run, a checkpoint or, with
-``--policy``, a baseline). Bad input prints ``uncertnav-rl: error: MESSAGE`` and exits 2; Ctrl-C in a training
-says where its last checkpoint is and exits 130."""
+``--resume``), :func:`uncertnav_env.rl.seeds.train_seeds` (``--seeds``: a seed group, ``--jobs`` at a time),
+:func:`uncertnav_env.rl.run_evaluation.evaluate_run` (a run, a checkpoint or, with ``--policy``, a baseline) and
+:func:`uncertnav_env.rl.report.write_report` (IQM tables and learning curves beside the baselines). Bad input
+prints ``uncertnav-rl: error: MESSAGE`` and exits 2; Ctrl-C in a training says where its last checkpoints are
+and exits 130."""
 
 from __future__ import annotations
 
@@ -22,8 +24,10 @@ from uncertnav_env.cli.evaluation_options import (
 from uncertnav_env.evaluation import DEFAULT_ENV_ID, evaluate
 from uncertnav_env.rl.checkpoints import CheckpointError, checkpoint_dir, checkpoint_state, read_json_object
 from uncertnav_env.rl.config import HyperparameterError, TrainConfig
+from uncertnav_env.rl.report import write_report
 from uncertnav_env.rl.run_evaluation import evaluate_run
-from uncertnav_env.rl.training import train
+from uncertnav_env.rl.seeds import SeedRunError, is_group, parse_seeds, read_group, seed_folder, train_seeds
+from uncertnav_env.rl.training import run_state, train
 
 _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
     "--algo": ("algo", str, "ppo or sac (default ppo)"),
@@ -42,6 +46,13 @@ _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
     "--torch-threads": ("torch_threads", int, "torch threads (default 1)"),
     "--numba-threads": ("numba_threads", int, "threads of the parallel lidar kernel (default 1)"),
     "--processes": ("processes", int, "worker processes the training robots are split over (default 1)"),
+    "--lagrangian": (
+        "cost_budget",
+        float,
+        "PPO-Lagrangian: the mean cost per episode allowed (contact steps; the collision rate when collisions end "
+        "episodes), held by a multiplier adapted by dual ascent (default: plain PPO)",
+    ),
+    "--lagrangian-lr": ("lagrangian_lr", float, "the multiplier's step per update (default 0.05)"),
 }
 
 
@@ -49,12 +60,19 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uncertnav-rl",
         description="Stable-Baselines3 PPO/SAC on the UncertNav ids: train (periodic evaluation, checkpoints, "
-        "CSV/TensorBoard logs, --resume) and eval (a run, a checkpoint or a baseline).",
+        "CSV/TensorBoard logs, --resume; --seeds: a seed group), eval (a run, a checkpoint or a baseline) and report "
+        "(IQM over seeds beside the baselines, learning curves).",
     )
     sub = p.add_subparsers(dest="command", required=True)
-    t = sub.add_parser("train", help="train (or --resume) a run into --out")
-    t.add_argument("--out", type=Path, required=True, help="run folder")
-    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    t = sub.add_parser("train", help="train (or --resume) a run, or a seed group, into --out")
+    t.add_argument(
+        "--out", type=Path, required=True, help="run folder (with --seeds: the seed group's folder)"
+    )
+    t.add_argument("--resume", action="store_true", help="continue the run (or every seed) in --out from its last checkpoint")  # fmt: skip
+    t.add_argument("--seeds", metavar="SEEDS",
+                   help="train one run per seed into --out/seed_N: 0-4, 0,2,5 or 0-2,7 (instead of --seed)")  # fmt: skip
+    t.add_argument("--jobs", type=int, metavar="N",
+                   help="with --seeds: seeds trained at a time, each in a worker process on one thread (default 1)")  # fmt: skip
     add_env_arguments(t, env_default=None)
     for option, (_, kind, text) in _TRAIN_OPTIONS.items():
         t.add_argument(option, type=kind, help=text)
@@ -73,6 +91,26 @@ def _parser() -> argparse.ArgumentParser:
     src.add_argument("--policy", help="a baseline instead of a trained model (go_to_goal, random)")
     add_env_arguments(e, env_default=None)
     add_evaluation_arguments(e, seed_default=None)
+    r = sub.add_parser(
+        "report", help="IQM tables and learning curves of runs and seed groups, beside baselines"
+    )
+    r.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="run folder or seed group folder")
+    r.add_argument(
+        "--out", type=Path, required=True, help="report folder: report.md, report.json, learning_curves.png"
+    )
+    r.add_argument("--world", action="append", metavar="WORLD",
+                   help="re-evaluate every final policy on WORLD (repeat: one task per world; default: the runs' own "
+                   "final evaluations)")  # fmt: skip
+    r.add_argument(
+        "--episodes", type=int, help="re-evaluate on this many episodes per task (default: the run's)"
+    )
+    r.add_argument(
+        "--seed", type=int, help="re-evaluate: episode i resets with SEED + i (default: the run's)"
+    )
+    r.add_argument("--baseline", action="append", metavar="NAME",
+                   help="baseline evaluated on the same tasks (repeat; default go_to_goal)")  # fmt: skip
+    r.add_argument("--no-baselines", action="store_true", help="no baseline rows")
+    r.add_argument("--reps", type=int, default=50_000, help="bootstrap resamples (default 50000)")
     return p
 
 
@@ -108,37 +146,74 @@ def _named_by_hp(exc: HyperparameterError, items: list[str]) -> ValueError:
 def main(argv: list[str] | None = None) -> int:
     p = _parser()
     args = p.parse_args(argv)
+    commands = {"train": _train, "eval": _evaluate, "report": _report}
     try:
-        return _train(args) if args.command == "train" else _evaluate(args)
-    except (ValueError, TypeError, OSError) as exc:
+        return commands[args.command](args)
+    except (ValueError, TypeError, OSError, SeedRunError) as exc:
         p.error(str(exc))
 
 
 def _train(args: argparse.Namespace) -> int:
     """``uncertnav-rl train``: 0, or 130 after Ctrl-C."""
     given = _train_config(args)
+    group = args.seeds is not None or (args.resume and is_group(args.out))
+    if args.jobs is not None and not group:
+        raise ValueError(
+            "--jobs: trains the seeds of --seeds at a time; give --seeds (or --resume a seed group)"
+        )
+    if group and args.seed is not None:
+        raise ValueError(f"--seed {args.seed}: a seed group trains the seeds of --seeds; give one of the two")
+    seeds = None if args.seeds is None else parse_seeds(args.seeds)  # checked before anything is written
     try:  # before anything is written: a bad hyper-parameter names its --hp option
         if args.resume:
-            saved = TrainConfig.from_dict(read_json_object(args.out / "config.json", "--resume"))
+            saved = read_group(args.out)[0] if group and is_group(args.out) else TrainConfig.from_dict(
+                read_json_object(args.out / "config.json", "--resume"))  # fmt: skip
             config = replace(saved, **given)
         else:
             config = TrainConfig(**given)
     except HyperparameterError as exc:
         raise _named_by_hp(exc, args.hp) from None
     limit = None if args.time_limit is None else 60.0 * args.time_limit
+    progress = not args.no_progress
     try:
-        result = train(
-            config, args.out, resume=args.resume, progress=not args.no_progress, time_limit_s=limit
-        )
+        if group:
+            results = train_seeds(config, args.out, seeds, jobs=1 if args.jobs is None else args.jobs, resume=args.resume,
+                                  progress=progress, time_limit_s=limit)  # fmt: skip
+        else:
+            results = {
+                None: train(config, args.out, resume=args.resume, progress=progress, time_limit_s=limit)
+            }
     except KeyboardInterrupt:
-        print(f"uncertnav-rl: {_interrupted(args.out)}", file=sys.stderr)
+        print(
+            f"uncertnav-rl: {_interrupted_group(args.out) if group else _interrupted(args.out)}",
+            file=sys.stderr,
+        )
         return 130
-    s = result["final_evaluation"]
-    print(
-        f"{result['steps']} steps ({result['env_steps_per_s'] or 0:.0f} env-steps/s of training this session); final "
-        f"evaluation: success {s['success']['rate']:.1%}, collision {s['collision']['rate']:.1%}; "
-        f"run folder {args.out}"
-    )
+    for seed, result in results.items():
+        s = result["final_evaluation"]
+        folder = args.out if seed is None else seed_folder(args.out, seed)
+        print(
+            f"{result['steps']} steps ({result['env_steps_per_s'] or 0:.0f} env-steps/s of training, last session); "
+            f"final evaluation: success {s['success']['rate']:.1%}, collision {s['collision']['rate']:.1%}; "
+            f"run folder {folder}"
+        )
+    if group:
+        print(
+            f"seed group {args.out}: {len(results)} seed(s); report: uncertnav-rl report {args.out} --out REPORT"
+        )
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    """``uncertnav-rl report``: the tables on stdout, and where the files are."""
+    baselines = [] if args.no_baselines else (args.baseline or ["go_to_goal"])
+    if args.no_baselines and args.baseline:
+        raise ValueError("--no-baselines: conflicts with --baseline")
+    write_report(args.runs, args.out, worlds=args.world, episodes=args.episodes, seed=args.seed,
+                 baselines=baselines, reps=args.reps, progress=sys.stderr.isatty())  # fmt: skip
+    print((args.out / "report.md").read_text(), end="")
+    for name in ("report.md", "report.json", "learning_curves.png"):
+        print(f"wrote {args.out / name}")
     return 0
 
 
@@ -183,6 +258,24 @@ def _interrupted(out: Path) -> str:
     except (CheckpointError, KeyError):
         return f"interrupted before the first checkpoint; {resume} starts the run again from step 0"
     return f"interrupted; last checkpoint {folder} (step {step}); continue with {resume}"
+
+
+def _interrupted_group(out: Path) -> str:
+    """What Ctrl-C in the training of a seed group says: where each seed stands, how to go on."""
+    if not is_group(out):
+        return f"interrupted before the seed group began; nothing written to {out}"
+    states = []
+    for seed in read_group(out)[1]:
+        folder = seed_folder(out, seed)
+        state = run_state(folder)
+        try:
+            where = f"last checkpoint step {checkpoint_state(checkpoint_dir(folder))['step']}"
+        except (CheckpointError, KeyError):
+            where = "no checkpoint yet"
+        states.append(
+            f"seed {seed} {'finished' if state == 'finished' else 'not begun' if state == 'new' else where}"
+        )
+    return f"interrupted; {', '.join(states)}; continue with `uncertnav-rl train --out {out} --resume`"
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Reinforcement learning on the env with Stable-Baselines3: hyper-parameters and run configuration (config),
-training and evaluation envs (envs), checkpoints (checkpoints), training runs (training) and the evaluation of
-runs (run_evaluation); the command ``uncertnav-rl`` lives in :mod:`uncertnav_env.cli.rl`. Names load on first
-use."""
+training and evaluation envs (envs), checkpoints (checkpoints), training runs (training), several seeds of one
+configuration (seeds), the PPO-Lagrangian callback (lagrangian), the evaluation of runs (run_evaluation) and
+their report (report: IQM over seeds, baselines on the same tasks, learning curves); the command
+``uncertnav-rl`` lives in :mod:`uncertnav_env.cli.rl`. Names load on first use."""
 
 from uncertnav_env.lazy import homes_of, lazy_getattr
 
@@ -11,6 +12,9 @@ _HOMES = homes_of(
     checkpoints="CheckpointError TrainedPolicy checkpoint_dir load_checkpoint load_policy",
     training="train phase_threads_callback",
     run_evaluation="evaluate_run",
+    seeds="train_seeds parse_seeds read_group SeedRunError",
+    lagrangian="LagrangianCallback",
+    report="write_report",
 )
 __getattr__ = lazy_getattr(__name__, _HOMES)
 __all__ = sorted(_HOMES)

@@ -83,17 +83,24 @@ def checkpoint_dir(path: str | os.PathLike[str]) -> Path:
 
 
 def write_checkpoint(
-    out: Path, config: TrainConfig, step: int, model, vec_normalize, evaluations: list[dict[str, Any]]
+    out: Path,
+    config: TrainConfig,
+    step: int,
+    model,
+    vec_normalize,
+    evaluations: list[dict[str, Any]],
+    extra: dict[str, Any] | None = None,
 ) -> Path:
-    """Write the checkpoint of ``model`` (and ``vec_normalize``, if any) at ``step`` into the run folder ``out``,
-    point ``checkpoints/latest.json`` to it, and keep the newest ``config.keep_checkpoints``; its folder."""
+    """Write the checkpoint of ``model`` (and ``vec_normalize``, if any) at ``step`` into the run folder ``out``
+    (``extra``: more entries of its ``state.json``, such as the Lagrangian multiplier), point
+    ``checkpoints/latest.json`` to it, and keep the newest ``config.keep_checkpoints``; its folder."""
     folder = out / "checkpoints" / f"step_{step:09d}"
     buf = io.BytesIO()
     model.save(buf)
     atomic_write_bytes(folder / "model.zip", buf.getvalue())
     if vec_normalize is not None:
         atomic_write_bytes(folder / "vecnormalize.pkl", pickle.dumps(vec_normalize))
-    state = {"step": step, "config": config.to_dict(), "evaluations": evaluations}
+    state = {"step": step, "config": config.to_dict(), "evaluations": evaluations, **(extra or {})}
     atomic_write_text(folder / "state.json", json.dumps(to_jsonable(state), indent=1) + "\n")
     latest = out / "checkpoints" / "latest.json"
     atomic_write_text(latest, json.dumps({"checkpoint": folder.name, "step": step}) + "\n")

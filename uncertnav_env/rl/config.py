@@ -229,6 +229,12 @@ class TrainConfig:
     """Threads of the training vector env's batched lidar kernel and network forward (its ``threads``). One by
     default: on a busy 2-core machine the parallel kernel ran 8 robots at 735 env-steps/s with two threads
     against 8,000 with one; on an idle one two are faster (``benchmarks/rl_throughput.py``)."""
+    cost_budget: float | None = None
+    """PPO-Lagrangian (:class:`uncertnav_env.rl.lagrangian.LagrangianCallback`): the allowed mean cost per
+    episode (the sum of ``info["cost"]``, contact steps; with collisions ending the episode, the collision rate),
+    held by a cost multiplier that adapts by dual ascent; None: plain PPO."""
+    lagrangian_lr: float = 0.05
+    """The multiplier's step per update and per unit of episode cost above ``cost_budget``."""
 
     def __post_init__(self):
         if self.algo not in ALGORITHMS:
@@ -246,7 +252,20 @@ class TrainConfig:
         for name in ("eval_every", "checkpoint_every"):
             _int(name, getattr(self, name), 0)
         _int("seed", self.seed, 0)
+        if self.seed + self.total_steps >= 2**32:  # numpy seeds: a resume seeds with seed + steps done
+            raise ValueError(
+                f"seed: expected seed + total_steps < 2**32, got {self.seed} + {self.total_steps}"
+            )
         _int("eval_seed", self.eval_seed, 0)
+        if self.cost_budget is not None:
+            if self.algo != "ppo":
+                raise ValueError(f"cost_budget: PPO-Lagrangian needs algo 'ppo', got {self.algo!r}")
+            if not is_number(self.cost_budget) or self.cost_budget < 0:
+                raise ValueError(
+                    f"cost_budget: expected a finite number >= 0 or None, got {self.cost_budget!r}"
+                )
+        if not is_number(self.lagrangian_lr) or self.lagrangian_lr <= 0:
+            raise ValueError(f"lagrangian_lr: expected a finite number > 0, got {self.lagrangian_lr!r}")
         params = self.params()  # unknown, ill-typed or out-of-range hyper-parameters fail here
         if isinstance(params, PPOParams) and params.n_steps * self.n_envs < 2:
             product = f"{params.n_steps} * {self.n_envs}"

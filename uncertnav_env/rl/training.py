@@ -7,11 +7,12 @@ A run folder holds::
 
     config.json                   the TrainConfig (resume reads it)
     checkpoints/latest.json       points to the newest complete checkpoint (written last)
-    checkpoints/step_NNNNNNNNN/   model.zip (SB3), vecnormalize.pkl (with normalisation), state.json
+    checkpoints/step_NNNNNNNNN/   model.zip (SB3), vecnormalize.pkl (with normalisation), state.json (with
+                                  PPO-Lagrangian, the cost multiplier a resume goes on from)
     logs/part_K/                  SB3 logger: progress.csv, TensorBoard events (K = 0, then one per resume)
     eval/step_NNNNNNNNN.json      each periodic evaluation (+ .csv, _episodes.csv); eval/final.json at the end
     evaluations.json, .csv        the learning curve: one summary per evaluation
-    train.json                    steps, wall time, env-steps/s, final evaluation summary
+    train.json                    steps, wall time, env-steps/s, final evaluation summary (and multiplier)
 
 Every file is written atomically (:mod:`uncertnav_env.atomic`), and a checkpoint's files before the
 ``latest.json`` that names it, so an interrupted run resumes from its last complete checkpoint (Ctrl-C says
@@ -66,8 +67,9 @@ RUN_FILES = "uncertnav-rl run files"
 class _Run:
     """The files of one run folder and the periodic work (evaluation, checkpoints) of a training."""
 
-    def __init__(self, out: Path, config: TrainConfig, evaluations: list[dict[str, Any]]):
-        self.out, self.config, self.evaluations = out, config, evaluations
+    def __init__(self, out: Path, config: TrainConfig, evaluations: list[dict[str, Any]], lagrangian=None):
+        self.out, self.config, self.evaluations, self.lagrangian = out, config, evaluations, lagrangian
+        """``lagrangian``: the run's :class:`~uncertnav_env.rl.lagrangian.LagrangianCallback` (None: plain)."""
         self.overhead_s = 0.0
         """Wall time [s] spent in evaluations and checkpoints."""
         self.eval_env, self.eval_setup = make_evaluation_env(config)
@@ -94,9 +96,18 @@ class _Run:
 
     def checkpoint(self, model, vec_normalize, step: int) -> Path:
         t0 = time.perf_counter()
-        folder = write_checkpoint(self.out, self.config, step, model, vec_normalize, self.evaluations)
+        folder = write_checkpoint(
+            self.out, self.config, step, model, vec_normalize, self.evaluations, self.lagrangian_state()
+        )
         self.overhead_s += time.perf_counter() - t0
         return folder
+
+    def lagrangian_state(self) -> dict[str, Any]:
+        """``{"lagrangian": {budget, lr, multiplier}}`` of a PPO-Lagrangian run (checkpoints, train.json), else {}."""
+        if self.lagrangian is None:
+            return {}
+        cb = self.lagrangian
+        return {"lagrangian": {"budget": cb.budget, "lr": cb.lr, "multiplier": cb.multiplier}}
 
     def close(self) -> None:
         self.eval_env.close()
@@ -209,11 +220,8 @@ def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[Tr
                 f"--resume: {', '.join(diff)} differ(s) from the run's {config_path} (a resume continues the same "
                 "run; start a new one in another folder)"
             )
-        if not (out / "checkpoints").exists():
-            return saved, None
-        folder = checkpoint_dir(out)
-        step = checkpoint_state(folder).get("step")
-        if isinstance(step, int) and step >= saved.total_steps:
+        folder, step = _last_checkpoint(out)
+        if step is not None and step >= saved.total_steps:
             raise ValueError(
                 f"--resume: {out} is a finished run ({step} of {saved.total_steps} env steps in {folder.name}); "
                 "nothing to resume, nothing changed"
@@ -229,6 +237,31 @@ def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[Tr
     if held:
         raise ValueError(f"--out {out}: holds {', '.join(held)}; a new run needs an empty or new folder")
     return config, None
+
+
+def _last_checkpoint(out: Path) -> tuple[Path | None, int | None]:
+    """The newest complete checkpoint folder of the run ``out`` and its step (None, None before the first one);
+    :class:`CheckpointError` naming the file for a broken ``latest.json``."""
+    if not (out / "checkpoints").exists():
+        return None, None
+    folder = checkpoint_dir(out)
+    step = checkpoint_state(folder).get("step")
+    return folder, step if isinstance(step, int) else None
+
+
+def run_state(out: str | os.PathLike[str]) -> str:
+    """What the folder ``out`` holds: ``"new"`` (nothing, or no folder yet), ``"finished"`` (its last checkpoint
+    reached the run's ``total_steps``) or ``"unfinished"`` (anything else: :func:`train` with ``resume``
+    continues it, or names what is wrong)."""
+    out = Path(out)
+    if not out.is_dir() or not any(out.iterdir()):
+        return "new"
+    try:
+        saved = TrainConfig.from_dict(read_json_object(out / "config.json", "run"))
+        step = _last_checkpoint(out)[1]
+    except (ValueError, TypeError):  # a broken run: the resume says what is wrong with it
+        return "unfinished"
+    return "finished" if step is not None and step >= saved.total_steps else "unfinished"
 
 
 def _model(config: TrainConfig, venv, out: Path, folder: Path | None):
@@ -256,6 +289,17 @@ def _model(config: TrainConfig, venv, out: Path, folder: Path | None):
         "MultiInputPolicy", venv, seed=config.seed, device="cpu", verbose=0, **config.params().sb3_kwargs()
     )
     return model, []
+
+
+def _lagrangian(config: TrainConfig, folder: Path | None):
+    """The PPO-Lagrangian callback of a run with a ``cost_budget`` (its multiplier restored from checkpoint
+    ``folder`` on a resume), else None."""
+    if config.cost_budget is None:
+        return None
+    from uncertnav_env.rl.lagrangian import LagrangianCallback
+
+    saved = checkpoint_state(folder).get("lagrangian", {}) if folder is not None else {}
+    return LagrangianCallback(config.cost_budget, config.lagrangian_lr, saved.get("multiplier", 0.0))
 
 
 def _set_logger(model, config: TrainConfig, out: Path) -> None:
@@ -316,15 +360,18 @@ def _train(
     venv = make_training_env(config)
     model, evaluations = _model(config, venv, out, folder)
     _set_logger(model, config, out)
-    run = _Run(out, config, evaluations)
+    run = _Run(out, config, evaluations, _lagrangian(config, folder))
     start_step, t0 = model.num_timesteps, time.perf_counter()
     callback = _callback(run, progress, t0 + (math.inf if time_limit_s is None else time_limit_s))
+    callbacks = [callback, phase_threads_callback(config.torch_threads)]
+    if run.lagrangian is not None:
+        callbacks.append(run.lagrangian)
     try:
         remaining = config.total_steps - model.num_timesteps
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=[callback, phase_threads_callback(config.torch_threads)],
+                callback=callbacks,
                 reset_num_timesteps=folder is None,
                 log_interval=1,
             )
@@ -346,6 +393,7 @@ def _train(
         "training_s_this_session": learn_s,
         "env_steps_per_s": (step - start_step) / learn_s if learn_s > 0 else None,
         "final_evaluation": final.summary(),
+        **run.lagrangian_state(),
         "provenance": made_by,
     }
     atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
