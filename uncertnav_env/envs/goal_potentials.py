@@ -28,6 +28,13 @@ class GoalFieldBatch:
         self._params = np.zeros((n, 6))
         """Per robot: origin x, origin y [m], resolution [m], ceiling [m], goal x, goal y [m]."""
 
+    def __getstate__(self) -> dict:  # numba's typed lists do not pickle: keep plain lists
+        return {"fields": list(self._fields), "nearest": list(self._nearest), "params": self._params}
+
+    def __setstate__(self, state: dict) -> None:
+        self._fields, self._nearest = typed.List(state["fields"]), typed.List(state["nearest"])
+        self._params = state["params"]
+
     def set(self, i: int, field: GoalField) -> None:
         """Robot ``i`` reads ``field`` from now on."""
         self._fields[i] = np.ascontiguousarray(field.field, np.float32)
