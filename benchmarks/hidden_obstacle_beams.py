@@ -13,19 +13,33 @@ tolerance in front), ``hit`` (within the tolerance), a ``miss`` the scale covers
 cell less than 4 u-hat in front of it) and a ``far_miss`` (the free clamp); per class its share of the beams
 and its mean vote.
 
-Two kinds of scans: the validation recordings (Val2F, Val3F), and the benchmark's seed-0 mapping run of each
-built-in floor (the scans its maps are built from, ``uncertnav-benchmark --world W``).
+Each obstacle also says what it is made of (``style``: glass with mullions, a bare pane, glass cells, a bottom
+rail, a table top, ...; :func:`uncertnav_env.world.generate.heldout.obstacle_style`) and how often the laser
+itself returns from it (``laser_sees``: of its hidden beams and of the beams whose laser return lies within the
+tolerance of a true end on it, e.g. glass seen head-on, the share of the latter): an obstacle the laser never
+sees and that has no opaque part in the scan plane (a bare pane, glass cells) leaves the network no cue but the
+geometry around it. Per set, ``styles`` pools the obstacles of each style (beam-weighted).
+
+Three kinds of scans: the validation recordings (Val2F, Val3F), the benchmark's seed-0 mapping run of each
+built-in floor (the scans its maps are built from, ``uncertnav-benchmark --world W``), and with ``--heldout``
+the seed-0 mapping runs of the generalisation benchmark's held-out worlds
+(``benchmarks/heldout_generalisation.py``: all of them, or those named; ``--heldout-only`` leaves the first
+two kinds out).
 
     python benchmarks/hidden_obstacle_beams.py --out benchmarks/results/hidden_obstacle_beams.json
+    python benchmarks/hidden_obstacle_beams.py --heldout --heldout-only \\
+        --out benchmarks/results/heldout_generalisation/hidden_obstacle_beams.json
 
-Needs ``uncertnav-collect`` first (``data/val2f.npz``, ``data/val3f.npz``).
+Needs ``uncertnav-collect`` first (``data/val2f.npz``, ``data/val3f.npz``) unless ``--heldout-only``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +51,28 @@ SETS = {"val2f": "university_floor", "val3f": "office_floor3"}
 MAPPING_RUNS = ("university_floor", "office_floor3")
 
 
+def beam_ends(pose: np.ndarray, distance: np.ndarray, angles: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """End points ``(K, 2)`` [m] of the masked beams at ``distance`` ``(M, N)`` [m] from their poses."""
+    scan, beam = np.nonzero(mask)
+    heading = pose[scan, 2] + angles[beam]
+    return pose[scan, :2] + distance[scan, beam, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+
+
+def laser_returns(world, scans, tolerance: float) -> dict[int, int]:
+    """Per invisible obstacle, the beams whose laser return lies within ``tolerance`` [m] of their true end on
+    it (the laser sees it there: glass head-on, an opaque part in the scan plane)."""
+    import shapely
+
+    pose, x, y, lidar, robot = scans
+    hidden = world.invisible_solids(robot.height, lidar.height)
+    if not hidden:
+        return {}
+    tree = shapely.STRtree([shapely.Polygon(s.polygon) for s in hidden])
+    ends = beam_ends(pose, y, lidar.beam_angles, (np.abs(x - y) <= tolerance) & (y < lidar.max_range))
+    (_, nearest), dist = tree.query_nearest(shapely.points(ends), return_distance=True, all_matches=False)
+    return dict(Counter(hidden[k].obstacle for k in nearest[dist <= 0.05].tolist()))
+
+
 def beam_obstacles(
     world, pose: np.ndarray, y: np.ndarray, angles: np.ndarray, mask: np.ndarray, robot_height
 ):
@@ -45,9 +81,7 @@ def beam_obstacles(
 
     solids = [s for s in world.solids if s.collidable(robot_height)]
     tree = shapely.STRtree([shapely.Polygon(s.polygon) for s in solids])
-    scan, beam = np.nonzero(mask)
-    heading = pose[scan, 2] + angles[beam]
-    ends = pose[scan, :2] + y[scan, beam, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    ends = beam_ends(pose, y, angles, mask)
     (_, nearest), dist = tree.query_nearest(shapely.points(ends), return_distance=True, all_matches=False)
     obstacle = np.array([solids[k].obstacle for k in nearest])
     part = np.array([f"{solids[k].material} {solids[k].part}" for k in nearest])
@@ -75,10 +109,13 @@ def vote_breakdown(
 
 def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, min_beams: int) -> dict:
     """The per-obstacle table of ``scans`` ``(pose (M, 3), x (M, N), y (M, N), lidar, robot)`` in ``world``
-    for ``estimators`` (name -> loaded estimator)."""
+    for ``estimators`` (name -> loaded estimator), and its obstacles pooled by style."""
+    from uncertnav_env.world.generate.heldout import obstacle_style
+
     pose, x, y, lidar, robot = scans
     hidden = (x - y) > gap
     obstacle, part, dist = beam_obstacles(world, pose, y, lidar.beam_angles, hidden, robot.height)
+    returns = laser_returns(world, scans, tolerance)
     y_hidden, x_hidden = y[hidden], x[hidden]
     shares = {}
     for name, est in estimators.items():
@@ -94,7 +131,9 @@ def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, m
         if sel.sum() < min_beams:
             continue
         parts, counts = np.unique(part[sel], return_counts=True)
-        row = {"obstacle": int(k), "part": str(parts[np.argmax(counts)]), "beams": int(sel.sum())}
+        seen = returns.get(int(k), 0)
+        row = {"obstacle": int(k), "part": str(parts[np.argmax(counts)]), "style": obstacle_style(world, int(k)),
+               "beams": int(sel.sum()), "laser_sees": seen / (seen + int(sel.sum()))}  # fmt: skip
         for name, (pulled, missed, (y_hat, u_hat, spline)) in shares.items():
             row[f"{name}_pulled_in"] = float(pulled[sel].mean())
             row[f"{name}_missed"] = float(missed[sel].mean())
@@ -109,7 +148,21 @@ def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, m
         "hidden_beams": int(hidden.sum()),
         "matched_within_5cm": float((dist <= 0.05).mean()),
         "obstacles": rows,
+        "styles": by_style(rows, list(estimators)),
     }
+
+
+def by_style(rows: list[dict], names: list[str]) -> dict:
+    """The obstacle rows pooled by ``style``: obstacles, beams, and the beam-weighted ``laser_sees``,
+    ``<estimator>_pulled_in``, ``_missed`` and ``_vote_mean``."""
+    keys = ["laser_sees"] + [f"{n}_{w}" for n in names for w in ("pulled_in", "missed", "vote_mean")]
+    out = {}
+    for style in sorted({r["style"] for r in rows}):
+        group = [r for r in rows if r["style"] == style]
+        beams = sum(r["beams"] for r in group)
+        out[style] = {"obstacles": len(group), "beams": beams,
+                      **{key: sum(r[key] * r["beams"] for r in group) / beams for key in keys}}  # fmt: skip
+    return out
 
 
 def recording(set_name: str, data_dir: Path):
@@ -127,14 +180,28 @@ def recording(set_name: str, data_dir: Path):
 
 def mapping_run(world_name: str):
     """World and scans of the collision benchmark's seed-0 mapping run on a built-in floor."""
+    from uncertnav_env.world.loader import load_world
+
+    return world_mapping_run(load_world(world_name))
+
+
+def heldout_mapping_run(name: str, folder: Path):
+    """World and scans of the seed-0 mapping run on the generalisation benchmark's held-out world ``name``
+    (a converted world's maps are written into ``folder``)."""
+    from uncertnav_env.world.generate.heldout import generalisation_worlds
+
+    return world_mapping_run(next(w for w in generalisation_worlds() if w.name == name).make(folder))
+
+
+def world_mapping_run(world):
+    """World and scans of the collision benchmark's seed-0 mapping run on ``world``."""
     from uncertnav_env.collision import BenchmarkConfig
     from uncertnav_env.collision.mapping_run import record_mapping_run
     from uncertnav_env.mapping import GridSpec
     from uncertnav_env.robot import RobotConfig
     from uncertnav_env.sensing.lidar import Lidar, LidarConfig
-    from uncertnav_env.world.loader import load_world
 
-    config, world = BenchmarkConfig(), load_world(world_name)
+    config = BenchmarkConfig()
     robot = RobotConfig(radius=config.costmap.robot_radius)
     lidar = Lidar(world, LidarConfig(), robot_height=robot.height)
     grid = GridSpec.around(world.bounds, config.resolution, margin=1.0)
@@ -148,12 +215,25 @@ def main() -> None:
     p.add_argument("--gap", type=float, default=0.3, help="x - y [m] above which a beam passes an obstacle")
     p.add_argument("--tolerance", type=float, default=0.1, help="y_hat - y [m] above which a beam misses")
     p.add_argument("--min-beams", type=int, default=50, help="obstacles with fewer hidden beams are left out")
+    p.add_argument("--heldout", nargs="*", metavar="NAME",
+                   help="also the mapping runs of the generalisation benchmark's held-out worlds (all, or those named)")  # fmt: skip
+    p.add_argument("--heldout-only", action="store_true", help="only the held-out worlds (no data needed)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/hidden_obstacle_beams.json"))
     args = p.parse_args()
-    with locked_out(p, args.out):
+    from uncertnav_env.world.generate.heldout import generalisation_worlds
+
+    heldout = [w.name for w in generalisation_worlds()] if args.heldout == [] else (args.heldout or [])
+    unknown = sorted(set(heldout) - {w.name for w in generalisation_worlds()})
+    if unknown:
+        p.error(f"--heldout {' '.join(unknown)}: no such held-out world (heldout_generalisation.py --list)")
+    if args.heldout_only and not heldout:
+        p.error("--heldout-only: needs --heldout")
+    with locked_out(p, args.out), tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        sources = {s: (recording, s, args.data_dir) for s in SETS}
-        sources |= {f"mapping_run_{w}": (mapping_run, w) for w in MAPPING_RUNS}
+        sources = {} if args.heldout_only else {s: (recording, s, args.data_dir) for s in SETS}
+        if not args.heldout_only:
+            sources |= {f"mapping_run_{w}": (mapping_run, w) for w in MAPPING_RUNS}
+        sources |= {f"mapping_run_{w}": (heldout_mapping_run, w, Path(tmp)) for w in heldout}
         from uncertnav_env.models import load_estimator
 
         estimators = {name: load_estimator(name, threads=2) for name in ESTIMATORS}
@@ -162,18 +242,29 @@ def main() -> None:
             world, scans = load(*where)
             sets[key] = per_obstacle(world, scans, estimators, args.gap, args.tolerance, args.min_beams)
         from uncertnav_env.atomic import atomic_write_text
+        from uncertnav_env.models.registry import weights_files
+        from uncertnav_env.provenance import provenance
 
-        out = {"benchmark": "hidden_obstacle_beams", "gap_m": args.gap, "tolerance_m": args.tolerance,
-               "estimators": list(ESTIMATORS), "sets": sets, "wall_s": time.perf_counter() - t0}  # fmt: skip
+        out = {"benchmark": "hidden_obstacle_beams", "provenance": provenance(weights_files(list(ESTIMATORS))),
+               "gap_m": args.gap, "tolerance_m": args.tolerance, "estimators": list(ESTIMATORS), "sets": sets,
+               "wall_s": time.perf_counter() - t0}  # fmt: skip
         atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
-        for s, r in sets.items():
-            print(
-                f"{s} ({r['world']}): {r['hidden_beams']} hidden beams, {r['matched_within_5cm']:.1%} matched"
-            )
-            for row in r["obstacles"]:
-                print(f"  obstacles[{row['obstacle']}] {row['part']:<14} {row['beams']:>6} beams  "
-                      + "  ".join(f"{n}: pulled {row[f'{n}_pulled_in']:.0%}, missed {row[f'{n}_missed']:.0%}, vote {row[f'{n}_vote_mean']:+.2f}"
-                                  for n in ESTIMATORS))  # fmt: skip
+    for s, r in sets.items():
+        print(f"{s} ({r['world']}): {r['hidden_beams']} hidden beams, {r['matched_within_5cm']:.1%} matched")
+        for row in r["obstacles"]:
+            print(f"  obstacles[{row['obstacle']}] {row['style']:<20} {row['beams']:>6} beams, laser sees "
+                  f"{row['laser_sees']:.0%}  " + _shares(row))  # fmt: skip
+        for style, g in r["styles"].items():
+            print(f"  all {style:<20} {g['obstacles']:>4} obstacles {g['beams']:>7} beams, laser sees "
+                  f"{g['laser_sees']:.0%}  " + _shares(g))  # fmt: skip
+
+
+def _shares(row: dict) -> str:
+    """Each estimator's pulled-in and missed shares and mean vote in ``row``, for the printout."""
+    return "  ".join(
+        f"{n}: pulled {row[f'{n}_pulled_in']:.0%}, missed {row[f'{n}_missed']:.0%}, vote {row[f'{n}_vote_mean']:+.2f}"
+        for n in ESTIMATORS
+    )
 
 
 if __name__ == "__main__":

@@ -25,10 +25,10 @@ from _out import locked_out
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.collision.config import BenchmarkConfig, MapMethod
 from uncertnav_env.collision.run import run_benchmark
-from uncertnav_env.collision.viewpoints import ViewpointConfig
 from uncertnav_env.planning.costmap import CostmapParams
 from uncertnav_env.provenance import provenance
 from uncertnav_env.safe_io import read_json_file
+from uncertnav_env.survey.viewpoints import ViewpointConfig
 
 COUNTS = ("trips", "collisions", "disc_collisions", "driven_collisions", "no_plan")
 """The row fields that must reproduce exactly."""

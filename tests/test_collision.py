@@ -302,14 +302,16 @@ def test_config_rejects_methods_without_the_slam_map_or_with_duplicate_keys():
         ex.BenchmarkConfig(methods=ex.PAPER_METHODS[1:])
     with pytest.raises(ValueError, match="unique keys"):
         ex.BenchmarkConfig(methods=ex.PAPER_METHODS + ex.PAPER_METHODS[-1:])
+    from uncertnav_env.survey import methods as survey_methods
+
     assert ex.BenchmarkConfig().methods == ex.ALL_METHODS
     shipped = [
-        m for m in ex.PLUS_METHODS if ex.config._shipped(m.estimator)
+        m for m in ex.PLUS_METHODS if survey_methods._shipped(m.estimator)
     ]  # the H+ maps whose weights ship
     assert [m.key for m in ex.ALL_METHODS] == [
         m.key for m in ex.PAPER_METHODS + ex.EXTRA_METHODS + tuple(shipped)
     ]
-    assert not ex.config._shipped("no_such_estimator")
+    assert not survey_methods._shipped("no_such_estimator")
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -607,7 +609,7 @@ def _view_world():
 
 @pytest.fixture(scope="module")
 def view_world():
-    from uncertnav_env.collision import viewpoints as vp
+    from uncertnav_env.survey import viewpoints as vp
     from uncertnav_env.world.reachability import reachability
 
     world = _view_world()
@@ -616,7 +618,7 @@ def view_world():
 
 
 def test_exposed_faces_face_the_reachable_space(view_world):
-    from uncertnav_env.collision import viewpoints as vp
+    from uncertnav_env.survey import viewpoints as vp
 
     world, reach, faces = view_world
     assert len(faces) > 100 and np.allclose(np.hypot(*faces.normals.T), 1.0)
@@ -636,7 +638,7 @@ def test_exposed_faces_face_the_reachable_space(view_world):
 
 
 def test_greedy_cover_fills_every_need_and_stops_when_nothing_helps():
-    from uncertnav_env.collision.viewpoints import greedy_cover
+    from uncertnav_env.survey.viewpoints import greedy_cover
 
     # candidate 0 sees points 0 and 1, candidate 1 sees point 1 only, candidate 2 sees point 2 a little
     cand = np.array([0, 0, 1, 2])
@@ -649,8 +651,8 @@ def test_greedy_cover_fills_every_need_and_stops_when_nothing_helps():
 
 
 def test_plan_viewpoints_covers_a_deficit_and_records_only_what_it_needs(view_world):
-    from uncertnav_env.collision import viewpoints as vp
     from uncertnav_env.sensing.lidar import Lidar
+    from uncertnav_env.survey import viewpoints as vp
 
     world, reach, faces = view_world
     cfg = vp.ViewpointConfig()
@@ -679,7 +681,7 @@ def test_plan_viewpoints_covers_a_deficit_and_records_only_what_it_needs(view_wo
 
 
 def test_required_hits_is_the_fewest_peak_votes_past_the_threshold():
-    from uncertnav_env.collision.viewpoints import peak_vote, required_hits
+    from uncertnav_env.survey.viewpoints import peak_vote, required_hits
 
     n, vote = required_hits(0.01, 0.75), peak_vote(0.01)
     assert 0 < vote <= 0.01 * math.log(0.97 / 0.03)
@@ -690,9 +692,9 @@ def test_required_hits_is_the_fewest_peak_votes_past_the_threshold():
 def test_viewpoint_rounds_make_the_invisible_faces_lethal_in_the_oracle_map():
     """The goal tour alone sees the pane's far side only at grazing angles; planned viewpoints fix it."""
     from uncertnav_env.collision import mapping_run as mr
-    from uncertnav_env.collision import viewpoints as vp
     from uncertnav_env.robot import RobotConfig
     from uncertnav_env.sensing.lidar import Lidar
+    from uncertnav_env.survey import viewpoints as vp
 
     world, robot = _view_world(), RobotConfig()
     lidar = Lidar(world, robot_height=robot.height)

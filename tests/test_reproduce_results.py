@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from uncertnav_env.collision.config import ALL_METHODS, PAPER_METHODS, BenchmarkConfig
-from uncertnav_env.collision.viewpoints import ViewpointConfig
+from uncertnav_env.survey.viewpoints import ViewpointConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "benchmarks" / "reproduce_collision_results.py"

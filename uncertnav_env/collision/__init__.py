@@ -5,7 +5,7 @@ Pipeline (docs/design.md section 5):
 1. **Mapping run** (simulator mode): a "teleoperator" who sees every obstacle drives the robot in Pymunk through
    all goals (planned on the ground-truth map, followed by pure pursuit, a full turn at every goal), then through
    viewpoints planned from the ground truth so that every exposed face of the invisible solids is seen from
-   near-normal by enough beams for Algorithm 1 (:mod:`~uncertnav_env.collision.viewpoints`), while the lidar
+   near-normal by enough beams for Algorithm 1 (:mod:`~uncertnav_env.survey.viewpoints`), while the lidar
    records poses and scans; the run reports its coverage.
 2. **Maps** from that run: the SLAM baseline (laser-only occupancy grid, trinary like a ROS SLAM map) and the
    uncertainty maps of Algorithm 1 for MC Dropout, Ours-Gaussian and Ours-Laplace, plus two maps beyond the
@@ -60,7 +60,7 @@ from uncertnav_env.collision.trips import (
     trip_sequence,
     wilson_interval,
 )
-from uncertnav_env.collision.viewpoints import ViewpointConfig
+from uncertnav_env.survey.viewpoints import ViewpointConfig
 
 __all__ = [
     "ALL_METHODS",

@@ -1,4 +1,5 @@
-"""Configuration of the collision benchmark: the map methods (rows of Table II) and the run settings."""
+"""Configuration of the collision benchmark: the run settings, and the map methods (rows of Table II; their one
+home is :mod:`uncertnav_env.survey.methods`, named here too)."""
 
 from __future__ import annotations
 
@@ -7,70 +8,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from uncertnav_env.collision.viewpoints import ViewpointConfig
-from uncertnav_env.mapping.rosmap import FREE_THRESH, OCCUPIED_THRESH
 from uncertnav_env.models.registry import SHIPPED_WEIGHTS_DIR
 from uncertnav_env.physics import DT_RANGE
 from uncertnav_env.planning.costmap import CostmapParams
+from uncertnav_env.survey.mapping_run import SurveyConfig
+from uncertnav_env.survey.methods import ALL_METHODS, MapMethod  # the map methods' one home; named here too:
+from uncertnav_env.survey.methods import EXTRA_METHODS as EXTRA_METHODS
+from uncertnav_env.survey.methods import METHODS as METHODS
+from uncertnav_env.survey.methods import PAPER_METHODS as PAPER_METHODS
+from uncertnav_env.survey.methods import PLUS_METHODS as PLUS_METHODS
+from uncertnav_env.survey.viewpoints import ViewpointConfig
 from uncertnav_env.validate import is_int, is_number
 
-
-@dataclass(frozen=True)
-class MapMethod:
-    """One row of Table II: how the uncertainty layer of the costmap is made.
-
-    ``estimator``: None (SLAM map alone), a :func:`uncertnav_env.models.load_estimator` name, or ``"oracle"``
-    (the true distance y). ``spline``: the measurement model Q used in Algorithm 1. ``fixed_scale``: u-hat [m]
-    used when the estimator gives none (hallucinated-only and oracle maps). ``scale_factor``: multiplies the
-    estimator's u-hat before Algorithm 1 (1 in the paper's methods; for ablations of the measurement model).
-    """
-
-    key: str
-    map_label: str
-    model_label: str
-    estimator: str | None
-    spline: str = "laplace"
-    fixed_scale: float | None = None
-    scale_factor: float = 1.0
-
-    @property
-    def description(self) -> str:
-        """The row's Map and Model columns, e.g. ``"Ours, Laplace"`` (what ``--help`` lists per key)."""
-        return f"{self.map_label}, {self.model_label}"
-
-
-PAPER_METHODS: tuple[MapMethod, ...] = (
-    MapMethod("slam", "SLAM only", "no uncertainty", None),
-    MapMethod("mc_dropout", "MC Dropout", "Gaussian", "mc_dropout", spline="gaussian"),
-    MapMethod("gaussian", "Ours", "Gaussian", "gaussian", spline="gaussian"),
-    MapMethod("laplace", "Ours", "Laplace", "laplace", spline="laplace"),
-)
-EXTRA_METHODS: tuple[MapMethod, ...] = (
-    MapMethod(
-        "hallucinated", "Hallucinated", "no uncertainty", "hallucination", spline="laplace", fixed_scale=0.05
-    ),
-    MapMethod("oracle", "Oracle", "true distance", "oracle", spline="laplace", fixed_scale=0.05),
-)
-PLUS_METHODS: tuple[MapMethod, ...] = (
-    MapMethod("gaussian+", "Ours H+", "Gaussian", "gaussian+", spline="gaussian"),
-    MapMethod("laplace+", "Ours H+", "Laplace", "laplace+", spline="laplace"),
-)
-"""Beyond the paper: U on the sharper distance network H+ (the estimators ``gaussian+`` and ``laplace+``)."""
-
-
-def _shipped(name: str) -> bool:
-    """Whether the package ships weights for estimator ``name`` (checked without importing torch)."""
-    return (SHIPPED_WEIGHTS_DIR / f"{name}.pt").is_file()
-
-
-METHODS: dict[str, MapMethod] = {m.key: m for m in PAPER_METHODS + EXTRA_METHODS + PLUS_METHODS}
-"""The registry of map methods by key: every name ``uncertnav-benchmark --methods`` and a sweep file's
-``methods`` accept (``--help`` lists them with :attr:`MapMethod.description`)."""
-ALL_METHODS: tuple[MapMethod, ...] = tuple(
-    m for m in METHODS.values() if m not in PLUS_METHODS or _shipped(m.estimator)
-)
-"""The benchmark's default maps: the paper's four, hallucinated-only and oracle, and the H+ maps whose weights
-ship."""
 PAPER_TABLE_II = {"slam": (23, 5.75), "mc_dropout": (76, 19.0), "gaussian": (71, 17.75), "laplace": (0, 0.0)}
 """The paper's Table II: collisions of 400 trips and percentage, per map."""
 
@@ -182,7 +131,7 @@ class BenchmarkConfig:
             current goal), see :func:`uncertnav_env.collision.trips.paper_trip_sequence`.
         allow_unreachable: exclude goals the robot cannot reach (with a warning) instead of failing.
         viewpoints: how the mapping run plans its viewpoints after the goal tour
-            (:class:`~uncertnav_env.collision.viewpoints.ViewpointConfig`; ``rounds=0``: the goal tour alone).
+            (:class:`~uncertnav_env.survey.viewpoints.ViewpointConfig`; ``rounds=0``: the goal tour alone).
     """
 
     world: str = "university_floor"
@@ -190,14 +139,14 @@ class BenchmarkConfig:
     floor_seed: int = 0
     trips: int = 400
     seeds: tuple[int, ...] = (0,)
-    resolution: float = 0.05
-    alpha: float = 0.01
-    scan_period: float = 0.1
-    tour_speed: float = 0.4
-    pose_noise_xy: float = 0.0
-    pose_noise_yaw: float = 0.0
-    slam_thresholds: tuple[float, float] = (OCCUPIED_THRESH, FREE_THRESH)
-    uncertainty_thresholds: tuple[float, float] = (0.75, 0.02)
+    resolution: float = SurveyConfig.resolution  # the mapping run's settings: SurveyConfig's defaults
+    alpha: float = SurveyConfig.alpha
+    scan_period: float = SurveyConfig.scan_period
+    tour_speed: float = SurveyConfig.tour_speed
+    pose_noise_xy: float = SurveyConfig.pose_noise_xy
+    pose_noise_yaw: float = SurveyConfig.pose_noise_yaw
+    slam_thresholds: tuple[float, float] = SurveyConfig.slam_thresholds
+    uncertainty_thresholds: tuple[float, float] = SurveyConfig.uncertainty_thresholds
     costmap: CostmapParams = field(default_factory=CostmapParams)
     weights_dir: str | None = None
     mc_dropout_passes: int | None = None

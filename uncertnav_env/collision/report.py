@@ -81,7 +81,7 @@ def format_table(rows: Sequence[dict]) -> str:
 
 
 def format_coverage(coverage: dict[str, dict | None], methods: Sequence[MapMethod]) -> str:
-    """Markdown table of each run's mapping coverage (:func:`~uncertnav_env.collision.viewpoints.face_coverage`):
+    """Markdown table of each run's mapping coverage (:func:`~uncertnav_env.survey.viewpoints.face_coverage`):
     scans, viewpoints, and the % of exposed face points (all / invisible solids) viewable, viewed from
     near-normal, viewed by enough beams, passing the occupied threshold in the oracle map, and lethal in each
     method's costmap."""
@@ -164,11 +164,16 @@ def write_outputs(
     trips: dict[str, list[TripResult]],
     breakdown: Sequence[dict] = (),
     write_maps: bool = True,
+    figures: Mapping[str, bytes] | None = None,
 ) -> dict[str, Path]:
     """Write results.json (rows, meta, per-obstacle breakdown), results.csv, obstacles.csv, table.md
-    (:func:`format_report`), the two figures and (``write_maps``) the maps as ROS files; returns their paths."""
-    from uncertnav_env.collision import figures  # matplotlib only when writing figures
+    (:func:`format_report`), the two figures (drawn here unless ``figures`` holds their PNG bytes as
+    ``"fig_maps"`` and ``"fig_paths"``) and (``write_maps``) the maps as ROS files; returns their paths."""
+    if figures is None:
+        from uncertnav_env.collision import figures as draw  # matplotlib only when drawing figures
 
+        figures = {"fig_maps": draw.maps_figure(scenario, methods),
+                   "fig_paths": draw.paths_figure(scenario, methods, plans, trips)}  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {
         "json": out_dir / "results.json",
@@ -183,8 +188,8 @@ def write_outputs(
     atomic_write_text(paths["csv"], rows_to_csv(rows))
     atomic_write_text(paths["obstacles"], rows_to_csv(breakdown) if breakdown else "run,obstacle\n")
     atomic_write_text(paths["table"], format_report(rows, meta, breakdown, methods))
-    atomic_write_bytes(paths["fig_maps"], figures.maps_figure(scenario, methods))
-    atomic_write_bytes(paths["fig_paths"], figures.paths_figure(scenario, methods, plans, trips))
+    atomic_write_bytes(paths["fig_maps"], figures["fig_maps"])
+    atomic_write_bytes(paths["fig_paths"], figures["fig_paths"])
     if write_maps:
         paths |= {f"map_{k}": p for k, p in write_scenario_maps(out_dir / "maps", scenario).items()}
     return paths

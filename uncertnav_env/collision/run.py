@@ -10,13 +10,13 @@ import numpy as np
 from tqdm import tqdm
 
 from uncertnav_env.collision.config import PROCEDURAL, BenchmarkConfig, check_weights
-from uncertnav_env.collision.mapping_run import simulator_scenario
 from uncertnav_env.collision.outdir import ResultFolder
+from uncertnav_env.collision.pool import TaskPool
 from uncertnav_env.collision.report import write_outputs
 from uncertnav_env.collision.scenario import external_scenario
+from uncertnav_env.collision.stages import RunOutcome, SimulatorRun
 from uncertnav_env.collision.trips import evaluate, obstacle_breakdown, pool_seeds
 from uncertnav_env.models.registry import weights_files
-from uncertnav_env.physics import Physics
 from uncertnav_env.provenance import provenance
 from uncertnav_env.robot import RobotConfig
 from uncertnav_env.world.loader import load_world
@@ -29,27 +29,15 @@ from uncertnav_env.world.reachability import (
 )
 
 
-class StageTimer:
-    """Seconds spent per named stage (the ``progress`` callback of the pipeline), shown on a progress bar."""
-
-    def __init__(self, bar: tqdm):
-        self.bar, self.seconds = bar, {}
-        self._stage, self._since = None, time.perf_counter()
-
-    def __call__(self, stage: str | None) -> None:
-        now = time.perf_counter()
-        if self._stage is not None:
-            self.seconds[self._stage] = self.seconds.get(self._stage, 0.0) + now - self._since
-        self._stage, self._since = stage, now
-        if stage is not None:
-            self.bar.set_postfix_str(stage)
-
-
-def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], dict[str, Path]]:
+def run_benchmark(
+    config: BenchmarkConfig, out_dir: Path, jobs: int | str = 1
+) -> tuple[list[dict], dict[str, Path]]:
     """The whole simulator-mode benchmark; returns the table rows and the written files.
 
     One run (mapping run, maps, trips) per world and seed: ``config.world``, or ``config.floors`` generated floors
     (:func:`benchmark_worlds`); with several runs, rows pooled over all of them follow (``seed: "all"``).
+    ``jobs``: worker processes for the maps, plans and scores of the runs (:mod:`~uncertnav_env.collision.stages`;
+    1: everything in this process; ``"auto"``: one per available core); the results do not depend on it.
     ``out_dir`` is locked for the whole run and replaced at once at its end (:class:`ResultFolder`). A weights
     file the methods need but ``config.weights_dir`` lacks is an error before anything runs."""
     check_weights(config.methods, config.weights_dir)
@@ -59,35 +47,27 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
     with ResultFolder(out_dir) as folder:
         t_start = time.perf_counter()
         worlds = benchmark_worlds(config)
-        runs = [(w, excluded, seed) for w, excluded in worlds for seed in config.seeds]
-        stage_bar = tqdm(total=len(runs), desc="runs", unit="run", leave=False)
-        timer = StageTimer(stage_bar)
+        runs = [(w, seed) for w, _ in worlds for seed in config.seeds]
+        learned = any(m.estimator not in (None, "oracle") for m in config.methods)
+        with TaskPool(
+            jobs, preload=("uncertnav_env.models",) if learned else ()
+        ) as pool:  # torch: while mapping
+            outcomes, seconds, cpu_seconds = _run_all(runs, config, pool)
+            n_jobs = pool.jobs
         rows: list[dict] = []
         per_run, breakdown, coverage = [], [], {}
-        for world, _, seed in runs:
-            physics = (
-                Physics(world, RobotConfig(radius=config.costmap.robot_radius), dt=0.1)
-                if config.drive
-                else None
-            )
-            scenario = simulator_scenario(world, config, seed, timer)
-            timer("trips")
-            seed_rows, plans, trips = evaluate(scenario, config.methods, config, seed, physics)
+        for (world, seed), out in zip(runs, outcomes, strict=True):
             label = f"{world.name} seed {seed}" if len(worlds) > 1 else f"seed {seed}"
             rows += [{**r, "world": world.name, "run": label, "n_seeds": len(runs), "n_worlds": len(worlds)}
-                     for r in seed_rows]  # fmt: skip
-            per_run.append(trips)
-            breakdown += obstacle_breakdown(scenario, config.methods, trips, label)
-            coverage[label] = scenario.coverage
-            stage_bar.update(1)
-            if len(per_run) == 1:
-                first = (scenario, plans, trips)  # the figures show the first run
+                     for r in out.rows]  # fmt: skip
+            per_run.append(out.trips)
+            breakdown += obstacle_breakdown(out.scenario, config.methods, out.trips, label)
+            coverage[label] = out.scenario.coverage
         if len(runs) > 1:
             pooled = pool_seeds(config.methods, per_run, rows)
             rows += [{**r, "world": "all", "run": "all", "n_worlds": len(worlds)} for r in pooled]
-        timer(None)
-        stage_bar.close()
-        scenario, plans, trips = first
+        first = outcomes[0]  # the figures show the first run
+        scenario = first.scenario
         meta = {
             "mode": "simulator",
             "config": _jsonable(asdict(config)),
@@ -102,13 +82,59 @@ def run_benchmark(config: BenchmarkConfig, out_dir: Path) -> tuple[list[dict], d
             "excluded_goals": [e for _, excluded in worlds for e in excluded],
             "mapping_scans": int(len(scenario.mapping_poses)) if scenario.mapping_poses is not None else 0,
             "coverage": coverage,
-            "stage_seconds": timer.seconds,
+            "jobs": n_jobs,
+            "stage_seconds": seconds,
+            "stage_cpu_seconds": cpu_seconds,
             "wall_time_s": time.perf_counter() - t_start,
             "provenance": made_by,
         }
-        staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, plans, trips,
-                               breakdown=breakdown, write_maps=len(runs) == 1)  # fmt: skip
+        staged = write_outputs(folder.staging, rows, meta, scenario, config.methods, first.plans, first.trips,
+                               breakdown=breakdown, write_maps=len(runs) == 1, figures=first.figures)  # fmt: skip
         return rows, folder.publish(staged)
+
+
+_STAGES = {"rasters": "costmaps", "plan": "trips", "score": "trips", "figure": "figures"}
+"""The stage_seconds entry of each kind of task (maps: ``"SLAM map"`` and ``"<key> map"``)."""
+
+
+def _run_all(
+    runs: list[tuple[World, int]], config: BenchmarkConfig, pool: TaskPool
+) -> tuple[list[RunOutcome], dict[str, float], dict[str, float]]:
+    """Every run of ``runs`` (world, seed) on ``pool``, the next mapping run beside the tasks of the last; the
+    outcomes in the order of ``runs`` and the wall and CPU seconds of work per stage (summed over the
+    processes that did it: with several jobs, more than the run's wall time)."""
+    seconds: dict[str, float] = {}
+    cpu_seconds: dict[str, float] = {}
+    started: list[SimulatorRun] = []
+    with tqdm(total=len(runs), desc="runs", unit="run", leave=False) as bar:
+
+        def collect(block: bool) -> None:
+            while pool.pending:
+                bar.set_postfix_str(f"maps, plans, scores: {pool.pending} tasks left")
+                got = pool.next_result(None if block else 0.0)
+                if got is None:
+                    return
+                (tag, kind, name), result = got
+                started[tag].take(kind, name, result)
+                if started[tag].outcome is not None:
+                    bar.update(1)
+
+        for tag, (world, seed) in enumerate(runs):
+            bar.set_postfix_str(f"mapping run ({world.name} seed {seed})")
+            run = SimulatorRun(world, config, seed, pool, tag, with_figures=tag == 0)
+            started.append(run)
+            run.start()
+            for stage, (s, cpu) in run.seconds.items():
+                seconds[stage] = seconds.get(stage, 0.0) + s
+                cpu_seconds[stage] = cpu_seconds.get(stage, 0.0) + cpu
+            collect(block=False)
+        collect(block=True)
+    for key, s in pool.seconds.items():
+        _, kind, name = key
+        stage = _STAGES.get(kind) or ("SLAM map" if name == "slam" else f"{name} map")
+        seconds[stage] = seconds.get(stage, 0.0) + s
+        cpu_seconds[stage] = cpu_seconds.get(stage, 0.0) + pool.cpu_seconds[key]
+    return [run.outcome for run in started], seconds, cpu_seconds
 
 
 def benchmark_worlds(config: BenchmarkConfig) -> list[tuple[World, list[str]]]:

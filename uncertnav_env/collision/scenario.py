@@ -22,6 +22,7 @@ from uncertnav_env.planning.costmap import (
     CostmapParams,
     build_costmap,
 )
+from uncertnav_env.survey.mapping_run import method_costs
 from uncertnav_env.world.fileformat import WorldFileError, load_goals
 from uncertnav_env.world.raster import disc_cells
 from uncertnav_env.world.reachability import UnreachableGoalsWarning, flood_fill
@@ -38,7 +39,7 @@ class Scenario:
     ``disc``: cells where the robot's disc centred there touches an obstacle (metric (b),
     :func:`~uncertnav_env.world.raster.disc_cells`); ``invisible_labels``: the invisible obstacle of each
     cell (0: none), named in ``obstacle_names`` (the per-obstacle breakdown); ``coverage``: what the mapping
-    run observed (:func:`~uncertnav_env.collision.viewpoints.face_coverage`; None on external maps).
+    run observed (:func:`~uncertnav_env.survey.viewpoints.face_coverage`; None on external maps).
     """
 
     name: str
@@ -57,17 +58,6 @@ class Scenario:
     excluded_goals: list[str] = field(default_factory=list)
     """Goals left out because the robot cannot use them (``allow_unreachable``), with the reason."""
     coverage: dict | None = None
-
-
-def method_costs(maps: dict[str, RosMap], params: CostmapParams) -> dict[str, np.ndarray]:
-    """The global costmap of every method: the SLAM static layer, plus the method's uncertainty map as a
-    non-trinary second static layer (combined by maximum), inflated (docs/design.md section 5.3)."""
-    slam = maps["slam"]
-    slam_values = slam.ros_values()
-    return {
-        key: build_costmap(slam_values, [] if key == "slam" else [m.ros_values()], slam.grid, params)
-        for key, m in maps.items()
-    }
 
 
 def obstacle_costs(mask: np.ndarray, grid: GridSpec, params: CostmapParams) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Sequence
@@ -184,13 +185,37 @@ def drive_trip(physics: Physics, path: np.ndarray, follower_cfg: FollowerConfig)
     return False, follower.done(physics.pose)
 
 
+@dataclass(frozen=True)
+class PathScore:
+    """What a plan scores, whichever trip and map it came from: the labels of the invisible obstacles its
+    waypoints enter, whether the robot's disc along it touches an obstacle, the driven outcome (None without
+    driving) and its length [m]."""
+
+    hit_obstacles: tuple[int, ...]
+    disc_hit: bool
+    driven_hit: bool | None
+    reached: bool | None
+    length: float
+
+
+def path_key(path: np.ndarray) -> bytes:
+    """A digest of ``path``'s exact values: equal plans (of any map) are scored once."""
+    return hashlib.sha256(np.ascontiguousarray(path, dtype=np.float64).tobytes()).digest()
+
+
 class Referee:
     """Scores plans on one scenario: the three collision checks and the shortest safe path (cached per pair).
 
     Built once per scenario and shared by every method, so the disc raster and the safe-path fields are computed
-    once."""
+    once; ``safe_lengths`` may hold the safe lengths of pairs already known (:meth:`safe_lengths_of`)."""
 
-    def __init__(self, scenario: Scenario, config: BenchmarkConfig, physics: Physics | None):
+    def __init__(
+        self,
+        scenario: Scenario,
+        config: BenchmarkConfig,
+        physics: Physics | None,
+        safe_lengths: dict[tuple[int, int], float] | None = None,
+    ):
         self.scenario, self.physics = scenario, physics
         grid = scenario.grid
         self.follower = FollowerConfig(
@@ -200,7 +225,7 @@ class Referee:
             max_shortcut=DRIVE_SHORTCUT,
         )
         self._safe = NavfnPlanner(scenario.safe_costs, grid)
-        self._safe_lengths: dict[tuple[int, int], float] = {}
+        self._safe_lengths: dict[tuple[int, int], float] = dict(safe_lengths or {})
 
     def safe_length(self, a: int, b: int) -> float:
         """Length [m] of the shortest safe path from goal ``a`` to goal ``b`` (NaN if there is none)."""
@@ -210,26 +235,88 @@ class Referee:
             self._safe_lengths[a, b] = path_length(safe) if safe is not None else math.nan
         return self._safe_lengths[a, b]
 
-    def score(self, a: int, b: int, path: np.ndarray | None) -> TripResult:
-        """Score the plan ``path`` (or its absence) of the trip from goal ``a`` to goal ``b``."""
-        if path is None:
-            return TripResult(a, b, False, False, False, None, None, math.nan, self.safe_length(a, b))
+    def safe_lengths_of(self, pairs: Sequence[tuple[int, int]]) -> dict[tuple[int, int], float]:
+        """:meth:`safe_length` of every pair of ``pairs``."""
+        return {pair: self.safe_length(*pair) for pair in pairs}
+
+    def score_path(self, path: np.ndarray) -> PathScore:
+        """Score the plan ``path`` (K, 2) [m]: points in invisible obstacles, the disc, the drive."""
         grid = self.scenario.grid
         dense = densify(path, grid.resolution / 2)
         driven = drive_trip(self.physics, path, self.follower) if self.physics is not None else (None, None)
-        hit_obstacles = path_labels(dense, self.scenario.invisible_labels, grid)
-        return TripResult(
-            a,
-            b,
-            planned=True,
-            invisible_hit=bool(hit_obstacles),
+        return PathScore(
+            hit_obstacles=path_labels(dense, self.scenario.invisible_labels, grid),
             disc_hit=path_hits(dense, self.scenario.disc, grid),
             driven_hit=driven[0],
             reached=driven[1],
             length=path_length(path),
-            safe_length=self.safe_length(a, b),
-            hit_obstacles=hit_obstacles,
         )
+
+    def score(self, a: int, b: int, path: np.ndarray | None) -> TripResult:
+        """Score the plan ``path`` (or its absence) of the trip from goal ``a`` to goal ``b``."""
+        return trip_result(a, b, None if path is None else self.score_path(path), self.safe_length(a, b))
+
+
+def trip_result(a: int, b: int, score: PathScore | None, safe_length: float) -> TripResult:
+    """The result of the trip from goal ``a`` to goal ``b`` whose plan scored ``score`` (None: no plan)."""
+    if score is None:
+        return TripResult(a, b, False, False, False, None, None, math.nan, safe_length)
+    return TripResult(
+        a,
+        b,
+        planned=True,
+        invisible_hit=bool(score.hit_obstacles),
+        disc_hit=score.disc_hit,
+        driven_hit=score.driven_hit,
+        reached=score.reached,
+        length=score.length,
+        safe_length=safe_length,
+        hit_obstacles=score.hit_obstacles,
+    )
+
+
+def distinct_pairs(sequence: np.ndarray) -> list[tuple[int, int]]:
+    """The (start, goal) pairs of the trips of ``sequence``, each once, in order of first occurrence."""
+    return list(dict.fromkeys(zip(sequence[:-1].tolist(), sequence[1:].tolist(), strict=True)))
+
+
+def plan_trips(
+    costs: np.ndarray, grid: GridSpec, goals: np.ndarray, sequence: np.ndarray, bar: tqdm | None = None
+) -> tuple[dict[tuple[int, int], np.ndarray | None], float]:
+    """Plan every trip of ``sequence`` on the costmap ``costs``, timed (the cached potential field of its goal
+    makes repeated goals cheap, as in the paper's 400 trips among 15 goals). Planning is deterministic, so the
+    plan of each distinct (start, goal) pair (None: no plan) is returned once, with the planning time [s]."""
+    planner = NavfnPlanner(costs, grid)
+    plans: dict[tuple[int, int], np.ndarray | None] = {}
+    plan_time = 0.0
+    for a, b in zip(sequence[:-1].tolist(), sequence[1:].tolist(), strict=True):
+        t0 = time.perf_counter()
+        path = planner.plan(goals[a], goals[b])
+        plan_time += time.perf_counter() - t0
+        plans.setdefault((a, b), path)
+        if bar is not None:
+            bar.update(1)
+    return plans, plan_time
+
+
+def trip_results(
+    sequence: np.ndarray,
+    plans: dict[tuple[int, int], np.ndarray | None],
+    scores: dict[bytes, PathScore],
+    safe_lengths: dict[tuple[int, int], float],
+) -> list[TripResult]:
+    """Every trip of ``sequence``, from the plans of its pairs (:func:`plan_trips`), the scores of those plans by
+    :func:`path_key` and the safe lengths of the pairs."""
+    results = {
+        pair: trip_result(*pair, None if path is None else scores[path_key(path)], safe_lengths[pair])
+        for pair, path in plans.items()
+    }
+    return [results[pair] for pair in zip(sequence[:-1].tolist(), sequence[1:].tolist(), strict=True)]
+
+
+def found_plans(plans: dict[tuple[int, int], np.ndarray | None]) -> dict[tuple[int, int], np.ndarray]:
+    """The pairs of ``plans`` that have a plan (what the figures and the results keep)."""
+    return {pair: path for pair, path in plans.items() if path is not None}
 
 
 def run_trips(
@@ -237,29 +324,20 @@ def run_trips(
     method: MapMethod,
     sequence: np.ndarray,
     bar: tqdm | None = None,
+    scores: dict[bytes, PathScore] | None = None,
 ) -> tuple[list[TripResult], dict[tuple[int, int], np.ndarray], float]:
-    """Plan and score every trip of ``sequence`` on ``method``'s costmap. Every trip is planned (and timed: the
-    cached potential field of its goal makes repeated goals cheap, as in the paper's 400 trips among 15 goals);
-    distinct (start, goal) pairs are scored once, since planning is deterministic. Returns the results, the plans
-    and the planning time [s]."""
+    """Plan and score every trip of ``sequence`` on ``method``'s costmap (:func:`plan_trips`); each distinct plan
+    is scored once, into ``scores`` (by :func:`path_key`, shared between methods: equal plans of different maps
+    are scored once). Returns the results, the plans and the planning time [s]."""
     scenario = referee.scenario
-    planner = NavfnPlanner(scenario.costs[method.key], scenario.grid)
-    cache: dict[tuple[int, int], TripResult] = {}
-    plans: dict[tuple[int, int], np.ndarray] = {}
-    plan_time = 0.0
-    results = []
-    for a, b in zip(sequence[:-1].tolist(), sequence[1:].tolist(), strict=True):
-        t0 = time.perf_counter()
-        path = planner.plan(scenario.goals[a], scenario.goals[b])
-        plan_time += time.perf_counter() - t0
-        if (a, b) not in cache:
-            cache[a, b] = referee.score(a, b, path)
-            if path is not None:
-                plans[a, b] = path
-        results.append(cache[a, b])
-        if bar is not None:
-            bar.update(1)
-    return results, plans, plan_time
+    plans, plan_time = plan_trips(scenario.costs[method.key], scenario.grid, scenario.goals, sequence, bar)
+    scores = {} if scores is None else scores
+    for path in found_plans(plans).values():
+        key = path_key(path)
+        if key not in scores:
+            scores[key] = referee.score_path(path)
+    safe = referee.safe_lengths_of(list(plans))
+    return trip_results(sequence, plans, scores, safe), found_plans(plans), plan_time
 
 
 def summarize(method: MapMethod, results: Sequence[TripResult], plan_time: float) -> dict:
@@ -337,11 +415,12 @@ def evaluate(
     sequence = goal_sequence(len(scenario.goals), config, seed)
     rows, plans, trips = [], {}, {}
     referee = Referee(scenario, config, physics)
+    scores: dict[bytes, PathScore] = {}
     with tqdm(
         total=config.trips * len(methods), desc=f"trips (seed {seed})", unit="trip", leave=False
     ) as bar:
         for method in methods:
-            results, method_plans, plan_time = run_trips(referee, method, sequence, bar)
+            results, method_plans, plan_time = run_trips(referee, method, sequence, bar, scores)
             rows.append({"seed": seed, **summarize(method, results, plan_time)})
             plans[method.key], trips[method.key] = method_plans, results
     return rows, plans, trips

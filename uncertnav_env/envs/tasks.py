@@ -1,5 +1,6 @@
 """Random navigation tasks: start poses and goals drawn over the reachable free space of a world, a
-curriculum on the start-goal distance, and geodesic goal distances for reward shaping.
+curriculum on the start-goal distance, geodesic goal distances for reward shaping, and the waypoint plans: on a
+free space (:class:`GoalField`) or on a collision-benchmark map's costmap (:class:`CostmapPlan`).
 
 Free space is the reached region of :func:`uncertnav_env.world.reachability.reachability` (every solid the robot can
 hit, glass and table tops included, grown by the robot radius plus :data:`CLEARANCE_MARGIN`, 4-connected to the
@@ -9,15 +10,16 @@ world's start) on a raster of :data:`SAMPLE_RESOLUTION`, so every sampled start 
 from __future__ import annotations
 
 import math
-from collections import deque
-from functools import lru_cache
+from collections import OrderedDict, deque
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numba import njit
 from scipy.ndimage import distance_transform_edt
 
-from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE
-from uncertnav_env.planning.navfn import COST_NEUTRAL, potential
+from uncertnav_env.mapping.grid import GridSpec
+from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE, CostmapParams
+from uncertnav_env.planning.navfn import COST_NEUTRAL, COST_OBS, potential, traversal_costs
 from uncertnav_env.world.model import World
 from uncertnav_env.world.reachability import Reachability, reachability
 
@@ -101,9 +103,12 @@ class GoalField:
     ):
         self.field, self.origin, self.resolution, self._nearest = field, origin, resolution, nearest
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
-        finite = field[np.isfinite(field)]
-        self.ceiling = float(finite.max()) if finite.size else 0.0
-        """Largest finite value [m]: the base of the values outside the window."""
+
+    @cached_property
+    def ceiling(self) -> float:
+        """Largest finite value [m]: the base of the values outside the window (found on first use)."""
+        finite = self.field[np.isfinite(self.field)]
+        return float(finite.max()) if finite.size else 0.0
 
     def __call__(self, xy: np.ndarray) -> float:
         f, res = self.field, self.resolution
@@ -126,9 +131,10 @@ class GoalField:
         c = min(max(round(u), 0), f.shape[1] - 1)
         nr, nc = int(self._nearest[0, r, c]), int(self._nearest[1, r, c])
         if not math.isfinite(f[nr, nc]):
-            return self.ceiling + math.hypot(xy[0] - self.goal[0], xy[1] - self.goal[1])
-        cx, cy = self.origin[0] + (nc + 0.5) * res, self.origin[1] + (nr + 0.5) * res
-        return float(f[nr, nc]) + math.hypot(xy[0] - cx, xy[1] - cy)
+            dx, dy = xy[0] - self.goal[0], xy[1] - self.goal[1]
+            return self.ceiling + math.sqrt(dx * dx + dy * dy)  # not hypot: the batch kernel's bits
+        dx, dy = xy[0] - (self.origin[0] + (nc + 0.5) * res), xy[1] - (self.origin[1] + (nr + 0.5) * res)
+        return float(f[nr, nc]) + math.sqrt(dx * dx + dy * dy)
 
     def waypoint(self, xy: np.ndarray, cells: int) -> tuple[float, float]:
         """The point [m] ``cells`` steps of steepest descent ahead of ``xy`` on the shortest free path to the
@@ -174,6 +180,90 @@ def _descend(field, r, c, steps):
             break
         r, c = br, bc
     return r, c
+
+
+PLANS_KEPT = 4
+"""Prior-map plans a process keeps (:func:`costmap_plan`; the least recently used one is dropped)."""
+
+
+class CostmapPlan:
+    """Waypoints on a prior map's layered costmap (uint8 ``costs`` on ``grid``), planned as the collision
+    benchmark plans: navfn's potential of the goal cell (:func:`~uncertnav_env.planning.navfn.potential`:
+    inscribed, lethal and unknown cells blocked), in metres of free travel (``potential * resolution /
+    COST_NEUTRAL``; inflated cells cost up to 5 times more), as a :class:`GoalField` whose
+    :meth:`~GoalField.waypoint` descends it. A goal the costmap blocks (navfn would give no plan) or whose free
+    region the robot is not in gives no path: the waypoint is the goal.
+
+    The potential is computed in a window around the start-goal box (:data:`FIELD_MARGIN` beyond it, doubled
+    until the whole map) that reaches the start's free cell at a potential no higher than the cheapest way out
+    of the window and back (50 per cell of straight line: navfn's lower bound), so that no path leaving the
+    window is shorter and the plan from the start is the whole map's (about half the time of the whole map on
+    the university floor's random tasks: 2-20 m, many detours). Off the window the waypoint is the goal. One
+    plan per map serves every env of the process (:func:`costmap_plan`)."""
+
+    def __init__(self, costs: np.ndarray, grid: GridSpec):
+        self.grid, self.resolution = grid, grid.resolution
+        self._costs = costs
+        self._blocked = traversal_costs(costs) >= COST_OBS
+        self._nearest = distance_transform_edt(self._blocked, return_distances=False, return_indices=True)
+        self._scale = np.float32(grid.resolution / COST_NEUTRAL)
+
+    def goal_field(self, goal_xy: np.ndarray, start_xy: np.ndarray) -> GoalField:
+        """The :class:`GoalField` of ``goal_xy`` [m] for a robot starting at ``start_xy`` [m]."""
+        grid, shape = self.grid, np.array(self.grid.shape)
+        field = np.full(grid.shape, np.inf, np.float32)
+        g = grid.world_to_cell(np.asarray(goal_xy, dtype=np.float64))
+        if grid.contains(g) and not self._blocked[g[0], g[1]]:
+            s = np.clip(grid.world_to_cell(np.asarray(start_xy, dtype=np.float64)), 0, shape - 1)
+            s = self._nearest[:, s[0], s[1]]
+            pad = math.ceil(FIELD_MARGIN / grid.resolution)
+            while True:
+                lo, hi = np.maximum(np.minimum(g, s) - pad, 0), np.minimum(np.maximum(g, s) + pad + 1, shape)
+                pot = potential(self._costs[lo[0] : hi[0], lo[1] : hi[1]], tuple(g - lo))
+                whole = not (lo.any() or (hi < shape).any())
+                if whole or pot[tuple(s - lo)] <= _way_out(lo, hi, shape, s, g):
+                    break
+                pad *= 2
+            field[lo[0] : hi[0], lo[1] : hi[1]] = pot * self._scale
+        return GoalField(field, grid.origin, self.resolution, self._nearest, goal_xy)
+
+
+def _way_out(lo: np.ndarray, hi: np.ndarray, shape: np.ndarray, s: np.ndarray, g: np.ndarray) -> float:
+    """A lower bound of navfn's potential at cell ``s`` over the paths from goal cell ``g`` that leave the
+    window ``[lo, hi)`` of a grid of ``shape``: ``COST_NEUTRAL`` per cell of the straight way from ``g`` to the
+    nearest line of cells outside a side (sides on the grid's border have none) and on to ``s`` (navfn's
+    potential is at least 50 per cell of Euclidean distance), less 1% for rounding."""
+    best = math.inf
+    for axis in (0, 1):
+        other = abs(float(s[1 - axis] - g[1 - axis]))
+        if lo[axis] > 0:
+            best = min(best, math.hypot(float(s[axis] + g[axis] - 2 * (lo[axis] - 1)), other))
+        if hi[axis] < shape[axis]:
+            best = min(best, math.hypot(float(2 * hi[axis] - s[axis] - g[axis]), other))
+    return 0.99 * COST_NEUTRAL * best
+
+
+_PLANS: OrderedDict[str, CostmapPlan] = OrderedDict()
+
+
+def costmap_plan(world: World, name: str, weights_dir: str | None, robot_radius: float) -> CostmapPlan:
+    """The :class:`CostmapPlan` of the collision benchmark's map ``name`` (``"slam"``, ``"laplace+"``, ...: a key
+    of :data:`uncertnav_env.survey.methods.METHODS`) of ``world``, for the weights in ``weights_dir`` (None:
+    the shipped ones) and a robot of ``robot_radius`` [m]: read from the prior-map cache, or built into it
+    (:mod:`uncertnav_env.survey.prior`: a mapping run, about 20 s for a university floor), then kept for every
+    env of the process with the same map (the last :data:`PLANS_KEPT`)."""
+    from uncertnav_env.survey.mapping_run import SurveyConfig  # the mapping run's modules: on first use
+    from uncertnav_env.survey.prior import cache_key, method, prior_map
+
+    config = SurveyConfig(costmap=CostmapParams(robot_radius=robot_radius), weights_dir=weights_dir)
+    key = cache_key(world, method(name), config)
+    if key not in _PLANS:
+        prior = prior_map(world, name, config)
+        _PLANS[key] = CostmapPlan(prior.costs(config.costmap), prior.grid)
+        while len(_PLANS) > PLANS_KEPT:
+            _PLANS.popitem(last=False)
+    _PLANS.move_to_end(key)
+    return _PLANS[key]
 
 
 class Curriculum:

@@ -12,9 +12,11 @@ from gymnasium import spaces
 
 from uncertnav_env.envs.tasks import (
     SAMPLE_RESOLUTION,
+    CostmapPlan,
     Curriculum,
     FreeSpace,
     GoalField,
+    costmap_plan,
     floor_pool,
     robot_reachability,
     seen_free_space,
@@ -26,6 +28,7 @@ from uncertnav_env.render.window import Window
 from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
 from uncertnav_env.sensing.noise import draw_key, scan_noise
+from uncertnav_env.survey.methods import METHODS
 from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.model import World
@@ -39,6 +42,9 @@ fixed u-hat of :data:`ORACLE_UNCERTAINTY`: an upper bound for what the channels 
 ORACLE = "oracle"
 ORACLE_UNCERTAINTY = 0.05
 """u-hat [m] of the oracle channels (about the lidar's range noise and a map cell)."""
+WAYPOINT_MAPS = ("laser", "true", *METHODS)
+"""``waypoint_map`` values: the world as the lidar sees it, the true world, and the collision benchmark's maps of
+the world (:data:`uncertnav_env.survey.methods.METHODS`: ``"slam"``, ``"laplace+"``, ...)."""
 WAYPOINT_REACH = 2.0
 """Cap of the observed waypoint distance, in lookaheads (a robot off the free space can be farther away from
 its path's point than the lookahead)."""
@@ -104,7 +110,16 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     on that map's geodesic field, the goal itself once the path reaches it). ``waypoint_map="laser"``
     (default) plans on the world as the lidar sees it, without glass panes, table tops, bench seats and
     shelf boards (a perfect laser-built SLAM map: the paper's premise), so the path may run through what the
-    lidar misses; ``"true"`` plans on every solid (privileged ground truth).
+    lidar misses; ``"true"`` plans on every solid (privileged ground truth). The other values plan as the
+    collision benchmark plans, on its map of the world from its mapping run (seed 0, the world's goals and
+    viewpoints; :mod:`uncertnav_env.survey`): ``"slam"`` on the SLAM map alone, a method name (``"laplace+"``,
+    ``"gaussian+"``, ``"laplace"``, ``"gaussian"``, ``"mc_dropout"``, ``"hallucinated"``, ``"oracle"``) on its
+    uncertainty map (Algorithm 1) over the SLAM map, inflated, with unknown space blocked
+    (:class:`~uncertnav_env.envs.tasks.CostmapPlan`: L / 0.05 m cells of steepest descent on navfn's potential;
+    the goal itself where that map has no path): the paper's Fig. 7 setting, where plans on the Laplace map go
+    around the glass. Each map is built once per world (about 20 s for the university floor, a progress bar on
+    stderr), cached on disk (:mod:`uncertnav_env.survey.prior`: ``$UNCERTNAV_CACHE_DIR`` or
+    ``~/.cache/uncertnav_env``) and shared by the envs of a process; ``world="procedural"`` refuses them.
 
     With ``observation="unit"`` every channel is divided by its range: laser, y-hat and u-hat by R (in
     [0, 1]), the goal distance by D and the waypoint distance by 2L (in [0, 1]) and the bearings by pi (in
@@ -176,12 +191,14 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
       draws its masks from ``self.np_random``. ``"oracle"``: the true distance y with u-hat = 0.05 m (an upper
       bound, beyond the paper).
     * ``weights``: a folder of weights files (``<uncertainty>.pt``, e.g. from ``uncertnav-train``) to use
-      instead of the shipped ones (default ``None``: the shipped weights).
+      instead of the shipped ones (default ``None``: the shipped weights), for the channels and the
+      ``waypoint_map``'s estimator.
     * ``collision``: ``"terminate"`` or ``"continue"``.
     * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
     * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
     * ``waypoint``: ``None`` or the lookahead L [m] (>= 0.1) of the ``waypoint`` channel; ``waypoint_map``:
-      ``"laser"`` or ``"true"`` (see Observation Space).
+      ``"laser"``, ``"true"``, ``"slam"`` or a map method such as ``"laplace+"`` (see Observation Space;
+      :data:`WAYPOINT_MAPS`).
     * ``observation``: ``"metres"`` or ``"unit"`` (see Observation Space); ``max_goal_distance`` [m]: D
       (default the floor's diagonal; the task presets fix it at 32 m so that one policy reads every world alike).
     * ``reward``: ``"dense"`` or ``"sparse"``; ``progress``: ``"euclidean"`` or ``"geodesic"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
@@ -230,7 +247,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         procedural_floors: int | None = None,
         floor_seed: int = 0,
         waypoint: float | None = None,
-        waypoint_map: Literal["laser", "true"] = "laser",
+        waypoint_map: str = "laser",
         goal_tolerance: float = 0.3,
         dt: float = 0.1,
         progress_weight: float = 1.0,
@@ -252,7 +269,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         _choice("observation", observation, ("metres", "unit"))
         _choice("reward", reward, ("dense", "sparse"))
         _choice("progress", progress, ("euclidean", "geodesic"))
-        _choice("waypoint_map", waypoint_map, ("laser", "true"))
+        _choice("waypoint_map", waypoint_map, WAYPOINT_MAPS)
         _choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         if not isinstance(curriculum, bool):
             raise ValueError(f"UncertNavEnv: curriculum must be True or False, got {curriculum!r}")
@@ -264,15 +281,24 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.goal_distance_range = _distance_band(goal_distance)
         self.waypoint = _lookahead(waypoint)
         """Lookahead [m] of the ``waypoint`` observation (None: no such channel)."""
-        self._waypoint_cells = 0 if self.waypoint is None else round(self.waypoint / SAMPLE_RESOLUTION)
         self.waypoint_map = waypoint_map
-        self._plan: tuple[World, FreeSpace] | None = None  # the world and free space the waypoints use
+        self._prior_map = waypoint_map in METHODS
+        """Whether the waypoints are planned on a map of the collision benchmark (:attr:`plan_space`)."""
+        self._waypoint_cells = 0
+        """Steps of the waypoint's descent: the lookahead in cells of the plan's map (set at reset)."""
+        self._plan: tuple[World, FreeSpace | CostmapPlan] | None = None  # the world and map the waypoints use
         self.dt = check_dt(dt, "UncertNavEnv")
         self.collision_mode, self.action_mode, self.uncertainty = collision, action, uncertainty
         self.task, self.observation_mode, self.reward_mode = task, observation, reward
         self.progress_mode = progress
         self.render_mode = render_mode
         self._init_world(world, procedural_floors, floor_seed, max_goal_distance)
+        if self._prior_map and self.procedural:
+            raise ValueError(
+                f"UncertNavEnv: waypoint_map={waypoint_map!r} plans on the collision benchmark's map of a fixed "
+                "world (one mapping run per world, cached), and world='procedural' draws a new floor per reset; "
+                "use waypoint_map='laser' or 'true' there"
+            )
         self.curriculum = Curriculum(*self.goal_distance_range) if curriculum else None
         self._build(*(self._pool.floor(0) if self._pool else (self.world,)))
         self._init_weights(weights)
@@ -296,18 +322,22 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """Whether the last reset raised after it began changing the state (then :meth:`step` raises)."""
 
     def _init_weights(self, weights: str | os.PathLike[str] | None) -> None:
-        """Check the weights of the uncertainty channels now (a missing file fails here); they load on first use
-        (fork safety)."""
+        """Check the weights of the uncertainty channels and of the waypoint map's estimator now (a missing file
+        fails here); they load on first use (fork safety)."""
         self._estimator = None
         self.weights = None if weights is None else os.fspath(weights)
-        if weights is not None and self.uncertainty in (None, ORACLE):
+        plan = METHODS[self.waypoint_map].estimator if self._prior_map else None
+        learned = [n for n in dict.fromkeys((self.uncertainty, plan)) if n not in (None, ORACLE)]
+        if weights is not None and not learned:
             raise ValueError(
-                f"UncertNavEnv: weights={self.weights!r} needs a learned uncertainty, got {self.uncertainty!r}"
+                f"UncertNavEnv: weights={self.weights!r} needs a learned uncertainty or waypoint_map, got "
+                f"uncertainty={self.uncertainty!r}, waypoint_map={self.waypoint_map!r}"
             )
-        if self.uncertainty not in (None, ORACLE):
+        if learned:
             from uncertnav_env.models import weights_path
 
-            weights_path(self.uncertainty, self.weights)
+            for name in learned:
+                weights_path(name, self.weights)
 
     def _init_world(self, world, procedural_floors, floor_seed, max_goal_distance) -> None:
         """The world (or the procedural floor pool) and the observed goal-distance bound D."""
@@ -415,15 +445,19 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return self._free_space
 
     @property
-    def plan_space(self) -> FreeSpace:
-        """The free space the ``waypoint`` path is planned over: that of the current world as the laser sees it
+    def plan_space(self) -> FreeSpace | CostmapPlan:
+        """What the ``waypoint`` path is planned over: the free space of the current world as the laser sees it
         (``waypoint_map="laser"``, :meth:`~uncertnav_env.world.model.World.seen_by_laser`) or the true one
-        (``"true"``); built on first use per world (about 20 ms for a university floor; once per floor of a
-        procedural pool, shared by the envs of the process)."""
+        (``"true"``), built on first use per world (about 20 ms for a university floor; once per floor of a
+        procedural pool, shared by the envs of the process); or the layered costmap of a collision-benchmark
+        map (:func:`~uncertnav_env.envs.tasks.costmap_plan`: read from the prior-map cache or built into it on
+        first use, then shared by the envs of the process)."""
         if self.waypoint_map == "true":
             return self.free_space
         if self._plan is None or self._plan[0] is not self.world:
-            if self._pool is not None:
+            if self._prior_map:
+                space = costmap_plan(self.world, self.waypoint_map, self.weights, self.robot_config.radius)
+            elif self._pool is not None:
                 space = self._pool.seen_free_space(self._pool_floor)
             else:
                 space = seen_free_space(self.world, self.lidar_config.height, self.robot_config)
@@ -496,6 +530,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self._goal_field = self.free_space.goal_field(self._goal, pose[:2])
         if self.waypoint is not None:
             self._plan_field = self.plan_space.goal_field(self._goal, pose[:2])
+            self._waypoint_cells = round(self.waypoint / self._plan_field.resolution)
         self._potential = self._goal_field(pose) if self.progress_mode == "geodesic" else self._goal_distance
         self._noise_key[0], self._noise_count[0] = draw_key(self.np_random), 0
         self._success = False
@@ -643,9 +678,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         }
         return obs, info
 
-    def plan_target(self, pose: np.ndarray) -> tuple[float, float]:
-        """The ``waypoint`` channel's point (x [m], y [m]) for the robot at ``pose`` (see Observation Space)."""
-        return self._plan_field.waypoint(pose, self._waypoint_cells)
+    def plan_target(self, pose: np.ndarray) -> np.ndarray:
+        """The ``waypoint`` channel's point ``(2,)`` float64 (x [m], y [m]) for the robot at ``pose`` (x [m],
+        y [m], yaw [rad]) on the plan to this episode's goal (see Observation Space); the native vector env calls
+        it for each robot."""
+        if self._plan_field is None:
+            raise RuntimeError("UncertNavEnv.plan_target: needs waypoint= and a reset() first")
+        return np.array(self._plan_field.waypoint(pose, self._waypoint_cells))
 
     @property
     def last_scan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
