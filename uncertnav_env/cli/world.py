@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -21,14 +22,28 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--invisible", type=Path, help="map YAML (same grid) of the obstacles the laser misses")
     c.add_argument("--invisible-material", default="glass",
                    help="glass (specular, full height) or an opaque material (a slab at 0.70-0.75 m)")  # fmt: skip
-    c.add_argument(
-        "--unknown", choices=["solid", "free"], default="solid", help="unknown cells (default solid)"
-    )
+    c.add_argument("--unknown", choices=["solid", "near-free", "free"], default="solid",
+                   help="unknown cells: solid (default), free, or near-free: free within --unknown-margin of "
+                        "known free space, solid beyond")  # fmt: skip
+    c.add_argument("--unknown-margin", type=_metres, metavar="METRES",
+                   help="for --unknown near-free: how far [m] from known free space unknown cells are free "
+                        "(default 0.3)")  # fmt: skip
     c.add_argument("--goals", type=Path, help="goals file (uncertnav-goals YAML); default 8 spread goals")
     c.add_argument("--name", help="world name (default: the map's file name)")
     c.add_argument("--out", type=Path, required=True, help="world file to write (YAML)")
     add_debug(c)
     return p
+
+
+def _metres(text: str) -> float:
+    """A distance [m] >= 0 (the ``--unknown-margin`` value)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of metres >= 0, got {text!r}")
+    return value
 
 
 @reports_user_errors(PROG)
@@ -37,9 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     from uncertnav_env.world.from_map import from_ros_map
 
     args = parser().parse_args(argv)
+    if args.unknown_margin is not None and args.unknown != "near-free":
+        raise ValueError(
+            f"--unknown-margin applies to --unknown near-free only, not --unknown {args.unknown}"
+        )
     with OutputLock(check_file(args.out), PROG):
         world = from_ros_map(args.slam, args.invisible, invisible_material=args.invisible_material,
-                             unknown=args.unknown, goals=args.goals, name=args.name)  # fmt: skip
+                             unknown=args.unknown, unknown_margin=args.unknown_margin, goals=args.goals,
+                             name=args.name)  # fmt: skip
         save_world(world, args.out)
     print(f"wrote {args.out}: {len(world.solids)} solids, {len(world.goals)} goals; "
           f"gym.make('UncertNav-v0', world={str(args.out)!r})")  # fmt: skip

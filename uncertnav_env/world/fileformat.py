@@ -416,15 +416,8 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
         raise top.error("obstacles", f"expected a non-empty list, got {raw_obstacles!r}")
     solids: list[Solid] = []
     for i, raw in enumerate(raw_obstacles):
-        f = _Fields(raw, source, f"obstacles[{i}]")
-        kind = f.get("kind")
-        if kind not in OBSTACLE_KINDS:
-            raise f.error("kind", f"unknown kind {kind!r} (known: {', '.join(OBSTACLE_KINDS)})")
-        built = OBSTACLE_KINDS[kind](f, i)
-        f.finish()
-        if kind != "block":  # a block is its polygon, whose points _points has checked
-            _check_extent(built, source, f"obstacles[{i}]")
-        solids += built
+        block = _map_block(raw, i)
+        solids += [block] if block is not None else _obstacle_solids(raw, source, i)
         if len(solids) > MAX_SOLIDS:
             raise WorldFileError(
                 source, f"obstacles[{i}]", f"the world exceeds the limit of {MAX_SOLIDS} solids here"
@@ -446,6 +439,50 @@ def world_from_dict(data: Any, source: str = "<memory>") -> World:
         spec=dict(data),
         source=source,
     )
+
+
+def _obstacle_solids(raw: Any, source: str, idx: int) -> list[Solid]:
+    """The solids obstacle ``raw`` (``obstacles[idx]``) builds, its fields read and checked one by one."""
+    f = _Fields(raw, source, f"obstacles[{idx}]")
+    kind = f.get("kind")
+    if kind not in OBSTACLE_KINDS:
+        raise f.error("kind", f"unknown kind {kind!r} (known: {', '.join(OBSTACLE_KINDS)})")
+    built = OBSTACLE_KINDS[kind](f, idx)
+    f.finish()
+    if kind != "block":  # a block is its polygon, whose points _points has checked
+        _check_extent(built, source, f"obstacles[{idx}]")
+    return built
+
+
+_MAP_BLOCK_FIELDS = frozenset({"kind", "polygon", "height", "z_min", "material"})
+
+
+def _map_block(raw: Any, idx: int) -> Solid | None:
+    """The solid of obstacle ``raw`` when it is a block such as a map-derived world is made of (tens of
+    thousands): plain values, an axis-aligned rectangle within :data:`MAX_COORDINATE`, a valid height, z_min and
+    material; built as :func:`_build_block` builds it, without its field-by-field reading. None for anything
+    else: the general path reads it and names what is wrong."""
+    if type(raw) is not dict or raw.get("kind") != "block" or not raw.keys() <= _MAP_BLOCK_FIELDS:
+        return None
+    polygon = raw.get("polygon")
+    if type(polygon) is not list or len(polygon) != 4 or not _plain_pairs(polygon):
+        return None
+    (ax, ay), (bx, by), (cx, cy), (dx, dy) = polygon
+    flat_first = ay == by and bx == cx and cy == dy and dx == ax and ax != bx and by != cy
+    if not (flat_first or (ax == bx and by == cy and cx == dx and dy == ay and ay != by and bx != cx)):
+        return None  # not an axis-aligned rectangle: _convex_turn or GEOS decides
+    if not all(abs(v) <= MAX_COORDINATE for v in (ax, ay, cx, cy)):  # NaN and inf fail too
+        return None
+    height, z_min = raw.get("height", 1.0), raw.get("z_min", 0.0)
+    material = raw.get("material", "concrete")
+    if not (is_number(height) and is_number(z_min) and 0 <= z_min < height) or type(material) is not str:
+        return None
+    if material not in MATERIALS:
+        return None
+    points = np.array(polygon, dtype=np.float64)
+    if (bx - ax) * (cy - by) - (by - ay) * (cx - bx) < 0:  # clockwise (as _convex_turn finds)
+        points = points[::-1].copy()
+    return Solid(points, material, float(z_min), float(height), idx, "block")
 
 
 def _check_clearance(solids: list[Solid], checks: list[tuple[str, tuple]], source: str) -> None:

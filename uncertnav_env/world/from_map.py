@@ -6,7 +6,11 @@ hand-annotated ground truth of the benchmark's external-maps mode) into a :class
 
 * occupied cells of the SLAM map (ROS value 100) become opaque ``block`` obstacles (``concrete``, ``height``);
 * unknown cells (-1) become solid too (``unknown="solid"``, the default: the robot cannot leave the mapped
-  building) or stay free (``unknown="free"``);
+  building), stay free (``unknown="free"``: the robot may drive out of the building through unmapped space), or,
+  in between, stay free only near known free space (``unknown="near-free"``: an unknown cell whose centre lies
+  within ``unknown_margin`` metres, :data:`UNKNOWN_MARGIN` by default, of the centre of a free cell is free,
+  the rest solid): the patches a SLAM run never saw inside corridors and rooms (up to twice the margin wide
+  between free cells) open up, while the robot gets no further than the margin into unmapped space;
 * occupied cells of ``invisible`` that the SLAM map does not mark become ``invisible_material`` blocks: glass is
   specular over the full height (the lidar sees it only head-on), any other material a 5 cm slab from 0.70 to
   0.75 m, above the scan plane (a table top the beam passes under, which the robot still hits).
@@ -14,12 +18,14 @@ hand-annotated ground truth of the benchmark's external-maps mode) into a :class
 Cells are merged into rectangles (runs along each row, stacked while consecutive rows repeat them), so a wall of
 one-cell-thick pixels is one block per straight stretch. Goals come from a goals file (``goals``, the
 benchmark's format) or are spread over the free space reachable from the first one (farthest-point sampling);
-the start is the first goal, heading +x.
+the start is the first goal, heading +x. A goal or start that the world refuses (too close to a solid,
+unreachable) but that a mode with less unknown space solid accepts is refused with a message naming that mode.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
@@ -27,6 +33,7 @@ import numpy as np
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.rosmap import RosMap, read_ros_map
+from uncertnav_env.validate import is_number
 from uncertnav_env.world.fileformat import WorldFileError, load_goals, world_from_dict
 from uncertnav_env.world.model import MATERIALS, World
 from uncertnav_env.world.reachability import check_reachable
@@ -35,6 +42,11 @@ TOP_Z = (0.70, 0.75)
 """Height interval [m] of invisible cells of an opaque material: a table top above the 0.3 m scan plane."""
 AUTO_GOALS = 8
 """Goals placed when no goals file is given."""
+UNKNOWN_MODES = ("solid", "near-free", "free")
+"""What ``unknown`` cells become (module docstring), from the most to the least solid."""
+UNKNOWN_MARGIN = 0.3
+"""Default ``unknown_margin`` [m] of ``unknown="near-free"``: unknown strips up to 0.6 m wide between free cells
+open up; the robot (radius 0.18 m) gets at most 0.3 m into unmapped space."""
 
 
 def rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -62,12 +74,14 @@ def from_ros_map(
     invisible: str | os.PathLike[str] | None = None,
     *,
     invisible_material: str = "glass",
-    unknown: Literal["solid", "free"] = "solid",
+    unknown: Literal["solid", "near-free", "free"] = "solid",
+    unknown_margin: float | None = None,
     goals: str | os.PathLike[str] | None = None,
     height: float = 2.5,
     name: str | None = None,
 ) -> World:
-    """The world of the ROS map ``slam`` (module docstring); errors name the file and the field."""
+    """The world of the ROS map ``slam`` (module docstring); errors name the file and the field.
+    ``unknown_margin`` [m] applies to ``unknown="near-free"`` only (default :data:`UNKNOWN_MARGIN`)."""
     slam_map = read_ros_map(slam)
     values = slam_map.ros_values()
     grid = slam_map.grid
@@ -75,40 +89,107 @@ def from_ros_map(
         raise ValueError(
             f"invisible_material: unknown {invisible_material!r} (known: {', '.join(MATERIALS)})"
         )
-    if unknown not in ("solid", "free"):
-        raise ValueError(f"unknown: expected 'solid' or 'free', got {unknown!r}")
-    opaque = (values == 100) | ((values < 0) if unknown == "solid" else False)
-    hidden = np.zeros_like(opaque)
+    margin = _unknown_margin(unknown, unknown_margin)
+    seen = np.zeros_like(values, dtype=bool)
     if invisible is not None:
         gt = read_ros_map(invisible)
         if gt.grid != grid:
             raise WorldFileError(
                 str(invisible), "grid", f"{gt.grid} differs from the SLAM map's {grid} ({slam})"
             )
-        hidden = (gt.ros_values() == 100) & ~opaque
-    obstacles = _blocks(opaque, grid, "concrete", 0.0, height) + _blocks(
-        hidden, grid, invisible_material, *((0.0, height) if invisible_material == "glass" else TOP_Z)
-    )
-    if not obstacles:
-        raise WorldFileError(str(slam), "image", "no occupied cell: nothing to simulate")
-    goal_list = (
-        [{"name": g.name, "xy": list(g.xy)} for g in load_goals(goals)]
-        if goals is not None
-        else _spread_goals(opaque | hidden, grid, str(slam))
-    )
+        seen = gt.ros_values() == 100
+    goal_list = None if goals is None else [{"name": g.name, "xy": list(g.xy)} for g in load_goals(goals)]
     spec: dict[str, Any] = {
         "format": "uncertnav-world",
         "version": 1,
         "name": name or Path(slam).stem,
         "description": f"converted from the ROS map {Path(slam).name}"
         + (f" with the invisible obstacles of {Path(invisible).name}" if invisible else ""),
-        "start": {"xy": goal_list[0]["xy"], "yaw_deg": 0.0},
-        "goals": goal_list,
-        "obstacles": obstacles,
     }
-    world = world_from_dict(spec, source=str(slam))
-    check_reachable(world)  # UnreachableError lists goals the robot cannot reach
-    return world
+
+    def convert(mode: str, margin: float | None) -> World:
+        opaque = (values == 100) | unknown_solid(values, grid.resolution, mode, margin)
+        hidden = seen & ~opaque
+        obstacles = _blocks(opaque, grid, "concrete", 0.0, height) + _blocks(
+            hidden, grid, invisible_material, *((0.0, height) if invisible_material == "glass" else TOP_Z)
+        )
+        if not obstacles:
+            raise WorldFileError(str(slam), "image", "no occupied cell: nothing to simulate")
+        places = goal_list if goal_list is not None else _spread_goals(opaque | hidden, grid, str(slam))
+        world = world_from_dict(
+            {
+                **spec,
+                "start": {"xy": places[0]["xy"], "yaw_deg": 0.0},
+                "goals": places,
+                "obstacles": obstacles,
+            },
+            source=str(slam),
+        )
+        check_reachable(world)  # UnreachableError lists goals the robot cannot reach
+        return world
+
+    try:
+        return convert(unknown, margin)
+    except WorldFileError as exc:
+        if unknown != "free" and exc.field_path.startswith(("goals", "start")):
+            _hint_unknown_mode(exc, unknown, margin, convert)
+        raise
+
+
+def _unknown_margin(unknown: str, margin: float | None) -> float | None:
+    """The margin [m] of ``unknown="near-free"`` (None for the other modes); ValueError naming the value."""
+    if unknown not in UNKNOWN_MODES:
+        raise ValueError(f"unknown: expected one of {', '.join(map(repr, UNKNOWN_MODES))}, got {unknown!r}")
+    if unknown != "near-free":
+        if margin is not None:
+            raise ValueError(f"unknown_margin: applies to unknown='near-free' only, not unknown={unknown!r}")
+        return None
+    if margin is None:
+        return UNKNOWN_MARGIN
+    if not is_number(margin, numpy=True) or margin < 0:
+        raise ValueError(f"unknown_margin: expected a number of metres >= 0, got {margin!r}")
+    return float(margin)
+
+
+def unknown_solid(values: np.ndarray, resolution: float, unknown: str, margin: float | None) -> np.ndarray:
+    """Bool mask of the unknown cells (ROS value -1) of ``values`` that become solid under ``unknown``: all of
+    them (``"solid"``), none (``"free"``), or those whose centre lies farther than ``margin`` [m] (to 1 nm) from
+    the centre of every free cell (value 0; ``"near-free"``, the distance measured straight, across walls too)."""
+    cells = values < 0
+    if unknown == "free":
+        return np.zeros_like(cells)
+    free = values == 0
+    if unknown == "near-free" and free.any():
+        from scipy import ndimage
+
+        cells &= ndimage.distance_transform_edt(~free) * resolution > margin + 1e-9  # 6 x 0.05 is 0.3
+    return cells
+
+
+def _hint_unknown_mode(
+    exc: WorldFileError, unknown: str, margin: float | None, convert: Callable[[str, float | None], World]
+) -> None:
+    """Append to ``exc`` (a refused goal or start) the first mode with less unknown space solid than
+    ``unknown`` that accepts every goal and the start, if any: unknown cells were then what refused them."""
+    tries = ([("near-free", UNKNOWN_MARGIN)] if unknown == "solid" else []) + [("free", None)]
+    for mode, mode_margin in tries:
+        try:
+            convert(mode, mode_margin)
+        except WorldFileError:
+            continue
+        if mode == "near-free":
+            option = (
+                f"--unknown near-free (unknown='near-free': unknown cells within {UNKNOWN_MARGIN:g} m of known "
+                f"free space are free)"
+            )
+            larger = ""
+        else:
+            option = "--unknown free (unknown='free': every unknown cell is free)"
+            larger = (
+                f"; --unknown near-free with an --unknown-margin above {margin or UNKNOWN_MARGIN:g} m may too"
+            )
+        exc.args = (f"{exc.args[0]}; unknown map cells are in the way: with {option} they pass{larger}",)
+        return
 
 
 def _blocks(mask: np.ndarray, grid: GridSpec, material: str, z_min: float, height: float) -> list[dict]:
