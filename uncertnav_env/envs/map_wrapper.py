@@ -2,7 +2,9 @@
 robot's own scans, and an egocentric crop of it added to the observation as key ``"map"``.
 
 :class:`UncertaintyMapWrapper` wraps a single env, :class:`UncertaintyMapVectorWrapper` the native vector env
-(:mod:`uncertnav_env.envs.vector`); both keep one :class:`RobotMap` per robot.
+(:mod:`uncertnav_env.envs.vector`); both keep one map per robot in a :class:`~uncertnav_env.mapping.batch.MapBatch`,
+whose single kernel call per step updates every robot's map with its scan and writes every crop (over the vector
+env's ``threads``).
 
 ``"map"`` is ``Box(0, 255, (1, S, S), uint8)``, a channel-first image as CNN policies expect
 (Stable-Baselines3's ``is_image_space``): ``round(255 * P(occupied))``, 128 where unknown, of the egocentric
@@ -21,7 +23,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
-from uncertnav_env.mapping.crop import egocentric_crop
+from uncertnav_env.mapping.batch import MapBatch
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.mapping.spline import SplineModel
 from uncertnav_env.mapping.uncertainty_map import UncertaintyMap
@@ -33,6 +35,8 @@ SPLINE_OF = {name: kind.spline for name, kind in ESTIMATORS.items() if kind.spli
 """The measurement-model spline of each env ``uncertainty`` channel (MC Dropout's std is a Gaussian scale)."""
 MIN_UNCERTAINTY = 1e-6
 """Floor [m] on u-hat: an estimator output rounded to 0 must not divide by zero."""
+_ONE = np.zeros(1, dtype=np.int64)
+"""The robot index of the single-env wrapper's one-robot :class:`RobotMaps`."""
 
 
 @dataclass(frozen=True)
@@ -93,35 +97,36 @@ class MapConfig:
         return spaces.Box(0, 255, (1, self.crop_size, self.crop_size), np.uint8)
 
 
-class RobotMap:
-    """One robot's online uncertainty map and its crop."""
+class RobotMaps:
+    """The online uncertainty maps of ``n`` robots of one env family and their crops (one kernel call a step)."""
 
-    def __init__(self, config: MapConfig):
+    def __init__(self, config: MapConfig, base: Any, n: int, threads: int = 1):
+        """``base``: an UncertNavEnv (the lidar, the same for every robot)."""
         self.config = config
-        self.map: UncertaintyMap | None = None
-        self.world: World | None = None
+        c = config
+        self.batch = MapBatch(n, c.resolution, c.alpha, c.model, c.crop_size, c.crop_resolution, threads)
+        self.beam_angles = np.asarray(base.lidar_config.beam_angles, dtype=np.float64)
+        self.max_range = float(base.lidar_config.max_range)
+        self._worlds: list[World | None] = [None] * n
 
-    def clear(self, world: World) -> None:
-        """Forget every scan (a new grid around ``world`` when it changed: procedural floors)."""
-        if self.map is None or world is not self.world:
-            grid = GridSpec.around(world.bounds, resolution=self.config.resolution, margin=self.config.margin)
-            self.map = UncertaintyMap(grid, alpha=self.config.alpha, model=self.config.model)
-            self.world = world
+    def clear(self, i: int, world: World) -> None:
+        """Robot ``i`` forgets every scan (a new grid around ``world`` when it changed: procedural floors)."""
+        if world is not self._worlds[i]:
+            c = self.config
+            self.batch.reset(i, GridSpec.around(world.bounds, resolution=c.resolution, margin=c.margin))
+            self._worlds[i] = world
         else:
-            self.map.reset()
+            self.batch.reset(i, self.batch.maps[i].grid)
 
-    def update(self, env: Any, out: np.ndarray, final: tuple | None = None) -> np.ndarray:
-        """Integrate the last scan of ``env`` (an UncertNavEnv; or the ``final`` ``(pose, scan)`` of its
-        episode) and write the crop ``(1, S, S)`` into ``out``."""
-        pose, (x, y, y_hat, u_hat) = (env.physics.pose, env.last_scan) if final is None else final
+    def update(self, robots: np.ndarray, poses: np.ndarray, scans: tuple) -> np.ndarray:
+        """Integrate scan ``r`` (``scans = (x, y, y_hat, u_hat)``, rows (B,) float32 [m]) taken at ``poses[r]``
+        into the map of robot ``robots[r]``; returns the crops ``(R, 1, S, S)`` uint8."""
+        _, y, y_hat, u_hat = scans
         if self.config.source == "estimate":
             u = np.maximum(u_hat, MIN_UNCERTAINTY)
         else:
             y_hat, u = y, self.config.oracle_uncertainty
-        self.map.integrate(pose, env.lidar.beam_angles, y_hat, u, env.lidar_config.max_range)
-        c = self.config
-        egocentric_crop(self.map.log_odds, self.map.grid, pose, c.crop_size, c.crop_resolution, out[0])
-        return out
+        return self.batch.update(robots, poses, self.beam_angles, y_hat, u, self.max_range)
 
 
 class UncertaintyMapWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -166,14 +171,15 @@ class UncertaintyMapWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             oracle_uncertainty=oracle_uncertainty, margin=margin,
         )  # fmt: skip
         self.observation_space = spaces.Dict({**env.observation_space.spaces, "map": self.config.space})
-        self.robot_map = RobotMap(self.config)
+        self.robot_maps = RobotMaps(self.config, env.unwrapped, 1)
 
     @property
     def uncertainty_map(self) -> UncertaintyMap:
         """The map being built (valid after the first reset)."""
-        if self.robot_map.map is None:
+        m = self.robot_maps.batch.maps[0]
+        if m is None:
             raise RuntimeError("UncertaintyMapWrapper: call reset() first")
-        return self.robot_map.map
+        return m
 
     @property
     def grid(self) -> GridSpec:
@@ -187,7 +193,7 @@ class UncertaintyMapWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        self.robot_map.clear(self.env.unwrapped.world)
+        self.robot_maps.clear(0, self.env.unwrapped.world)
         return self._observe(obs), info
 
     def step(self, action):
@@ -195,8 +201,9 @@ class UncertaintyMapWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._observe(obs), reward, terminated, truncated, info
 
     def _observe(self, obs: dict) -> dict:
-        crop = np.empty(self.config.space.shape, np.uint8)
-        return {**obs, "map": self.robot_map.update(self.env.unwrapped, crop)}
+        base = self.env.unwrapped
+        scans = tuple(None if s is None else s[None] for s in base.last_scan)
+        return {**obs, "map": self.robot_maps.update(_ONE, base.physics.pose[None], scans)[0]}
 
 
 class UncertaintyMapVectorWrapper(gym.vector.VectorWrapper):
@@ -223,8 +230,15 @@ class UncertaintyMapVectorWrapper(gym.vector.VectorWrapper):
             {**env.single_observation_space.spaces, "map": self.config.space}
         )
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
-        self.robot_maps = [RobotMap(self.config) for _ in range(self.num_envs)]
+        threads = base.threads  # the env's numba threads (its LidarBatch's)
+        self.robot_maps = RobotMaps(self.config, base.envs[0], self.num_envs, threads)
+        self._all = np.arange(self.num_envs)
         self._starts = np.zeros(self.num_envs, dtype=bool)
+
+    @property
+    def uncertainty_maps(self) -> list[UncertaintyMap]:
+        """The map of every robot (valid after the first reset)."""
+        return self.robot_maps.batch.maps
 
     def reset(self, *, seed=None, options=None):
         obs, infos = self.env.reset(seed=seed, options=options)
@@ -237,23 +251,22 @@ class UncertaintyMapVectorWrapper(gym.vector.VectorWrapper):
         done = terminated | truncated
         base = self.env.unwrapped
         if base.autoreset_mode == AutoresetMode.SAME_STEP:
-            for i in np.flatnonzero(done):  # the map of the episode that just ended, then the new episode's
-                crop = np.empty(self.config.space.shape, np.uint8)
-                final = base.final_scans[int(i)]
-                infos["final_obs"][i]["map"] = self.robot_maps[i].update(base.envs[i], crop, final)
+            ended = np.flatnonzero(done)
+            if ended.size:  # the map of the episode that just ended, then the new episode's
+                finals = [base.final_scans[int(i)] for i in ended]
+                rows = zip(*(scan for _, scan in finals), strict=True)
+                scans = tuple(None if s[0] is None else np.stack(s) for s in rows)
+                crops = self.robot_maps.update(ended, np.stack([pose for pose, _ in finals]), scans)
+                for j, i in enumerate(ended):
+                    infos["final_obs"][i]["map"] = crops[j]
             starts = done
         else:
             starts = self._starts  # the robots that ended last step were reset in this one
-        obs = self._observe(obs, starts)
-        if base.autoreset_mode != AutoresetMode.SAME_STEP:
             self._starts = done.copy()
-        return obs, rewards, terminated, truncated, infos
+        return self._observe(obs, starts), rewards, terminated, truncated, infos
 
     def _observe(self, obs: dict, starts: np.ndarray) -> dict:
-        envs = self.env.unwrapped.envs
-        maps = np.empty((self.num_envs, *self.config.space.shape), np.uint8)
-        for i, (robot_map, env) in enumerate(zip(self.robot_maps, envs, strict=True)):
-            if starts[i]:
-                robot_map.clear(env.world)
-            robot_map.update(env, maps[i])
-        return {**obs, "map": maps}
+        base = self.env.unwrapped
+        for i in np.flatnonzero(starts).tolist():
+            self.robot_maps.clear(i, base.envs[i].world)
+        return {**obs, "map": self.robot_maps.update(self._all, base.poses, base.last_scans)}

@@ -170,6 +170,11 @@ class UncertNavVectorEnv(VectorEnv):
         """``SameStep`` mode: robot index -> ``(pose, (x, y, y_hat, u_hat))`` its episode ended with."""
 
     @property
+    def threads(self) -> int:
+        """Threads of the batched kernels and network forward (the ``threads`` argument, resolved)."""
+        return self._batch.threads
+
+    @property
     def estimator(self):
         """The estimator shared by all robots (loaded on first use, like the single env's)."""
         est = self.envs[0].estimator

@@ -113,15 +113,20 @@ class UncertaintyMap:
         )
         if not (np.all(np.isfinite(u)) and np.all(u > 0.0)):
             raise ValueError("UncertaintyMap.integrate: u_hat must be finite and > 0 [m]")
-        g, s = self.grid, self.spline
-        longest = float(min(np.max(y + 2.0 * s.support * u), max_range)) if y.size else 0.0
-        cap = buffer_size(longest, g.resolution)
-        m_low, m_high = (self.alpha * math.log(c / (1.0 - c)) for c in self.clamp)
+        g = self.grid
+        longest = float(min(np.max(y + 2.0 * self.spline.support * u), max_range)) if y.size else 0.0
         ox, oy = g.origin
         _integrate_scans(
-            self.log_odds, poses, angles, y, u, float(max_range), ox, oy, g.resolution,
-            self._table, -s.support, 2.0 * s.support, m_low, m_high, cap,
+            self.log_odds, poses, angles, y, u, float(max_range), ox, oy, g.resolution, *self.beam_model,
+            buffer_size(longest, g.resolution),
         )  # fmt: skip
+
+    @property
+    def beam_model(self) -> tuple[np.ndarray, float, float, float, float]:
+        """What the kernels need of one beam's log-odds: ``(table, t0, t_end, m_low, m_high)``, the alpha-scaled
+        log-odds of eq. 7 sampled on ``t in [t0, t_end]`` and the clamp of ``o`` in alpha-scaled log-odds."""
+        m_low, m_high = (self.alpha * math.log(c / (1.0 - c)) for c in self.clamp)
+        return self._table, -self.spline.support, 2.0 * self.spline.support, m_low, m_high
 
     def beam_log_odds(self, t: np.ndarray) -> np.ndarray:
         """The alpha-scaled log-odds one beam adds to a cell at ``t = (d - y_hat) / u_hat`` (elementwise):
@@ -145,38 +150,54 @@ class UncertaintyMap:
 def _integrate_scans(
     log_odds, poses, angles, y_hat, u_hat, max_range, ox, oy, res, table, t0, t_end, m_low, m_high, cap
 ):
-    """Algorithm 1's loops over poses, beams and traversed cells (see module docstring).
-
-    ``table`` holds the alpha-scaled log-odds of eq. 7 sampled uniformly on ``t in [t0, t_end]``; each sample
-    is clamped to ``[m_low, m_high]`` (the clamp of ``o``, in alpha-scaled log-odds).
-    """
-    rows, cols = log_odds.shape
+    """Algorithm 1 for the scans ``y_hat[p], u_hat[p]`` (rows (N,) [m]) taken at ``poses[p]``, in order."""
     out_r = np.empty(cap, np.int64)
     out_c = np.empty(cap, np.int64)
     out_d = np.empty(cap)
+    for p in range(poses.shape[0]):
+        integrate_scan(
+            log_odds, poses[p], angles, y_hat[p], u_hat[p], max_range, ox, oy, res, table, t0, t_end, m_low,
+            m_high, out_r, out_c, out_d,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def integrate_scan(
+    log_odds, pose, angles, y_hat, u_hat, max_range, ox, oy, res, table, t0, t_end, m_low, m_high, out_r, out_c,
+    out_d,
+):  # fmt: skip
+    """Algorithm 1's loops over the beams of one scan and their traversed cells (see module docstring), adding to
+    ``log_odds`` (its grid's lower-left corner at ``(ox, oy)`` [m], cells of ``res`` [m]).
+
+    ``pose`` (3,) ``(x [m], y [m], yaw [rad])``; ``angles``, ``y_hat``, ``u_hat`` (N,) float64 [rad], [m], [m];
+    ``table`` holds the alpha-scaled log-odds of eq. 7 sampled uniformly on ``t in [t0, t_end]``; each sample is
+    clamped to ``[m_low, m_high]`` (the clamp of ``o``, in alpha-scaled log-odds); ``out_r``, ``out_c``,
+    ``out_d`` are the traversal's buffers (:func:`~uncertnav_env.mapping.traversal.buffer_size` of the longest
+    beam).
+    """
+    rows, cols = log_odds.shape
     inv_h = (table.shape[0] - 1) / (t_end - t0)
     last = table.shape[0] - 2
-    for p in range(poses.shape[0]):
-        px, py, yaw = poses[p, 0], poses[p, 1], poses[p, 2]
-        for b in range(angles.shape[0]):
-            y = y_hat[p, b]
-            u = u_hat[p, b]
-            theta = yaw + angles[b]
-            d_free = y + t0 * u  # up to here H = 0: clamped to m_low
-            d_end = y + t_end * u  # from here on H = 0.5: no information
-            scale = inv_h / u
-            n = traverse(
-                px, py, math.cos(theta), math.sin(theta), min(d_end, max_range), ox, oy, res, rows, cols,
-                out_r, out_c, out_d,
-            )  # fmt: skip
-            for i in range(n):
-                d = out_d[i]
-                if d <= d_free:
-                    m = m_low
-                elif d >= d_end:
-                    continue
-                else:
-                    x = (d - d_free) * scale  # = (t - t0) * inv_h with t = (d - y) / u
-                    k = min(int(x), last)
-                    m = min(max(table[k] + (x - k) * (table[k + 1] - table[k]), m_low), m_high)
-                log_odds[out_r[i], out_c[i]] += m
+    px, py, yaw = pose[0], pose[1], pose[2]
+    for b in range(angles.shape[0]):
+        y = y_hat[b]
+        u = u_hat[b]
+        theta = yaw + angles[b]
+        d_free = y + t0 * u  # up to here H = 0: clamped to m_low
+        d_end = y + t_end * u  # from here on H = 0.5: no information
+        scale = inv_h / u
+        n = traverse(
+            px, py, math.cos(theta), math.sin(theta), min(d_end, max_range), ox, oy, res, rows, cols,
+            out_r, out_c, out_d,
+        )  # fmt: skip
+        for i in range(n):
+            d = out_d[i]
+            if d <= d_free:
+                m = m_low
+            elif d >= d_end:
+                continue
+            else:
+                x = (d - d_free) * scale  # = (t - t0) * inv_h with t = (d - y) / u
+                k = min(int(x), last)
+                m = min(max(table[k] + (x - k) * (table[k + 1] - table[k]), m_low), m_high)
+            log_odds[out_r[i], out_c[i]] += m

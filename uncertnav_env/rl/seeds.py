@@ -32,6 +32,7 @@ from uncertnav_env.outpaths import OutputLock, check_entries, check_folder
 from uncertnav_env.rl.checkpoints import read_json_object
 from uncertnav_env.rl.config import TrainConfig
 from uncertnav_env.rl.training import run_state, train
+from uncertnav_env.safe_io import parse_json
 from uncertnav_env.validate import is_int
 
 GROUP_FILE = "seeds.json"
@@ -229,7 +230,7 @@ _WORKER = "import sys; from uncertnav_env.rl.seeds import run_worker; sys.exit(r
 def run_worker(job: str) -> int:
     """A worker process's training of one seed (``job``: JSON of ``config``, ``out``, ``resume`` and
     ``time_limit_s``): 0 when done, 2 with the message of a ValueError or OSError on stderr, 130 after Ctrl-C."""
-    spec = json.loads(job)
+    spec = parse_json(job, "the seed worker's job")
     config = None if spec["resume"] else TrainConfig.from_dict(spec["config"])
     try:
         train(config, spec["out"], resume=spec["resume"], progress=False, time_limit_s=spec["time_limit_s"])

@@ -41,7 +41,7 @@ from uncertnav_env.mapping.rosmap import RosMap
 from uncertnav_env.models.registry import weights_files
 from uncertnav_env.planning.costmap import CostmapParams
 from uncertnav_env.provenance import file_sha256, package_version
-from uncertnav_env.safe_io import check_archive
+from uncertnav_env.safe_io import check_archive, parse_json
 from uncertnav_env.survey.mapping_run import SurveyConfig, layered_costs, survey_world
 from uncertnav_env.survey.methods import METHODS, MapMethod
 from uncertnav_env.world.model import World
@@ -269,7 +269,7 @@ def _read(world: World, m: MapMethod, key: str, path: Path, quiet: bool = False)
 def _parse(world: World, m: MapMethod, key: str, path: Path) -> PriorMap:
     check_archive(path, limit=_MAX_UNPACKED)
     with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"][()]))
+        meta = parse_json(str(data["meta"][()]), f"{path} meta")
         names = ["slam"] if m.estimator is None else ["slam", "layer"]
         if sorted(data.files) != sorted(["meta", *names]):
             raise ValueError(f"holds {sorted(data.files)}")
