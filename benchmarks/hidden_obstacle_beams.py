@@ -107,15 +107,60 @@ def vote_breakdown(
     return out
 
 
-def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, min_beams: int) -> dict:
+def touching(world, robot_height: float, lidar_height: float) -> dict[int, list[int]]:
+    """The invisible obstacles of ``world`` in groups that touch, transitively (a glass wall of map cells, a
+    bare pane and its rails): the lowest obstacle index of each group -> its obstacles."""
+    import shapely
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    hidden = world.invisible_solids(robot_height, lidar_height)
+    if not hidden:
+        return {}
+    polygons = [shapely.Polygon(s.polygon) for s in hidden]
+    a, b = shapely.STRtree(polygons).query(polygons, predicate="dwithin", distance=1e-6)
+    ids = sorted({s.obstacle for s in hidden})
+    node = {k: i for i, k in enumerate(ids)}
+    edges = [
+        (node[hidden[i].obstacle], node[hidden[j].obstacle])
+        for i, j in zip(a.tolist(), b.tolist(), strict=True)
+    ]
+    rows, cols = np.array(edges, dtype=np.int64).reshape(-1, 2).T
+    _, label = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(ids),) * 2))
+    groups: dict[int, list[int]] = {}
+    for k, g in zip(ids, label.tolist(), strict=True):
+        groups.setdefault(g, []).append(k)
+    return {members[0]: members for members in groups.values()}
+
+
+GLASS_FIRST = ("bare pane", "glass cells", "glass with mullions", "glass, end mullions")
+"""A group of touching obstacles takes the first of these styles among its members (a pane, not its rail), else
+its first member's."""
+
+
+def per_obstacle(
+    world, scans, estimators: dict, gap: float, tolerance: float, min_beams: int, group: bool = False
+) -> dict:
     """The per-obstacle table of ``scans`` ``(pose (M, 3), x (M, N), y (M, N), lidar, robot)`` in ``world``
-    for ``estimators`` (name -> loaded estimator), and its obstacles pooled by style."""
+    for ``estimators`` (name -> loaded estimator), and its obstacles pooled by style; with ``group``, one row per
+    group of touching invisible obstacles (:func:`touching`; ``obstacle`` its lowest index, ``members`` its
+    size)."""
     from uncertnav_env.world.generate.heldout import obstacle_style
 
     pose, x, y, lidar, robot = scans
     hidden = (x - y) > gap
     obstacle, part, dist = beam_obstacles(world, pose, y, lidar.beam_angles, hidden, robot.height)
-    returns = laser_returns(world, scans, tolerance)
+    returns = Counter(laser_returns(world, scans, tolerance))
+    members = {k: [k] for k in np.unique(obstacle).tolist()}
+    if group:
+        groups = touching(world, robot.height, lidar.height)
+        lead = {k: first for first, group_ in groups.items() for k in group_}
+        obstacle = np.array([lead.get(k, k) for k in obstacle.tolist()], dtype=np.int64)
+        members = {k: groups.get(k, [k]) for k in np.unique(obstacle).tolist()}
+        grouped: Counter = Counter()
+        for k, n in returns.items():
+            grouped[lead.get(k, k)] += n
+        returns = grouped
     y_hidden, x_hidden = y[hidden], x[hidden]
     shares = {}
     for name, est in estimators.items():
@@ -132,7 +177,9 @@ def per_obstacle(world, scans, estimators: dict, gap: float, tolerance: float, m
             continue
         parts, counts = np.unique(part[sel], return_counts=True)
         seen = returns.get(int(k), 0)
-        row = {"obstacle": int(k), "part": str(parts[np.argmax(counts)]), "style": obstacle_style(world, int(k)),
+        styles = [obstacle_style(world, m) for m in members[int(k)]]
+        style = next((s for s in GLASS_FIRST if s in styles), styles[0])
+        row = {"obstacle": int(k), "members": len(styles), "part": str(parts[np.argmax(counts)]), "style": style,
                "beams": int(sel.sum()), "laser_sees": seen / (seen + int(sel.sum()))}  # fmt: skip
         for name, (pulled, missed, (y_hat, u_hat, spline)) in shares.items():
             row[f"{name}_pulled_in"] = float(pulled[sel].mean())
@@ -218,6 +265,8 @@ def main() -> None:
     p.add_argument("--heldout", nargs="*", metavar="NAME",
                    help="also the mapping runs of the generalisation benchmark's held-out worlds (all, or those named)")  # fmt: skip
     p.add_argument("--heldout-only", action="store_true", help="only the held-out worlds (no data needed)")
+    p.add_argument("--group-touching", action="store_true",
+                   help="one row per group of touching invisible obstacles (a wall of glass cells, a pane and its rails)")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/hidden_obstacle_beams.json"))
     args = p.parse_args()
     from uncertnav_env.world.generate.heldout import generalisation_worlds
@@ -240,13 +289,16 @@ def main() -> None:
         sets = {}
         for key, (load, *where) in sources.items():
             world, scans = load(*where)
-            sets[key] = per_obstacle(world, scans, estimators, args.gap, args.tolerance, args.min_beams)
+            sets[key] = per_obstacle(
+                world, scans, estimators, args.gap, args.tolerance, args.min_beams, args.group_touching
+            )
         from uncertnav_env.atomic import atomic_write_text
         from uncertnav_env.models.registry import weights_files
         from uncertnav_env.provenance import provenance
 
         out = {"benchmark": "hidden_obstacle_beams", "provenance": provenance(weights_files(list(ESTIMATORS))),
-               "gap_m": args.gap, "tolerance_m": args.tolerance, "estimators": list(ESTIMATORS), "sets": sets,
+               "gap_m": args.gap, "tolerance_m": args.tolerance, "estimators": list(ESTIMATORS),
+               "grouped": args.group_touching, "sets": sets,
                "wall_s": time.perf_counter() - t0}  # fmt: skip
         atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     for s, r in sets.items():

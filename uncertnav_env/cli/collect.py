@@ -17,6 +17,9 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Record the training and validation sets.")
     p.add_argument("--out", type=Path, default=Path("data"))
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--floors", choices=("diverse", "varied"), default="diverse",
+                   help="generated training floors: the shipped networks' (diverse), or the same beyond the axes "
+                        "(varied: turned, leaning walls, bare and cell glass, cell walls, a quarter converted)")  # fmt: skip
     add_debug(p)
     return p
 
@@ -30,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     files = {f"{split}.npz" for split in ("train", *data.VALIDATION_FLOORS)}
     check_folder(args.out, files, "datasets", default=args.out == p.get_default("out"))
     with OutputLock(args.out, PROG):
-        data.collect_datasets(args.out, seed=args.seed)
+        data.collect_datasets(args.out, seed=args.seed, floors=args.floors)
     return 0
 
 

@@ -55,7 +55,12 @@ from uncertnav_env.physics import Physics
 from uncertnav_env.robot import RobotConfig
 from uncertnav_env.safe_io import check_archive, parse_json
 from uncertnav_env.sensing.lidar import Lidar, LidarConfig
-from uncertnav_env.world.generate.config import DIVERSE_OFFICE, TRAIN_FLOOR_SEED_BASE
+from uncertnav_env.world.generate.config import (
+    DIVERSE_OFFICE,
+    DIVERSE_VARIED_OFFICE,
+    TRAIN_FLOOR_SEED_BASE,
+    without_cells,
+)
 from uncertnav_env.world.generate.office import generate_office
 from uncertnav_env.world.loader import load_world
 from uncertnav_env.world.model import World
@@ -269,14 +274,38 @@ def load_dataset(path: os.PathLike[str] | str) -> ScanDataset:
     return ScanDataset(**{k: raw[k] for k in _ARRAYS}, metadata=metadata)
 
 
-def training_floor(seed: int, index: int) -> World:
+FLOOR_SETS = ("diverse", "varied")
+"""The collector's generated training floors: ``"diverse"`` (:data:`~uncertnav_env.world.generate.DIVERSE_OFFICE`,
+the shipped networks' data) or ``"varied"`` (the same floors beyond the axes,
+:data:`~uncertnav_env.world.generate.config.DIVERSE_VARIED_OFFICE`, every :data:`CONVERTED_EVERY`-th one converted
+the way a real building's maps are)."""
+CONVERTED_EVERY = 4
+"""With ``floors="varied"``, training floors ``index % CONVERTED_EVERY == CONVERTED_EVERY - 1`` are converted
+(:func:`~uncertnav_env.world.generate.convert.converted`)."""
+
+
+def training_floor(seed: int, index: int, floors: str = "diverse") -> World:
     """Generated training floor ``index`` of dataset ``seed``: :func:`~uncertnav_env.world.generate.generate_office`
-    with :data:`~uncertnav_env.world.generate.DIVERSE_OFFICE` on ``default_rng([TRAIN_FLOOR_SEED_BASE + seed,
+    with the configuration of ``floors`` (:data:`FLOOR_SETS`) on ``default_rng([TRAIN_FLOOR_SEED_BASE + seed,
     index])``, i.e. floor ``index`` of procedural floor seed ``TRAIN_FLOOR_SEED_BASE + seed`` (see
-    :data:`~uncertnav_env.world.generate.config.TRAIN_FLOOR_SEED_BASE`)."""
+    :data:`~uncertnav_env.world.generate.config.TRAIN_FLOOR_SEED_BASE`); with ``"varied"`` every
+    :data:`CONVERTED_EVERY`-th floor is generated without cells of its own and converted."""
     if not 0 <= seed < TRAIN_FLOOR_SEED_BASE:
         raise ValueError(f"seed: expected 0 <= seed < {TRAIN_FLOOR_SEED_BASE}, got {seed}")
-    return generate_office(np.random.default_rng([TRAIN_FLOOR_SEED_BASE + seed, index]), DIVERSE_OFFICE)
+    if floors not in FLOOR_SETS:
+        raise ValueError(f"floors: expected one of {', '.join(FLOOR_SETS)}, got {floors!r}")
+    rng = np.random.default_rng([TRAIN_FLOOR_SEED_BASE + seed, index])
+    if floors == "diverse":
+        return generate_office(rng, DIVERSE_OFFICE)
+    if index % CONVERTED_EVERY != CONVERTED_EVERY - 1:
+        return generate_office(rng, DIVERSE_VARIED_OFFICE)
+    import tempfile
+
+    from uncertnav_env.world.generate.convert import converted
+
+    source = generate_office(rng, without_cells(DIVERSE_VARIED_OFFICE))
+    with tempfile.TemporaryDirectory() as folder:
+        return converted(source, rng, folder)
 
 
 def collect_datasets(
@@ -290,22 +319,26 @@ def collect_datasets(
     robot: RobotConfig | None = None,
     drive: DriveConfig | None = None,
     show_progress: bool = True,
+    floors: str = "diverse",
 ) -> dict[str, Path]:
     """Collect and write ``train.npz``, ``val2f.npz`` and ``val3f.npz`` into ``out_dir``; returns the paths.
 
     ``train``: ``generated_share`` of ``n_train`` scans from ``n_generated`` procedural offices
-    (:func:`training_floor`), the rest split evenly over :data:`TRAIN_FLOORS`. ``val2f`` / ``val3f``: ``n_val``
+    (:func:`training_floor` of ``floors``), the rest split evenly over :data:`TRAIN_FLOORS`. ``val2f`` / ``val3f``: ``n_val``
     scans each in :data:`VALIDATION_FLOORS`, from seeds independent of the training ones (the same for a
     ``seed`` whatever the other arguments).
     """
     from tqdm import tqdm
 
+    if floors not in FLOOR_SETS:
+        raise ValueError(f"floors: expected one of {', '.join(FLOOR_SETS)}, got {floors!r}")
     root = np.random.SeedSequence(seed)
     train_seq, val_seq, _ = root.spawn(3)  # the third child seeded the generated floors of format 1 datasets
     n_gen = round(n_train * generated_share) // max(1, n_generated) if n_generated else 0
     n_floor = (n_train - n_gen * n_generated) // len(TRAIN_FLOORS)
+    label = "training_floor" if floors == "diverse" else f"training_floor_{floors}"
     train_worlds = [
-        (f"training_floor({seed}, {i})", lambda i=i: training_floor(seed, i), n_gen)
+        (f"{label}({seed}, {i})", lambda i=i: training_floor(seed, i, floors), n_gen)
         for i in range(n_generated)
     ]
     train_worlds += [(f, lambda f=f: load_world(f), n_floor) for f in TRAIN_FLOORS]

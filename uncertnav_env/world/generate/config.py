@@ -4,7 +4,8 @@ generated floors (:data:`TRAIN_FLOOR_SEED_BASE`). Lengths in metres."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+import math
+from dataclasses import dataclass, fields, replace
 
 from uncertnav_env.robot import ROBOT_RADIUS
 from uncertnav_env.world.fileformat import LEG_INSET
@@ -14,6 +15,20 @@ Range = tuple[float, float]
 
 FLUSH_GAP = 0.05
 """Least gap [m] between a wall and furniture standing against it."""
+SCAN_PLANE = 0.3
+"""Height [m] of the lidar's scan plane the glass frames are built around (``LidarConfig().height``): bottom
+rails stay below it, transoms above it."""
+MIN_CELL_SIZE = 0.02
+"""Smallest ``cell_size`` [m] (a finer grid only costs solids)."""
+MAX_CELL_SIZE = 0.1
+"""Largest ``cell_size`` [m]: a cell wall grows by up to a cell on each side, so door gaps stay passable."""
+_ANGLE_LIMITS = {
+    "rotation_deg": (0.0, 360.0),
+    "partition_slant_deg": (0.0, 30.0),
+    "cross_corridor_slant_deg": (0.0, 45.0),
+    "glass_door_open_deg": (90.0, 180.0),
+}
+"""Bounds [deg] of the angle ranges of :class:`OfficeGenConfig`."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +72,50 @@ class OfficeGenConfig:
     it reaches the scan plane."""
     sill_height: Range = (0.1, 0.5)
     """[m]"""
+    bare_glass_probability: float = 0.0
+    """A glass partition is a bare pane: a ``glass`` block with no mullion, post or sill in the scan plane (the
+    lidar sees it only head-on), with rails above or below the scan plane (``glass_rail_probability``)."""
+    cell_glass_probability: float = 0.0
+    """A glass partition is a run of glass cells, ``cell_size`` squares on the floor's final grid (after the
+    rotation), without mullions: glass as a ROS map converted into a world has it."""
+    glass_rail_probability: float = 0.0
+    """A bare pane or glass door leaf has a metal bottom rail up to ``rail_height``; drawn again, a metal transom
+    at ``transom_height``: frames only below or above the scan plane (invisible to the lidar, solid to the
+    robot)."""
+    rail_height: Range = (0.03, 0.15)
+    """Top [m] of a bottom rail (below :data:`SCAN_PLANE`)."""
+    transom_height: Range = (0.8, 1.1)
+    """Bottom [m] of a transom, 5 cm high (above :data:`SCAN_PLANE`)."""
+    glass_door_probability: float = 0.0
+    """A door onto a corridor (not a crowded one) has an open glass leaf: a bare pane hinged at one jamb,
+    swung into the room."""
+    glass_door_open_deg: Range = (90.0, 170.0)
+    """Opening angle [deg] of a glass door leaf from its closed position: 90 stands it across the wall's line,
+    180 lays it flat against the wall (within [90, 180]: it never narrows the doorway)."""
+    partition_slant_deg: Range = (0.0, 0.0)
+    """Angle [deg] from the perpendicular of the walls between the rooms of a band, drawn per band with a
+    random side (all rooms of a band lean alike: parallelograms); walls and glass meet the fronts at
+    90 deg plus or minus it (at most 30)."""
+    cross_corridor_slant_deg: Range = (0.0, 0.0)
+    """Angle [deg] from the perpendicular of the cross corridor of two-corridor floors, drawn per floor with a
+    random side: a diagonal corridor meeting the main ones in T junctions at that angle, the rooms of the middle
+    band leaning with it (at most 45; narrowed where the floor is too small for it)."""
+    chamfer_probability: float = 0.0
+    """A corner of the floor (other than the start's) is cut off by a diagonal facade wall: corridors, rooms
+    and glass ending on a wall at an angle."""
+    chamfer_leg: Range = (4.0, 10.0)
+    """Lengths [m] of the two legs of a cut corner along the facades, drawn per corner (at most a quarter of
+    the width and 0.45 of the depth)."""
+    rotation_deg: Range = (0.0, 0.0)
+    """Angle [deg] the finished floor is turned by, counter-clockwise about its centre, drawn per floor (within
+    [0, 360]): walls at that angle to the axes of every map grid."""
+    cell_wall_probability: float = 0.0
+    """A wall (facade, partition, frame post or sill) is built of ``cell_size`` cells on the floor's final grid
+    (after the rotation): jagged where it runs off the axes, as a ROS map converted into a world has it."""
+    cell_size: Range = (0.05, 0.05)
+    """Side [m] of the cells of cell walls and cell glass, drawn per floor (at most :data:`MAX_CELL_SIZE`)."""
+    cell_noise_probability: float = 0.0
+    """Probability that a free cell beside a wall of cells is occupied too (the ragged edges of a SLAM map)."""
     tables: tuple[int, int] = (6, 14)
     benches: tuple[int, int] = (3, 8)
     shelves: tuple[int, int] = (1, 4)
@@ -175,6 +234,25 @@ class OfficeGenConfig:
                 "OfficeGenConfig: need n_goals >= 1, goal_clearance >= robot_radius and "
                 "passage >= robot diameter"
             )
+        self._check_beyond_the_axes()
+
+    def _check_beyond_the_axes(self) -> None:
+        """The ranges of the features beyond axis-aligned floors lie within their bounds."""
+        bounds = {
+            **_ANGLE_LIMITS,
+            "rail_height": (0.0, SCAN_PLANE),
+            "transom_height": (SCAN_PLANE, self.wall_height - 0.05),
+            "cell_size": (MIN_CELL_SIZE, MAX_CELL_SIZE),
+            "chamfer_leg": (1.0, math.inf),
+        }
+        open_low = {"rail_height", "transom_height"}  # a rail of height 0, a transom in the scan plane
+        for name, (low, high) in bounds.items():
+            lo, hi = getattr(self, name)
+            if not (low < lo if name in open_low else low <= lo) or not hi <= high:
+                raise ValueError(
+                    f"OfficeGenConfig.{name}: expected {low:g} {'<' if name in open_low else '<='} low <= "
+                    f"high <= {high:g}, got {(lo, hi)}"
+                )
 
 
 TABLE_SIZES = (
@@ -229,3 +307,45 @@ TRAIN_FLOOR_SEED_BASE = 1_000_000
 ``generate_office(default_rng([s, i]))`` (the env's ``floor_seed``). The data collector trains on floor seeds
 ``TRAIN_FLOOR_SEED_BASE + seed`` (with :data:`DIVERSE_OFFICE`), so floor seeds ``0 <= floor_seed <
 TRAIN_FLOOR_SEED_BASE`` (the env's and the generalisation benchmark's) are held out: never trained on."""
+
+
+BEYOND_THE_AXES = {
+    "bare_glass_probability": 0.35,
+    "cell_glass_probability": 0.25,
+    "glass_rail_probability": 0.5,
+    "glass_door_probability": 0.3,
+    "partition_slant_deg": (0.0, 25.0),
+    "cross_corridor_slant_deg": (0.0, 40.0),
+    "chamfer_probability": 0.3,
+    "rotation_deg": (0.0, 360.0),
+    "cell_wall_probability": 0.5,
+    "cell_noise_probability": 0.05,
+}
+"""The features beyond axis-aligned floors as :func:`beyond_the_axes` turns them on: a third of the glass bare
+(rails below or above the scan plane half the time), a quarter runs of cells, open glass door leaves, walls
+leaning up to 25 deg between rooms and 40 deg along the cross corridor, cut-off corners, any rotation, and half
+the walls built of 5 cm map cells with ragged edges."""
+
+
+def beyond_the_axes(config: OfficeGenConfig) -> OfficeGenConfig:
+    """``config`` with the features of :data:`BEYOND_THE_AXES` on: floors as varied as real buildings."""
+    return replace(config, **BEYOND_THE_AXES)
+
+
+def without_cells(config: OfficeGenConfig) -> OfficeGenConfig:
+    """``config`` without walls or glass of cells: the floors a conversion turns into cells
+    (:mod:`uncertnav_env.world.generate.convert`)."""
+    return replace(config, cell_glass_probability=0.0, cell_wall_probability=0.0, cell_noise_probability=0.0)
+
+
+VARIED_OFFICE = beyond_the_axes(OfficeGenConfig())
+"""The generalisation benchmark's generated floors: the env's default floors (furniture and glass as often)
+with the features beyond the axes (:data:`BEYOND_THE_AXES`)."""
+DIVERSE_VARIED_OFFICE = beyond_the_axes(DIVERSE_OFFICE)
+"""The collector's floors with the features beyond the axes (``uncertnav-collect --floors varied``)."""
+GENERALISATION_FLOOR_SEED = 2
+"""Procedural floor seed of the generalisation benchmark's generated floors (:data:`VARIED_OFFICE`): held out
+(below :data:`TRAIN_FLOOR_SEED_BASE`) and apart from the other held-out sets of generated floors (floor seeds 0
+and 1, the default configuration)."""
+CONVERTED_FLOOR_SEED = 3
+"""Procedural floor seed of the floors behind the generalisation benchmark's converted worlds (held out too)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import shapely
 
 from uncertnav_env.world.fileformat import SHELF_DEFAULTS
 from uncertnav_env.world.generate.config import FLUSH_GAP, TABLE_SIZES
@@ -32,13 +33,15 @@ class Furnisher(Draws):
 
     def fits(self, box: tuple[float, float, float, float], region: Region) -> bool:
         """Inside the region, against a wall (``FLUSH_GAP`` to ``wall_gap`` off it) or a passage away from it,
-        clear of doors and furniture."""
+        clear of doors, furniture and cut-off corners."""
         rx0, ry0, rx1, ry1 = region.box
         gaps = (box[0] - rx0, box[1] - ry0, rx1 - box[2], ry1 - box[3])
         against = max(2 * FLUSH_GAP, self.cfg.wall_gap[1] + 1e-9)
         if any(g < FLUSH_GAP - 1e-9 or against < g < self.cfg.passage for g in gaps):
             return False
         if any(_box_gap(box, k) == 0.0 for k in self.plan.keepouts):
+            return False
+        if self.plan.cuts and any(cut.intersects(shapely.box(*box)) for cut in self.plan.cuts):
             return False
         return all(_box_gap(box, p.box) >= self.cfg.passage for p in self.plan.pieces)
 

@@ -17,7 +17,9 @@ import shapely
 
 from uncertnav_env.world.fileformat import world_from_dict
 from uncertnav_env.world.generate.config import OfficeGenConfig
+from uncertnav_env.world.generate.finish import Finish
 from uncertnav_env.world.generate.furniture import Furnisher
+from uncertnav_env.world.generate.outline import Outline
 from uncertnav_env.world.generate.plan import Plan, rounded
 from uncertnav_env.world.generate.repair import connect
 from uncertnav_env.world.generate.structure import Structure
@@ -59,6 +61,11 @@ def pick_goals(
     return goals
 
 
+def office_name(rng: np.random.Generator) -> str:
+    """The name of the floor :func:`generate_office` makes from ``rng`` (its first draw)."""
+    return f"office_{int(rng.integers(2**32)):08x}"
+
+
 def generate_office(rng: np.random.Generator, config: OfficeGenConfig = OfficeGenConfig()) -> World:
     """A random office floor: facade, one or two corridors, bands of offices with doors (some with glass
     fronts or glass partitions), open areas with pillars, a cross corridor, tables, benches, open shelves,
@@ -66,10 +73,12 @@ def generate_office(rng: np.random.Generator, config: OfficeGenConfig = OfficeGe
     ``n_goals`` goals that a disc robot can reach from the start (checked on a raster with
     :func:`~uncertnav_env.world.reachability.reachability`; furniture that cuts anything off is resampled). Same ``rng`` state -> same world."""
     plan = Plan()
-    name = f"office_{int(rng.integers(2**32)):08x}"
+    name = office_name(rng)
+    finish = Finish(rng, config, plan)
     Structure(rng, config, plan).build()
+    Outline(rng, config, plan).build()
     furnisher = Furnisher(rng, config, plan)
     furnisher.build()
     world, reach = connect(plan, furnisher, name)
     goals = pick_goals(plan, config, rng, world, reach)
-    return world_from_dict(plan.mapping(name, goals), source="<generate_office>")
+    return world_from_dict(finish.mapping(name, goals), source="<generate_office>")

@@ -50,12 +50,22 @@ class Plan:
     crowded_doors: list[tuple[float, float, float, float]] = field(default_factory=list)
     """``(x0, x1, y, room_side)`` of the doors without a keep-out (``crowded_door_probability``)."""
     pieces: list[Piece] = field(default_factory=list)
+    cuts: list[Any] = field(default_factory=list)
+    """Shapely polygons furniture keeps out of: the cut-off corners of the floor, grown by the facade's half
+    thickness (``chamfer_probability``)."""
+    grow: float = 0.0
+    """How far [m] the finish's cells may reach beyond the walls they replace: the reachability checks of the
+    plan grow the robot's radius by it, so that what they find reachable stays reachable when finished."""
     start: tuple[float, float] = (0.0, 0.0)
     width: float = 0.0
     depth: float = 0.0
 
-    def mapping(self, name: str, goals: list[dict[str, Any]]) -> dict[str, Any]:
-        """The world-file mapping of the floor with ``goals``."""
+    def mapping(self, name: str, goals: list[dict[str, Any]], private: bool = False) -> dict[str, Any]:
+        """The world-file mapping of the floor with ``goals``; ``private`` keeps the generator's own keys of the
+        obstacles (those starting with ``_``, e.g. :data:`CELLS`), which a world file does not take."""
+        obstacles = self.obstacles + [p.entry for p in self.pieces]
+        if not private:
+            obstacles = [public(o) for o in obstacles]
         return {
             "format": WORLD_FORMAT,
             "version": WORLD_FORMAT_VERSION,
@@ -63,8 +73,19 @@ class Plan:
             "description": f"generated office floor, {self.width:.1f} x {self.depth:.1f} m",
             "start": {"xy": [rounded(self.start[0]), rounded(self.start[1])], "yaw_deg": 0.0},
             "goals": goals,
-            "obstacles": self.obstacles + [p.entry for p in self.pieces],
+            "obstacles": obstacles,
         }
+
+
+CELLS = "_cells"
+"""Private key of a glass obstacle to be built of cells by the finish (``cell_glass_probability``)."""
+
+
+def public(entry: dict[str, Any]) -> dict[str, Any]:
+    """``entry`` without the generator's private keys (those starting with ``_``)."""
+    if not any(k.startswith("_") for k in entry):
+        return entry
+    return {k: v for k, v in entry.items() if not k.startswith("_")}
 
 
 class Draws:

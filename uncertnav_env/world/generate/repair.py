@@ -23,7 +23,7 @@ def _blocker(plan: Plan, cfg: OfficeGenConfig, reach: Reachability, cut: list[tu
     labels, _ = scipy.ndimage.label(reach.free)
     rows, cols = reach.cell(np.asarray(cut)).T
     cut_labels = np.unique(labels[rows, cols])
-    grow = cfg.robot_radius + 3 * cfg.resolution
+    grow = cfg.robot_radius + plan.grow + 3 * cfg.resolution
     for i, p in enumerate(plan.pieces):
         (r0, c0), (r1, c1) = reach.cell(
             np.array([[p.box[0] - grow, p.box[1] - grow], [p.box[2] + grow, p.box[3] + grow]])
@@ -39,13 +39,13 @@ def connect(
     plan: Plan, furnisher: Furnisher, name: str, rounds: int = _REPAIR_ROUNDS
 ) -> tuple[World, Reachability]:
     """Build the world; while furniture cuts a door, corridor or room off (an anchor unreachable), resample
-    the piece that blocks (after ``rounds`` resamples, drop it). Returns the world (with the start as
-    provisional goal) and its reachability."""
+    the piece that blocks (after ``rounds`` resamples, drop it), for the robot's radius grown by ``plan.grow``.
+    Returns the world (with the start as provisional goal) and its reachability."""
     cfg = furnisher.cfg
     start_goal = [{"name": "start", "xy": [rounded(plan.start[0]), rounded(plan.start[1])]}]
     for attempt in range(rounds + len(plan.pieces) + 1):
         world = world_from_dict(plan.mapping(name, start_goal), source="<generate_office>")
-        reach = reachability(world, cfg.robot_radius, cfg.resolution)
+        reach = reachability(world, cfg.robot_radius + plan.grow, cfg.resolution)
         rows, cols = reach.cell(np.asarray(plan.anchors)).T
         cut = [a for a, ok in zip(plan.anchors, reach.reached[rows, cols], strict=True) if not ok]
         if not cut:

@@ -1,13 +1,20 @@
 """The structure of a generated floor: facade, one or two corridors, bands of rooms with doors, glass partitions
-(mullions, frames, sills), open areas with pillars and a cross corridor (:class:`Structure`). Lengths in metres."""
+(mullions, frames, sills; bare panes with rails; runs of glass cells), open glass door leaves, open areas with
+pillars and a cross corridor, with walls across a band leaning off the perpendicular (:class:`Structure`). Lengths
+in metres."""
 
 from __future__ import annotations
 
+import itertools
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from uncertnav_env.world.generate.plan import ANCHOR_OFFSET, Draws, Region, box_corners, rounded
+from uncertnav_env.world.generate.config import FLUSH_GAP, Range
+from uncertnav_env.world.generate.plan import ANCHOR_OFFSET, CELLS, Draws, Region, box_corners, rounded
+from uncertnav_env.world.model import rectangle
 
 _MIN_SEGMENT = 0.05
 """Shorter wall or glass pieces [m] are left out."""
@@ -33,6 +40,39 @@ _START = (1.0, (1.2, 1.5))
 """Start: distance [m] from the west facade, and the half sizes [m] of the furniture-free box around it."""
 _SILL_THICKNESS = 0.05
 """[m]"""
+GLASS_THICKNESS = 0.02
+"""Thickness [m] of a bare pane and of a glass door leaf (that of the world file's ``glass``)."""
+_RAIL_THICKNESS = 0.05
+"""Thickness [m] of the rails and transoms of bare panes, and their height [m] for a transom."""
+_LEAF_GAP = 0.02
+"""Gap [m] between a glass door leaf and its jamb, and between the leaf and the wall's face."""
+_NARROW_ROOM = 1.0
+"""Least width [m] of a room at either end where its walls lean: inner walls closer to a band's end are left out."""
+_ROOM_EDGE = 0.2
+"""Least distance [m] from a glass door leaf to the walls on either side of its room."""
+_CROSS_CORRIDOR_CLEAR = 3.0
+"""Least distance [m] from the facade of a leaning cross corridor, at either end."""
+
+
+@dataclass(frozen=True)
+class Line:
+    """A wall line across a band: at ``x`` [m] where ``y = y_ref`` [m], leaning by ``slope`` (dx/dy)."""
+
+    x: float
+    slope: float = 0.0
+    y_ref: float = 0.0
+
+    def at(self, y: float) -> float:
+        """x [m] of the line at ``y`` [m]."""
+        return self.x + (y - self.y_ref) * self.slope
+
+
+def _lean_in(a: Line, b: Line, y: float, room_side: float) -> tuple[float, float]:
+    """How far [m] the lines ``a`` (west) and ``b`` (east) of a room lean into it between its front at ``y`` and
+    the door's anchor :data:`ANCHOR_OFFSET` into the room (``room_side``): the door keeps that much further from
+    them, so that its anchor stays clear of a leaning wall (0, 0 for upright walls)."""
+    inside = y + room_side * ANCHOR_OFFSET
+    return max(0.0, a.at(inside) - a.at(y)), max(0.0, b.at(y) - b.at(inside))
 
 
 def _around(box: tuple[float, float, float, float], margin: float) -> tuple[float, float, float, float]:
@@ -55,7 +95,8 @@ class Structure(Draws):
 
     def glass_style(self) -> dict[str, Any]:
         """Draw one partition's glass: ``mullion_spacing`` (if not the world default), ``frame`` width [m]
-        (0: none) and ``sill`` height [m] (0: none)."""
+        (0: none) and ``sill`` height [m] (0: none); or ``bare``: a pane without mullions, with its rails
+        (:meth:`rails`); or ``cells``: glass built of cells."""
         cfg = self.cfg
         style: dict[str, Any] = {"frame": 0.0, "sill": 0.0, "entry": {}}
         if self.chance(cfg.mullion_free_probability):
@@ -66,12 +107,48 @@ class Structure(Draws):
             style["frame"] = self.opt(cfg.frame_width)
         if self.chance(cfg.glass_sill_probability):
             style["sill"] = rounded(self.opt(cfg.sill_height))
+        if self.chance(cfg.bare_glass_probability):
+            style["bare"] = self.rails()
+        elif self.chance(cfg.cell_glass_probability):
+            style["entry"][CELLS] = True
         return style
 
+    def rails(self) -> tuple[float, float]:
+        """The frame of a bare pane: top [m] of its bottom rail and bottom [m] of its transom (0: none)."""
+        cfg = self.cfg
+        rail = rounded(self.opt(cfg.rail_height)) if self.chance(cfg.glass_rail_probability) else 0.0
+        transom = rounded(self.opt(cfg.transom_height)) if self.chance(cfg.glass_rail_probability) else 0.0
+        return rail, transom
+
+    def slab(self, a, b, thickness: float, **fields: Any) -> None:
+        """A ``block`` ``thickness`` [m] thick along the segment from ``a`` to ``b`` (``fields``: height,
+        material, z_min)."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        length = float(np.hypot(*(b - a)))
+        if length < _MIN_SEGMENT:
+            return
+        corners = rectangle((a + b) / 2, (length, thickness), math.atan2(b[1] - a[1], b[0] - a[0]))
+        self.plan.obstacles.append({"kind": "block", "polygon": [[rounded(x), rounded(y)] for x, y in corners],
+                                    **fields})  # fmt: skip
+
+    def bare_pane(self, a, b, rail: float, transom: float) -> None:
+        """A pane of glass from ``a`` to ``b`` with nothing in the scan plane but the glass, a metal bottom
+        rail ``rail`` [m] high and a metal transom from ``transom`` [m] (0: none)."""
+        self.slab(a, b, GLASS_THICKNESS, height=self.cfg.wall_height, material="glass")
+        if rail:
+            self.slab(a, b, _RAIL_THICKNESS, height=rail, material="metal")
+        if transom:
+            self.slab(a, b, _RAIL_THICKNESS, z_min=transom, height=rounded(transom + _RAIL_THICKNESS),
+                      material="metal")  # fmt: skip
+
     def partition(self, kind: str, a, b, style: dict[str, Any] | None) -> None:
-        """A wall, or a glass pane from ``a`` to ``b`` in ``style`` (frame posts at both ends, a sill)."""
+        """A wall, or a glass pane from ``a`` to ``b`` in ``style`` (frame posts at both ends, a sill; or a
+        bare pane)."""
         if kind != "glass" or style is None:
             self.segment(kind, a, b)
+            return
+        if "bare" in style:
+            self.bare_pane(a, b, *style["bare"])
             return
         a, b = np.asarray(a, float), np.asarray(b, float)
         length = float(np.hypot(*(b - a)))
@@ -99,8 +176,10 @@ class Structure(Draws):
         )
         plan.anchors.append(((x0 + x1) / 2, y + room_side * ANCHOR_OFFSET))
 
-    def front(self, x0: float, x1: float, y: float, room_side: float, style: str, door: bool) -> None:
-        """The wall of a room facing a corridor at ``y`` (``room_side`` = +1 if the room lies above)."""
+    def front(self, a: Line, b: Line, y: float, room_side: float, style: str, door: bool) -> None:
+        """The wall of the room between the lines ``a`` and ``b`` facing a corridor at ``y`` (``room_side`` = +1
+        if the room lies above)."""
+        x0, x1 = a.at(y), b.at(y)
         if style == "open":
             self.open_front(x0, x1, y, room_side)
             return
@@ -109,16 +188,47 @@ class Structure(Draws):
             self.partition(kind, (x0, y), (x1, y), self.glass_style() if kind == "glass" else None)
             return
         dw = self.u(self.cfg.door_width) + (_GLASS_DOOR_EXTRA if kind == "glass" else 0.0)
-        d0 = float(self.rng.uniform(x0 + _DOOR_MARGIN, x1 - _DOOR_MARGIN - dw))
+        la, lb = _lean_in(a, b, y, room_side)
+        lo, hi = x0 + _DOOR_MARGIN + la, x1 - _DOOR_MARGIN - dw - lb
+        if hi < lo:  # a room narrowed by leaning walls: no door on this front
+            self.partition(kind, (x0, y), (x1, y), self.glass_style() if kind == "glass" else None)
+            return
+        d0 = float(self.rng.uniform(lo, hi))
         glass = self.glass_style() if kind == "glass" else None
         self.partition(kind, (x0, y), (d0, y), glass)
         self.partition(kind, (d0 + dw, y), (x1, y), glass)
-        if self.chance(self.cfg.crowded_door_probability):
+        crowded = self.chance(self.cfg.crowded_door_probability)
+        if crowded:
             self.plan.crowded_doors.append((d0, d0 + dw, y, room_side))
         else:
             side, deep = _DOOR_KEEPOUT
             self.plan.keepouts.append((d0 - side, y - deep, d0 + dw + side, y + deep))
         self.plan.anchors += [(d0 + dw / 2, y + ANCHOR_OFFSET), (d0 + dw / 2, y - ANCHOR_OFFSET)]
+        if not crowded and self.chance(self.cfg.glass_door_probability):
+            self.door_leaf(a, b, (d0, d0 + dw), y, room_side)
+
+    def door_leaf(self, a: Line, b: Line, door: tuple[float, float], y: float, room_side: float) -> None:
+        """An open glass leaf in the ``door`` ``(x0, x1)`` of the wall at ``y``, hinged at a jamb drawn at
+        random and swung into the room by ``glass_door_open_deg``: turned back to 90 deg, or hinged at the
+        other jamb, where it would reach a wall of the room (left out where neither fits); furniture keeps
+        off it."""
+        cfg = self.cfg
+        first = self.rng.random() < 0.5
+        opening = math.radians(self.opt(cfg.glass_door_open_deg))
+        rail, transom = self.rails()
+        length = door[1] - door[0] - _LEAF_GAP
+        off = cfg.wall_thickness / 2 + _LEAF_GAP
+        margin = cfg.facade_thickness / 2 + _ROOM_EDGE
+        for at_start, angle in itertools.product((first, not first), (opening, math.pi / 2)):
+            closed = 1.0 if at_start else -1.0  # towards the other jamb
+            hinge = np.array([door[0] + _LEAF_GAP / 2 if at_start else door[1] - _LEAF_GAP / 2,
+                              y + room_side * off])  # fmt: skip
+            tip = hinge + length * np.array([closed * math.cos(angle), room_side * math.sin(angle)])
+            if a.at(tip[1]) + margin <= tip[0] <= b.at(tip[1]) - margin:
+                self.bare_pane(hinge, tip, rail, transom)
+                lo, hi = np.minimum(hinge, tip) - FLUSH_GAP, np.maximum(hinge, tip) + FLUSH_GAP
+                self.plan.keepouts.append((*lo.tolist(), *hi.tolist()))
+                return
 
     def split(self, xa: float, xb: float) -> list[float]:
         lo, hi = self.cfg.room_width
@@ -132,31 +242,81 @@ class Structure(Draws):
         kind = "glass" if self.rng.random() < probability else "wall"
         self.partition(kind, a, b, self.glass_style() if kind == "glass" else None)
 
+    def lean(self, degrees: Range) -> float:
+        """The slope (dx/dy) of a wall leaning an angle drawn from ``degrees`` to a side drawn at random (0,
+        drawing nothing, for a range of 0)."""
+        angle = self.opt(degrees)
+        if angle == 0:
+            return 0.0
+        return math.tan(math.radians(angle)) * (1.0 if self.rng.random() < 0.5 else -1.0)
+
+    def lines(
+        self, xs: list[float], ends: tuple[Line, Line], slope: float, y_ref: float, ys: Range,
+        fronts: dict[float, float],
+    ) -> list[Line]:  # fmt: skip
+        """The wall lines of a band between its ``ends``: one at each inner split ``xs[1:-1]`` [m] (where
+        ``y = y_ref``), leaning by ``slope``. Where walls lean, an inner line is left out while a room is
+        narrower than :data:`_NARROW_ROOM` at either end of the band (``ys``) or has no front (``fronts``: y ->
+        room side) wide enough for a door."""
+        first, last = ends
+        lines = [first] + [Line(x, slope, y_ref) for x in xs[1:-1]] + [last]
+        if slope == 0 and first.slope == 0 and last.slope == 0:
+            return lines
+
+        def narrow(k: int) -> bool:
+            a, b = lines[k], lines[k + 1]
+            return min(b.at(y) - a.at(y) for y in ys) < _NARROW_ROOM or not self.door_fronts(a, b, fronts)
+
+        while (
+            len(lines) > 2 and (k := next((k for k in range(len(lines) - 1) if narrow(k)), None)) is not None
+        ):
+            del lines[k + 1 if k + 1 < len(lines) - 1 else k]
+        return lines
+
+    def door_fronts(self, a: Line, b: Line, fronts: dict[float, float]) -> set[float]:
+        """The ``fronts`` (y -> room side) of the room between the lines ``a`` and ``b`` wide enough for a door
+        (where walls lean, a room may be too narrow at one end)."""
+        need = self.cfg.door_width[1] + _GLASS_DOOR_EXTRA + 2 * _DOOR_MARGIN
+        return {y for y, side in fronts.items() if b.at(y) - a.at(y) - sum(_lean_in(a, b, y, side)) >= need}
+
     def band(
-        self, name: str, xs: list[float], y0: float, y1: float, fronts: dict[float, float], middle: bool
+        self, name: str, lines: list[Line], y0: float, y1: float, fronts: dict[float, float], middle: bool
     ) -> None:
-        """A band of rooms between ``y0`` and ``y1`` split at ``xs``; ``fronts`` maps each corridor-facing
-        y to the side (+1/-1) the rooms lie on; ``middle`` bands (between corridors) may hold open areas."""
+        """A band of rooms between ``y0`` and ``y1`` separated by the wall ``lines`` (the first and last: the
+        band's ends); ``fronts`` maps each corridor-facing y to the side (+1/-1) the rooms lie on; ``middle``
+        bands (between corridors) may hold open areas. A room's region is the largest box between its lines."""
         cfg, half = self.cfg, self.cfg.facade_thickness / 2
-        for i, (x0, x1) in enumerate(zip(xs[:-1], xs[1:], strict=True)):
+        for i, (a, b) in enumerate(itertools.pairwise(lines)):
             if i > 0:
-                self.wall_or_glass(cfg.glass_partition_probability, (x0, y0), (x0, y1))
+                self.wall_or_glass(cfg.glass_partition_probability, (a.at(y0), y0), (a.at(y1), y1))
             is_open = middle and self.rng.random() < cfg.open_room_probability
             sides = list(fronts)
             door_sides = {sides[int(self.rng.integers(len(sides)))]}
             if len(sides) == 2 and self.rng.random() < cfg.second_door_probability:
                 door_sides = set(sides)
+            # where walls lean, a door goes on a front wide enough for it (the drawn ones first)
+            door_sides = (door_sides & (wide := self.door_fronts(a, b, fronts))) or wide or door_sides
             for y, side in fronts.items():
                 style = (
                     "open"
                     if is_open
                     else ("glass" if self.rng.random() < cfg.glass_front_probability else "wall")
                 )
-                self.front(x0, x1, y, side, style, y in door_sides)
+                self.front(a, b, y, side, style, y in door_sides)
             kind = "open" if is_open else "room"
-            self.plan.regions.append(
-                Region(f"{name}{i:02d}", kind, (x0 + half, y0 + half, x1 - half, y1 - half))
-            )
+            box = (max(a.at(y0), a.at(y1)) + half, y0 + half, min(b.at(y0), b.at(y1)) - half, y1 - half)
+            if box[2] - box[0] >= _NARROW_ROOM / 2:
+                self.plan.regions.append(Region(f"{name}{i:02d}", kind, box))
+
+    def cross_slope(self, xc: float, cw: float, depth: float) -> float:
+        """The slope of the cross corridor (``cross_corridor_slant_deg``), narrowed so that both its ends keep
+        :data:`_CROSS_CORRIDOR_CLEAR` from the facades (``xc``: its west wall where the middle band is halfway
+        across, ``depth``: the band's)."""
+        slope = self.lean(self.cfg.cross_corridor_slant_deg)
+        if slope == 0:
+            return 0.0
+        room = min(xc, self.plan.width - xc - cw) - self.cfg.facade_thickness / 2 - _CROSS_CORRIDOR_CLEAR
+        return math.copysign(min(abs(slope), max(0.0, room) / (depth / 2)), slope)
 
     def two_corridors(self, cw: float) -> list[tuple[float, float]]:
         """South and north corridors, the middle band between them (one or two rows of rooms) and the
@@ -167,35 +327,61 @@ class Structure(Draws):
         n = self.u((lo, max(lo, min(hi, d - 2 * cw - s - lo))))
         corridors = [(s, s + cw), (d - n - cw, d - n)]
         (ya, yb), (yc, yd) = corridors
-        self.band("south", self.split(0.0, w), 0.0, ya, {ya: -1.0}, False)
-        self.band("north", self.split(0.0, w), yd, d, {yd: 1.0}, False)
+        self.facade_band("south", 0.0, ya, ya, -1.0)
+        self.facade_band("north", yd, d, yd, 1.0)
+        west, east = Line(0.0), Line(w)
         lo_x, hi_x = _CROSS_CORRIDOR_SPAN
         xc = self.u((lo_x * w, hi_x * w - cw))
-        for side, (xa, xb) in (("west", (0.0, xc)), ("east", (xc + cw, w))):
+        y_mid = (yb + yc) / 2
+        lean = self.cross_slope(xc, cw, yc - yb)
+        cross = (Line(xc, lean, y_mid), Line(xc + cw, lean, y_mid))
+        for side, (first, last) in (("west", (west, cross[0])), ("east", (cross[1], east))):
+            xa, xb = first.at(y_mid), last.at(y_mid)
+            slope = lean if lean else self.lean(cfg.partition_slant_deg)
             if yc - yb > _BACK_TO_BACK * hi:  # deep middle band: two rows of rooms back to back
                 ym = (yb + yc) / 2 + self.u((-_JITTER, _JITTER))
-                self.segment("wall", (xa, ym), (xb, ym))
-                self.band(f"{side}_a", self.split(xa, xb), yb, ym, {yb: 1.0}, True)
-                self.band(f"{side}_b", self.split(xa, xb), ym, yc, {yc: -1.0}, True)
+                self.segment("wall", (first.at(ym), ym), (last.at(ym), ym))
+                rows = (("a", yb, ym, {yb: 1.0}), ("b", ym, yc, {yc: -1.0}))
+                for row, y0, y1, fronts in rows:
+                    lines = self.lines(self.split(xa, xb), (first, last), slope, y_mid, (y0, y1), fronts)
+                    self.band(f"{side}_{row}", lines, y0, y1, fronts, True)
             else:
-                self.band(side, self.split(xa, xb), yb, yc, {yb: 1.0, yc: -1.0}, True)
-        for x in (xc, xc + cw):
-            self.wall_or_glass(cfg.glass_partition_probability, (x, yb), (x, yc))
+                fronts = {yb: 1.0, yc: -1.0}
+                lines = self.lines(self.split(xa, xb), (first, last), slope, y_mid, (yb, yc), fronts)
+                self.band(side, lines, yb, yc, fronts, True)
+        for line in cross:
+            self.wall_or_glass(cfg.glass_partition_probability, (line.at(yb), yb), (line.at(yc), yc))
         wh = cfg.wall_thickness / 2
-        self.plan.regions.append(Region("cross_corridor", "corridor", (xc + wh, yb, xc + cw - wh, yc)))
+        slices = max(1, math.ceil(abs(lean) * (yc - yb) / (cw / 2)))
+        ys = np.linspace(yb, yc, slices + 1).tolist() if slices > 1 else [yb, yc]
+        for y0, y1 in itertools.pairwise(ys):
+            x0 = max(cross[0].at(y0), cross[0].at(y1)) + wh
+            x1 = min(cross[1].at(y0), cross[1].at(y1)) - wh
+            self.plan.regions.append(Region("cross_corridor", "corridor", (x0, y0, x1, y1)))
         side, deep = _DOOR_KEEPOUT
         for y0, y1 in corridors:
-            self.plan.keepouts.append((xc - side, y0 - deep, xc + cw + side, y1 + deep))
-        self.plan.anchors.append((xc + cw / 2, (yb + yc) / 2))
+            x0 = min(cross[0].at(y) for y in (y0 - deep, y1 + deep))
+            x1 = max(cross[1].at(y) for y in (y0 - deep, y1 + deep))
+            self.plan.keepouts.append((x0 - side, y0 - deep, x1 + side, y1 + deep))
+        self.plan.anchors.append((xc + cw / 2, y_mid))
         return corridors
 
     def one_corridor(self, cw: float) -> list[tuple[float, float]]:
         """One corridor across the middle between a south and a north band of rooms."""
-        w, d = self.plan.width, self.plan.depth
+        d = self.plan.depth
         s = (d - cw) / 2 + self.u((-_JITTER, _JITTER))
-        self.band("south", self.split(0.0, w), 0.0, s, {s: -1.0}, False)
-        self.band("north", self.split(0.0, w), s + cw, d, {s + cw: 1.0}, False)
+        self.facade_band("south", 0.0, s, s, -1.0)
+        self.facade_band("north", s + cw, d, s + cw, 1.0)
         return [(s, s + cw)]
+
+    def facade_band(self, name: str, y0: float, y1: float, front: float, room_side: float) -> None:
+        """A band of rooms between ``y0`` and ``y1`` along a facade, across the floor, facing the corridor at
+        ``front`` (the rooms on ``room_side``), its inner walls leaning by ``partition_slant_deg`` about the
+        front (where every room has its drawn width)."""
+        fronts, w = {front: room_side}, self.plan.width
+        slope = self.lean(self.cfg.partition_slant_deg)  # drawn before the rooms' widths
+        lines = self.lines(self.split(0.0, w), (Line(0.0), Line(w)), slope, front, (y0, y1), fronts)
+        self.band(name, lines, y0, y1, fronts, False)
 
     def build(self) -> None:
         cfg, plan = self.cfg, self.plan
