@@ -379,25 +379,28 @@ def one_torch_thread():
     torch.set_num_threads(before)
 
 
-def test_mc_dropout_matches_unbatched_reference(monkeypatch, one_torch_thread):
+@pytest.mark.parametrize("backend", ["torch", "onnxruntime"])
+def test_mc_dropout_matches_unbatched_reference(monkeypatch, one_torch_thread, backend):
     """The batched ``passes x B`` forward (BN folded, one mask draw per layer) gives, per scan, exactly the
     mean and std of ``passes`` separate single-scan passes of the plain eval-mode H_D with the same masks;
     and each scan of a batch gets masks of its own (two copies of one scan get different estimates)."""
-    from uncertnav_env.models import networks
+    from uncertnav_env.models import estimators
+    from uncertnav_env.models.networks import dropout_scale
 
     est = _estimators()["mc_dropout"]
+    est.backend = backend
     rng = np.random.default_rng(3)
     x = rng.uniform(0.5, MAX_RANGE, (3, 128))
     x[1] = x[0]  # the same scan twice: equal results would mean shared masks
     masks: list[torch.Tensor] = []
-    original = networks._dropout
+    original = estimators.dropout_keep
 
-    def recording(h, p, generator):
-        mask = original(torch.ones_like(h), p, generator)  # the same draw, as keep * 1 / (1 - p)
-        masks.append(mask)
-        return h * mask
+    def recording(shape, p, generator):
+        keep = original(shape, p, generator)
+        masks.append(keep * dropout_scale(p))  # the factors, as keep * 1 / (1 - p)
+        return keep
 
-    monkeypatch.setattr(networks, "_dropout", recording)
+    monkeypatch.setattr(estimators, "dropout_keep", recording)
     y_hat, u_hat = est.predict(x, rng=np.random.default_rng(0))
     passes, batch = est.passes, len(x)
     assert all(m.shape[0] == passes * batch for m in masks)

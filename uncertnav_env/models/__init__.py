@@ -3,7 +3,8 @@
 ``load_estimator(name)`` returns an :class:`Estimator` for ``"hallucination"`` (H), ``"gaussian"`` /
 ``"laplace"`` (H + U), ``"mc_dropout"`` (H_D, 50 passes), or ``"hallucination+"``, ``"gaussian+"``,
 ``"laplace+"`` (the same on H+, beyond the paper) with the shipped weights; ``predict(x)`` maps laser
-ranges [m] to ``(y_hat, u_hat)`` [m]. Networks: :mod:`.networks`; error distributions: :mod:`.distributions`;
+ranges [m] to ``(y_hat, u_hat)`` [m], on onnxruntime where it is installed (``backend=``, :data:`BACKENDS`).
+Networks: :mod:`.networks`; their ONNX graphs: :mod:`.onnx_backend`; error distributions: :mod:`.distributions`;
 the names: :mod:`.registry`. The torch-backed names load on first access, so importing the registry (as the env
 does) does not import torch.
 """
@@ -13,7 +14,7 @@ from uncertnav_env.models.registry import ESTIMATOR_NAMES, ESTIMATORS, UNCERTAIN
 
 _HOMES = homes_of(
     distributions="DISTRIBUTIONS ErrorDistribution get_distribution register_distribution",
-    estimators="WEIGHTS_DIR Estimator HallucinationEstimator MCDropoutEstimator UncertaintyEstimator WeightsFileError "
+    estimators="BACKENDS WEIGHTS_DIR Estimator HallucinationEstimator MCDropoutEstimator UncertaintyEstimator WeightsFileError "
     "load_estimator load_estimator_file weights_path",
     networks="HallucinationNet HallucinationPlusNet UncertaintyNet inference_network",
 )

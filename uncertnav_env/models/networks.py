@@ -14,6 +14,7 @@ the scaling. The constructor arguments fully describe a model (they are saved wi
 from __future__ import annotations
 
 import copy
+import math
 
 import torch
 import torch.nn.functional as F
@@ -90,32 +91,61 @@ class HallucinationNet(nn.Module):
         """Constructor arguments (JSON/``weights_only`` safe)."""
         return {"n_beams": self.n_beams, "channels": list(self.channels), "dropout": self.dropout}
 
+    def dropout_shapes(self) -> list[tuple[int, int]]:
+        """``(channels, length)`` of the output of each layer that dropout follows, in forward order."""
+        widths = (1, *self.channels)
+        depth = len(self.channels)
+        enc = [(c, self.n_beams >> (i + 1)) for i, c in enumerate(widths[1:])]
+        dec = [(c, self.n_beams >> (depth - i - 1)) for i, c in enumerate(widths[::-1][1:-1])]
+        return enc + dec
+
     def forward(
-        self, x: torch.Tensor, stochastic: bool = False, generator: torch.Generator | None = None
+        self,
+        x: torch.Tensor,
+        stochastic: bool = False,
+        generator: torch.Generator | None = None,
+        masks: list[torch.Tensor] | None = None,
     ) -> torch.Tensor:
+        """``masks``: the dropout factors of the layers of :meth:`dropout_shapes` (batch first; a
+        :func:`dropout_keep` mask times :func:`dropout_scale`), drawn beforehand (implies ``stochastic``);
+        else they are drawn here from ``generator``."""
         _check_input(x, 1, self.n_beams)
-        drop = self.dropout > 0 and (self.training or stochastic)
+        drop = self.dropout > 0 and (self.training or stochastic or masks is not None)
         layers = [*self.encoder, *self.decoder]
         h = x
         for i, layer in enumerate(layers):
             h = F.relu(layer(h))
             if drop and i < len(layers) - 1:
-                h = _dropout(h, self.dropout, generator)
+                h = _dropout(h, self.dropout, generator) if masks is None else h * masks[i]
         return h.clamp(max=1.0)
 
 
-def _dropout(h: torch.Tensor, p: float, generator: torch.Generator | None) -> torch.Tensor:
-    """Inverted dropout drawing from ``generator`` (``F.dropout`` cannot take one).
+def dropout_keep(shape: tuple[int, ...], p: float, generator: torch.Generator | None) -> torch.Tensor:
+    """The keep mask (bool, ``shape``) of inverted dropout with rate ``p``, drawn from ``generator``.
 
-    The keep mask compares 16-bit random words with a threshold, so the keep probability is ``1 - p``
-    rounded to a multiple of 2^-16 (exact for p = 0.5) and the survivors are rescaled by its inverse. This is
-    4x faster than ``bernoulli_`` (the mask draw dominated the 50-pass MC Dropout time).
+    It compares 16-bit random words with a threshold, so the keep probability is ``1 - p`` rounded to a
+    multiple of 2^-16 (exact for p = 0.5); 4x faster than ``bernoulli_``. The words come from one
+    ``torch.randint`` call, so masks drawn in the same order give the same values whatever computes with them.
     """
-    n = h.numel()
+    n = math.prod(shape)
     words = torch.randint(-(2**63), 2**63 - 1, ((n + 3) // 4,), dtype=torch.int64, generator=generator)
-    keep_count = round((1.0 - p) * 65536)
-    keep = words.view(torch.int16)[:n].view(h.shape) < keep_count - 32768
-    return h * keep * (65536 / keep_count)
+    return words.view(torch.int16)[:n].view(shape) < _keep_count(p) - 32768
+
+
+def dropout_scale(p: float) -> float:
+    """The factor of the survivors of :func:`dropout_keep`: the inverse of its keep probability."""
+    return 65536 / _keep_count(p)
+
+
+def _keep_count(p: float) -> int:
+    return round((1.0 - p) * 65536)
+
+
+def _dropout(h: torch.Tensor, p: float, generator: torch.Generator | None) -> torch.Tensor:
+    """Inverted dropout drawing from ``generator`` (``F.dropout`` cannot take one): ``h`` times a
+    :func:`dropout_keep` mask, survivors scaled by :func:`dropout_scale` (``h * mask * scale`` equals
+    ``h * (mask * scale)`` bit for bit: the mask is 0 or 1)."""
+    return h * dropout_keep(tuple(h.shape), p, generator) * dropout_scale(p)
 
 
 class HallucinationPlusNet(nn.Module):

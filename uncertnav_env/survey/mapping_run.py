@@ -307,7 +307,9 @@ def method_map(
     if method.estimator == "oracle":
         y_hat, u_hat = y, None
     else:
-        estimator = load_estimator(method.estimator, weights_dir=config.weights_dir)
+        # torch, not onnxruntime: the benchmark's maps stay bit-identical to the committed results (onnxruntime
+        # agrees to 2e-5 m, enough to move two pixels of a map by one grey level)
+        estimator = load_estimator(method.estimator, weights_dir=config.weights_dir, backend="torch")
         if config.mc_dropout_passes is not None and isinstance(estimator, MCDropoutEstimator):
             estimator.passes = config.mc_dropout_passes
         if estimator.max_range != max_range or estimator.n_beams != len(angles):
