@@ -4,14 +4,14 @@ env steps/s; a physics step with our lidar against one with the naive Pymunk lid
 (seeded synthetic SLAM maps of about 12k and 50k solids, converted by ``from_ros_map``): ``load_world`` time and
 memory, scan time and env steps/s, also as rows of the scaling table.
 
-    python benchmarks/throughput.py [--world university_floor] [--seed 0] [--out results.json]
+    python benchmarks/throughput.py [--world university_floor] [--seed 0] [--load 0|1] [--out results.json]
 
 Seeded (poses, actions, noise); prints one JSON document and also writes it to ``--out``. Rates are the median
 over ``--repeats`` timed runs after a warm-up (the first numba call compiles or loads its cache); the machine
 may be shared, so the best run is reported too. Targets (docs/design.md section 6): >= 2 M native rays/s; >= 5x the naive
 Pymunk loop; >= 10,000 env steps/s; reset <= 20 ms; on the big worlds (best run): ``load_world`` <= 2 s (12k
 solids) and <= 10 s (50k), a 256-ray scan <= 60 us, >= 12,000 env steps/s. The load averages at start and end
-are recorded with the results.
+are recorded with the results; ``--load 1`` measures it all beside one other CPU-bound process.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pymunk
 import shapely
+from _load import cpu_load
 from _out import locked_out
 
 from uncertnav_env.atomic import atomic_write_text
@@ -399,8 +400,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--skip-env", action="store_true", help="lidar parts only")
     parser.add_argument("--big-worlds", nargs="*", choices=list(BIG_WORLDS), default=list(BIG_WORLDS))
     parser.add_argument("--load-repeats", type=int, default=3, help="timed load_world calls per big world")
+    parser.add_argument("--load", type=int, choices=(0, 1), default=0,
+                        help="0: idle; 1: beside one other CPU-bound process")  # fmt: skip
     args = parser.parse_args(argv)
-    with locked_out(parser, args.out):
+    with locked_out(parser, args.out), cpu_load(args.load):
         world_name = args.world
         if world_name not in available_worlds() and not Path(world_name).exists():
             world_name = "teaching_room"
@@ -418,6 +421,7 @@ def main(argv: list[str] | None = None) -> dict:
                 "cpus": _cpus(),
             },
             "lidar_config": dataclasses.asdict(config),
+            "load": args.load,
             "load_average_at_start": _loadavg(),
             "lidar": bench_lidar(world, lidar, poses, args),
         }

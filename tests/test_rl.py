@@ -265,15 +265,19 @@ def test_map_wrapper_runs_in_training_and_evaluation(tmp_path, monkeypatch):
 
 
 def test_threads_reach_the_vector_env_and_each_phase(monkeypatch):
-    import numba
     import torch
 
+    from uncertnav_env import threads
+
     venv = make_training_env(tiny(env_id="UncertNavTeaching-v0", numba_threads=2))
-    assert venv.unwrapped.venv.unwrapped._batch.threads == min(2, numba.config.NUMBA_NUM_THREADS)
+    assert venv.unwrapped.venv.unwrapped._batch.budget.limit == 2
     venv.close()
     calls = []
     monkeypatch.setattr(torch, "set_num_threads", calls.append)
-    callback = phase_threads_callback(3)
-    callback.on_rollout_start()
-    callback.on_rollout_end()
-    assert calls == [1, 3]  # rollouts on one thread, the update on the configured ones
+    monkeypatch.setattr(threads, "usable_cores", lambda: 4)
+    for busy, update in ((0.0, 3), (3.0, 1)):  # idle: the configured threads; a loaded machine: one
+        monkeypatch.setattr(threads, "busy_elsewhere", lambda busy=busy: busy)
+        callback = phase_threads_callback(3)
+        callback.on_rollout_start()
+        callback.on_rollout_end()
+        assert calls[-2:] == [1, update]  # rollouts on one thread, the update on at most the configured ones

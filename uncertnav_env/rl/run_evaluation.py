@@ -10,6 +10,7 @@ from uncertnav_env.evaluation import Evaluation, evaluate_env
 from uncertnav_env.rl.checkpoints import checkpoint_dir, checkpoint_state, load_policy
 from uncertnav_env.rl.config import TrainConfig
 from uncertnav_env.rl.envs import make_evaluation_env
+from uncertnav_env.threads import ThreadBudget
 
 
 def evaluate_run(
@@ -24,15 +25,15 @@ def evaluate_run(
     progress: bool = False,
 ) -> Evaluation:
     """Evaluate the trained policy of a run or checkpoint folder; the env id, world and env options default to
-    the run's (without curriculum), ``seed`` to its ``eval_seed``. Sets torch's thread count to the run's
-    ``torch_threads`` (1 by default: one-observation forwards are 10x slower with two threads on a busy
-    2-core machine)."""
+    the run's (without curriculum), ``seed`` to its ``eval_seed``. Sets torch's thread count to at most the
+    run's ``torch_threads`` (1 by default: one-observation forwards are 10x slower with two threads on a busy
+    2-core machine; more only while other processes leave the cores free, :mod:`uncertnav_env.threads`)."""
     import torch
 
     policy = load_policy(path)
     state = checkpoint_state(checkpoint_dir(path))
     config = TrainConfig.from_dict(state["config"])
-    torch.set_num_threads(config.torch_threads)  # one-observation forwards: extra threads only add overhead
+    torch.set_num_threads(ThreadBudget(config.torch_threads, "torch_threads").now())
     env, setup = make_evaluation_env(config, env_id, world, env_kwargs)
     try:
         return evaluate_env(

@@ -56,6 +56,7 @@ from uncertnav_env.rl.checkpoints import (
 )
 from uncertnav_env.rl.config import TrainConfig, sb3_class
 from uncertnav_env.rl.envs import make_evaluation_env, make_training_env, training_env_kwargs
+from uncertnav_env.threads import ThreadBudget, set_numba_threads
 
 RUN_ENTRIES = frozenset(
     {"config.json", "checkpoints", "logs", "eval", "evaluations.json", "evaluations.csv", "train.json"}
@@ -138,16 +139,19 @@ def _tensorboard_available() -> bool:
 
 def phase_threads_callback(update_threads: int):
     """An SB3 callback that runs the rollouts on one torch thread (forwards of ``n_envs`` observations) and
-    the updates on ``update_threads``."""
+    the updates on at most ``update_threads``: as many as other processes leave free when the update starts
+    (:class:`~uncertnav_env.threads.ThreadBudget`)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+
+    budget = ThreadBudget(update_threads, "torch_threads")
 
     class PhaseThreads(BaseCallback):
         def _on_rollout_start(self) -> None:
             torch.set_num_threads(1)
 
         def _on_rollout_end(self) -> None:
-            torch.set_num_threads(update_threads)
+            torch.set_num_threads(budget.now())
 
         def _on_step(self) -> bool:
             return True
@@ -350,13 +354,12 @@ def _train(
     config: TrainConfig | None, out: Path, resume: bool, progress: bool, time_limit_s: float | None
 ) -> dict[str, Any]:
     """:func:`train` in the locked run folder ``out``."""
-    import numba
     import torch
 
     config, folder = _run_config(config, out, resume)
     made_by = env_provenance(config.env_id, training_env_kwargs(config))  # the code and weights at the start
-    torch.set_num_threads(config.torch_threads)
-    numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
+    torch.set_num_threads(ThreadBudget(config.torch_threads, "torch_threads").now())
+    set_numba_threads(ThreadBudget(config.numba_threads, "numba_threads").now())
     venv = make_training_env(config)
     model, evaluations = _model(config, venv, out, folder)
     _set_logger(model, config, out)

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from uncertnav_env.sensing.raycast import (
@@ -39,6 +38,7 @@ from uncertnav_env.sensing.raycast import (
     merge_collinear,
     stack_grids,
 )
+from uncertnav_env.threads import AUTO, ThreadBudget, set_numba_threads, use_quiet_numba_layer
 from uncertnav_env.validate import is_int, is_number
 from uncertnav_env.world.model import World
 
@@ -221,7 +221,7 @@ class Lidar:
 
 
 PARALLEL_MIN_POSES = 8
-"""With ``threads > 1``, batches of at least this many poses are spread over numba's threads."""
+"""Batches of at least this many poses are spread over numba's threads when more than one may run."""
 
 
 class LidarBatch:
@@ -229,20 +229,24 @@ class LidarBatch:
     lidars may be of different worlds (procedural floors) but share one :class:`LidarConfig`; the stacked
     grids are rebuilt only when the set of lidars changes.
 
-    ``threads``: 1 (default) runs the serial kernel; more (or ``"auto"``: numba's thread count, the cores)
-    spreads batches of at least :data:`PARALLEL_MIN_POSES` poses over that many numba threads. On an idle
-    machine this is faster; on a loaded one (or beside torch's own threads, as in RL training) spinning
-    threads can make it several times slower, hence opt-in."""
+    ``threads``: ``"auto"`` (default: the usable cores) or an integer >= 1, read as *at most* that many: a
+    :class:`~uncertnav_env.threads.ThreadBudget` (:attr:`budget`) lowers it to what other processes leave free
+    (one thread beside a CPU-bound process on 2 cores), re-measured every few seconds, so no setting is slower
+    than one thread on a loaded machine. Batches of at least :data:`PARALLEL_MIN_POSES` poses are spread over
+    that many numba threads (on its sleeping ``workqueue`` layer); the scans are the same on any number."""
 
-    def __init__(self, threads: int | str = 1) -> None:
-        if threads == "auto":
-            threads = numba.config.NUMBA_NUM_THREADS
-        if not is_int(threads, numpy=True) or threads < 1:
-            raise ValueError(f"LidarBatch: threads must be an integer >= 1 or 'auto', got {threads!r}")
-        self.threads = min(int(threads), numba.config.NUMBA_NUM_THREADS)
+    def __init__(self, threads: int | str = AUTO) -> None:
+        self.budget = ThreadBudget(threads, "LidarBatch: threads")
+        if self.budget.limit > 1:
+            use_quiet_numba_layer()
         self._unique: list[Lidar] = []  # kept alive, so their ids stay unique
         self._index: dict[int, int] = {}
         self._stack = None
+
+    @property
+    def threads(self) -> int:
+        """Threads the next batch may use: 1 to ``budget.limit``, as the machine's load allows."""
+        return self.budget.now()
 
     def scan(
         self, lidars: list[Lidar], poses: np.ndarray, noise: np.ndarray
@@ -263,9 +267,10 @@ class LidarBatch:
         if len(self._unique) > 1:
             world = np.fromiter((self._index[id(lidar)] for lidar in lidars), np.int64, len(lidars))
         p = _poses(poses)
-        if self.threads == 1 or len(p) < PARALLEL_MIN_POSES:
+        threads = self.budget.now()
+        if threads == 1 or len(p) < PARALLEL_MIN_POSES:
             return first._cast(p, first._pool, noise, world, self._stack, cast_scan)
-        numba.set_num_threads(self.threads)
+        set_numba_threads(threads)
         return first._cast(p, first._pool, noise, world, self._stack, cast_scan_parallel)
 
 

@@ -5,7 +5,8 @@ zero-division checks: every division is guarded), about 5% faster on map-derived
 bucketed once into a uniform grid of square cells (:func:`build_segment_grid`, per-cell segment lists in CSR arrays); each ray walks the cells it
 crosses in order with the Amanatides-Woo DDA ("A fast voxel traversal algorithm for ray tracing", 1987) and
 tests only the segments of those cells, so its cost depends on the clutter near the ray, not on the total
-number of segments, and it stops at the first confirmed hit or at the maximum range.
+number of segments, and it stops at the first confirmed hit or at the maximum range. What every ray from one
+origin shares (its first cell and the offsets to that cell's borders) is set up once per pose.
 
 One traversal yields both distances of the paper's eq. 1 per ray:
 
@@ -232,21 +233,10 @@ def _slab(o, d, lo, hi, t0, t1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _dda_axis(o, d, lo, cell, i):
-    """Amanatides-Woo set-up along one axis for the ray in cell ``i``: (step, ray parameter of the next cell
-    border, parameter between borders)."""
-    if d == 0.0:
-        return 0, np.inf, np.inf
-    inv = 1.0 / d
-    if d > 0.0:
-        return 1, (lo + (i + 1) * cell - o) * inv, cell * inv
-    return -1, (lo + i * cell - o) * inv, -cell * inv
-
-
-@njit(cache=True, inline="always", error_model="numpy")
 def _hit(k, ox, oy, dx, dy, entries):
-    """Ray parameter ``t >= 0`` where the ray meets entry ``k`` (-1 if not) and the |cos| of the angle
-    between ray and segment normal (0 for a collinear, grazing hit)."""
+    """Ray parameter ``t >= 0`` where the ray meets entry ``k`` (-1 if not) and ``|cross(d, e)|``: the |cos|
+    of the angle between ray and segment normal times the segment's length (0 for a collinear, grazing hit;
+    divided only for glass, where the angle matters)."""
     ex, ey, length = entries[k, 2], entries[k, 3], entries[k, 4]
     wx, wy = entries[k, 0] - ox, entries[k, 1] - oy
     denom = dx * ey - dy * ex  # cross(d, e) = |e| sin(angle between ray and segment)
@@ -260,7 +250,7 @@ def _hit(k, ox, oy, dx, dy, entries):
         t_num = sign * (wx * ey - wy * ex)
         if t_num < -_T_EPS * abs_denom:
             return -1.0, 0.0
-        return max(t_num / abs_denom, 0.0), abs_denom / length
+        return max(t_num / abs_denom, 0.0), abs_denom
     # parallel: a hit only when collinear, at the nearer end
     if abs(wx * dy - wy * dx) > _T_EPS:
         return -1.0, 0.0
@@ -271,50 +261,93 @@ def _hit(k, ox, oy, dx, dy, entries):
     return max(min(ta, tb), 0.0), 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries):
-    """Distances ``(x, y)`` [m] along the unit ray ``o + t d``; ``max_range`` where nothing is hit."""
-    best_x = max_range
-    best_y = max_range
+@njit(cache=True, inline="always", error_model="numpy")
+def _start_cell(px, py, ox, oy, geometry):
+    """The cell ``(ix, iy)`` of the grid point ``p`` (clamped into the grid) and the offsets [m] from the origin
+    ``o`` to that cell's borders: ``(ix, iy, x_hi, x_lo, y_hi, y_lo)`` (the Amanatides-Woo set-up shared by
+    every ray from ``o`` that starts in this cell)."""
     x0, y0, cell = geometry[0], geometry[1], geometry[2]
     nx, ny = int(geometry[3]), int(geometry[4])
-    if x0 <= ox <= x0 + nx * cell and y0 <= oy <= y0 + ny * cell:  # the usual case: no clipping to do
-        t0, t1 = 0.0, max_range  # the walk stops at the grid's border (cell index out of range)
-    else:
-        t0, t1 = _clip_to_grid(ox, oy, dx, dy, max_range, geometry)
-        if t0 > t1:
-            return best_x, best_y
     inv_cell = 1.0 / cell
-    ix = min(max(int(math.floor((ox + t0 * dx - x0) * inv_cell)), 0), nx - 1)
-    iy = min(max(int(math.floor((oy + t0 * dy - y0) * inv_cell)), 0), ny - 1)
-    step_x, t_max_x, t_delta_x = _dda_axis(ox, dx, x0, cell, ix)
-    step_y, t_max_y, t_delta_y = _dda_axis(oy, dy, y0, cell, iy)
+    ix = min(max(int(math.floor((px - x0) * inv_cell)), 0), nx - 1)
+    iy = min(max(int(math.floor((py - y0) * inv_cell)), 0), ny - 1)
+    return (
+        ix,
+        iy,
+        x0 + (ix + 1) * cell - ox,
+        x0 + ix * cell - ox,
+        y0 + (iy + 1) * cell - oy,
+        y0 + iy * cell - oy,
+    )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _axis(d, hi, lo, cell, i, n):
+    """Amanatides-Woo set-up along one axis for direction component ``d`` in cell ``i`` of ``n`` whose borders
+    lie ``hi`` and ``lo`` [m] from the origin: (step, ray parameter of the next border, parameter between
+    borders, steps left before the grid's edge)."""
+    if d > 0.0:
+        inv = 1.0 / d
+        return 1, hi * inv, cell * inv, n - 1 - i
+    if d < 0.0:
+        inv = 1.0 / d
+        return -1, lo * inv, -cell * inv, i
+    return 0, np.inf, np.inf, 0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _walk(ox, oy, dx, dy, max_range, t1, cos_glass, geometry, start, cell_start, entries):
+    """Distances ``(x, y)`` [m] along the unit ray ``o + t d`` (``max_range`` where nothing is hit), walking
+    the cells from ``start`` (:func:`_start_cell`) until the hits are final, the ray parameter passes ``t1``
+    or the ray leaves the grid."""
+    best_x = max_range
+    best_y = max_range
+    cell, nx, ny = geometry[2], int(geometry[3]), int(geometry[4])
+    ix, iy, x_hi, x_lo, y_hi, y_lo = start
+    step_x, t_max_x, t_delta_x, left_x = _axis(dx, x_hi, x_lo, cell, ix, nx)
+    step_y, t_max_y, t_delta_y, left_y = _axis(dy, y_hi, y_lo, cell, iy, ny)
+    step_y *= nx
+    c = iy * nx + ix
     while True:
-        c = iy * nx + ix
         k, end = np.uint64(cell_start[c]), np.uint64(cell_start[c + 1])  # unsigned: no negative-index checks
         while k < end:
-            t, cos_incidence = _hit(k, ox, oy, dx, dy, entries)
-            if t >= 0.0:
+            t, cross = _hit(k, ox, oy, dx, dy, entries)
+            if t >= 0.0 and (t < best_x or t < best_y):
                 flags = int(entries[k, 5])
                 if t < best_y and flags & COLLIDABLE:
                     best_y = t
-                if t < best_x and (flags & OPAQUE or (flags & SPECULAR and cos_incidence >= cos_glass)):
+                if t < best_x and (
+                    flags & OPAQUE or (flags & SPECULAR and cross / entries[k, 4] >= cos_glass)
+                ):
                     best_x = t
             k += np.uint64(1)
         t_exit = min(t_max_x, t_max_y)
         if t_exit >= t1 or (best_x <= t_exit and best_y <= t_exit):
             break
         if t_max_x < t_max_y:
-            ix += step_x
-            if ix < 0 or ix >= nx:
+            if left_x == 0:
                 break
+            left_x -= 1
+            c += step_x
             t_max_x += t_delta_x
         else:
-            iy += step_y
-            if iy < 0 or iy >= ny:
+            if left_y == 0:
                 break
+            left_y -= 1
+            c += step_y
             t_max_y += t_delta_y
     return best_x, best_y
+
+
+@njit(cache=True, error_model="numpy")
+def _cast_ray(ox, oy, dx, dy, max_range, cos_glass, geometry, cell_start, entries):
+    """Distances ``(x, y)`` [m] along the unit ray ``o + t d`` from an origin outside the grid (clipped to
+    it); ``max_range`` where nothing is hit."""
+    t0, t1 = _clip_to_grid(ox, oy, dx, dy, max_range, geometry)
+    if t0 > t1:
+        return max_range, max_range
+    start = _start_cell(ox + t0 * dx, oy + t0 * dy, ox, oy, geometry)
+    return _walk(ox, oy, dx, dy, max_range, t1, cos_glass, geometry, start, cell_start, entries)
 
 
 @dataclass(frozen=True, eq=False)
@@ -353,6 +386,9 @@ def _scan_pose(
         return False
     w = world[r] if world.shape[0] > 0 else 0
     geometry, cells = geometries[w], cell_start[cell_base[w] :]
+    x0, y0, cell = geometry[0], geometry[1], geometry[2]
+    inside = x0 <= ox <= x0 + geometry[3] * cell and y0 <= oy <= y0 + geometry[4] * cell
+    start = _start_cell(ox, oy, ox, oy, geometry)  # every ray's first cell when the origin is inside the grid
     c, s = math.cos(yaw), math.sin(yaw)
     for b in range(directions.shape[0] // pool):
         min_x = max_range
@@ -361,7 +397,10 @@ def _scan_pose(
             dx = c * directions[j, 0] - s * directions[j, 1]
             dy = s * directions[j, 0] + c * directions[j, 1]
             reach = max(min_x, min_y)  # a hit beyond both minima of the bin cannot lower them
-            hx, hy = _cast_ray(ox, oy, dx, dy, reach, cos_glass, geometry, cells, entries)
+            if inside:
+                hx, hy = _walk(ox, oy, dx, dy, reach, reach, cos_glass, geometry, start, cells, entries)
+            else:
+                hx, hy = _cast_ray(ox, oy, dx, dy, reach, cos_glass, geometry, cells, entries)
             min_x = min(min_x, hx)
             min_y = min(min_y, hy)
         if noise.shape[0] > 0 and min_x < max_range:
