@@ -11,9 +11,11 @@ every method, plans driven in Pymunk. Measures, against the targets:
   tail, transfer), each as a share of the mean cell run time (target <= 5%);
 * how much slower a cell runs on Ray than serially (two workers share the 2 cores, with whatever else runs).
 
-Writes JSON (``--out``) and a PNG beside it: wall times and a timeline of the cells on each worker.
+Writes JSON (``--out``) and a PNG beside it: wall times and a timeline of the cells on each worker. ``--load 1``
+runs both halves beside one busy process (default out ``scaling_load1.json``).
 
     python benchmarks/sweep_scaling.py                       # the full sweep: about 10-15 minutes
+    python benchmarks/sweep_scaling.py --load 1              # the same beside one busy process
     python benchmarks/sweep_scaling.py --worlds teaching_room --seeds 2 --trips 50   # a quick look
 """
 
@@ -28,6 +30,7 @@ import time
 from pathlib import Path
 
 import yaml
+from _load import cpu_load
 from _out import locked_out
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
@@ -37,6 +40,7 @@ from uncertnav_env.sweep.spec import load_sweep
 from uncertnav_env.sweep.worker import outcome
 
 DEFAULT_OUT = Path("benchmarks/results/sweep_scaling/scaling.json")
+LOADED_OUT = DEFAULT_OUT.with_name("scaling_load1.json")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,8 +49,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=4, help="seeds 0 .. N-1 per world")
     p.add_argument("--trips", type=int, default=400)
     p.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument(
+        "--load", type=int, choices=(0, 1), default=0, help="busy processes beside the measurement"
+    )
+    p.add_argument("--out", type=Path, help=f"default {DEFAULT_OUT} (--load 1: {LOADED_OUT})")
     args = p.parse_args(argv)
+    if args.out is None:  # the script's own default path (its parent folders are created)
+        args.out = LOADED_OUT if args.load else DEFAULT_OUT
+        p.set_defaults(out=args.out)
     if not ray_available():
         print('sweep_scaling: Ray is not installed (pip install -e ".[ray]")', file=sys.stderr)
         return 2
@@ -56,17 +66,23 @@ def main(argv: list[str] | None = None) -> int:
             spec = {"worlds": args.worlds, "seeds": list(range(args.seeds)), "trips": args.trips}
             (root / "sweep.yaml").write_text(yaml.safe_dump(spec), encoding="utf-8")
             sweep = load_sweep(root / "sweep.yaml")
-            load_before = os.getloadavg()
-            serial = run_sweep(sweep, root / "serial", SerialExecutor(), log=_log)
-            t0 = time.perf_counter()
-            executor = RayExecutor("local", num_cpus=args.cpus)
-            ray_res = run_sweep(sweep, root / "ray", executor, log=_log)
-            ray_wall = time.perf_counter() - t0
-            load_after = os.getloadavg()
+            with cpu_load(args.load):
+                load_before = os.getloadavg()
+                serial = run_sweep(sweep, root / "serial", SerialExecutor(), log=_log)
+                t0 = time.perf_counter()
+                executor = RayExecutor("local", num_cpus=args.cpus)
+                ray_res = run_sweep(sweep, root / "ray", executor, log=_log)
+                ray_wall = time.perf_counter() - t0
+                load_after = os.getloadavg()
+        failed = {**serial.failed, **ray_res.failed}
+        if failed:  # nothing to compare for a cell that failed twice
+            print(f"sweep_scaling: cell(s) failed twice: {failed}", file=sys.stderr)
+            return 1
         result = _measure(sweep, serial, ray_res, ray_wall, args.cpus)
         result |= {
             "sweep": spec,
             "cpus": args.cpus,
+            "load": args.load,
             "machine": {"cores": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": load_after},
             "targets": {"speedup_min": 1.8, "overhead_per_cell_max_pct": 5.0},
         }

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
 
 def pytest_configure(config):
     workers = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
@@ -15,12 +17,30 @@ def pytest_configure(config):
             os.environ.setdefault(name, share)
 
 
+@pytest.fixture(scope="session")
+def ray_local():
+    """One local Ray (2 CPUs, no dashboard) shared by every Ray test of this test process, started on first use
+    and shut down at the end of the session; the Ray tests live in one file, so one worker starts it. Skips where
+    Ray is not installed (CI installs it: the ``test`` extra)."""
+    ray = pytest.importorskip("ray", reason='Ray is not installed (pip install -e ".[test]")')
+    address = os.environ.pop("RAY_ADDRESS", None)  # a local Ray of its own, not the cluster RAY_ADDRESS names
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+        if address is not None:
+            os.environ["RAY_ADDRESS"] = address
+
+
 HEAVY_FIRST = (
+    "test_rllib.py",
     "test_teach.py",
     "test_collision.py",
     "test_vector.py",
     "test_envs.py",
     "test_sweep.py",
+    "test_sweep_ray.py",
     "test_worldgen.py",
     "test_rl.py",
     "test_models.py",

@@ -1,17 +1,12 @@
 """uncertnav-sweep: a tiny sweep (2 worlds x 2 seeds, 5 trips, SLAM and Laplace maps) serially: per-cell JSON,
 pooled table, hashed cells skipped on a rerun, a failed cell retried once and reported by name; bad sweep files
-and Ray addresses rejected before anything runs; and the same sweep on a local Ray with 2 CPUs (one Ray session,
-in a subprocess with a hard timeout, shared by every Ray test): bit for bit the serial results, an exception
-and a killed worker retried, a twice-failed cell reported while the others are kept."""
+and Ray addresses rejected before anything runs. The same sweep on Ray: test_sweep_ray.py."""
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import socket
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -228,78 +223,6 @@ def test_procedural_worlds_are_generated_from_the_seed_and_saved(tmp_path):
     assert generate_worlds(1, 7)[0].text == world.text
     assert generate_worlds(1, 8)[0].text != world.text
     assert sweep.cells()[0].name == "procedural7_0-s0-shipped-n0_0"
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Ray: one local Ray (2 CPUs) in one subprocess for every Ray test
-
-RAY_SCRIPT = r"""
-import json, sys
-from pathlib import Path
-import ray
-from uncertnav_env.sweep.executors import RayExecutor
-from uncertnav_env.sweep.run import run_sweep
-from uncertnav_env.sweep.spec import load_sweep
-sweep_file, out = Path(sys.argv[1]), Path(sys.argv[2])
-faults = json.loads(sys.argv[3])
-ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-sweep = load_sweep(sweep_file)
-lines = []
-first = run_sweep(sweep, out, RayExecutor("local"), faults=faults, log=lines.append)
-second = run_sweep(sweep, out, RayExecutor("local"), log=lines.append)
-Path(sys.argv[4]).write_text(json.dumps({"retried": first.retried, "failed": first.failed,
-    "done": list(first.cells), "skipped": second.skipped, "failed_again": second.failed, "lines": lines}))
-"""
-RAY_FAULTS = {CELLS[0]: ["raise"], CELLS[1]: ["kill"], CELLS[2]: ["raise", "kill"]}
-
-
-@pytest.fixture(scope="module")
-def on_ray(serial, tmp_path_factory, worker_id):
-    """The tiny sweep on a local Ray with 2 CPUs: a first run with faults (cell 0 raises once, cell 1's worker
-    is killed once, cell 2 raises and then is killed), then a rerun; returns the folder and the report."""
-    if not ray_available():
-        pytest.skip(
-            'Ray is not installed: pip install -c .ci/constraints.txt -e ".[test,ray]" runs these tests'
-        )
-
-    def make(folder: Path) -> None:
-        shutil.copy(serial / "tiny.yaml", folder / "tiny.yaml")
-        shutil.copytree(serial / "rooms", folder / "rooms")
-        env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-        proc = subprocess.run(
-            [sys.executable, "-c", RAY_SCRIPT, str(folder / "tiny.yaml"), str(folder / "out"),
-             json.dumps(RAY_FAULTS), str(folder / "report.json")],
-            capture_output=True, text=True, timeout=200, env=env,
-        )  # fmt: skip
-        assert proc.returncode == 0, proc.stderr[-3000:]
-
-    folder = _shared(tmp_path_factory, worker_id, "sweep_ray", make)
-    return folder, json.loads((folder / "report.json").read_text())
-
-
-@pytest.mark.timeout(240)
-def test_ray_gives_the_serial_results_bit_for_bit(serial, on_ray):
-    folder, _ = on_ray
-    ray_cells, serial_cells = _cells(folder / "out"), _cells(serial / "out")
-    assert sorted(ray_cells) == sorted(serial_cells) == sorted(CELLS)
-    for name in CELLS:
-        assert outcome(ray_cells[name]["rows"]) == outcome(serial_cells[name]["rows"]), name
-        assert ray_cells[name]["hash"] == serial_cells[name]["hash"]
-    ray_pooled = json.loads((folder / "out" / "sweep.json").read_text())["pooled"]
-    assert ray_pooled == json.loads((serial / "out" / "sweep.json").read_text())["pooled"]
-
-
-@pytest.mark.timeout(240)
-def test_ray_retries_an_exception_and_a_killed_worker_and_reports_a_twice_failed_cell(on_ray):
-    _, report = on_ray
-    assert sorted(report["retried"]) == sorted(CELLS[:3])
-    assert "RuntimeError: injected fault" in report["retried"][CELLS[0]]
-    assert "worker died" in report["retried"][CELLS[1]]
-    assert list(report["failed"]) == [CELLS[2]] and "worker died" in report["failed"][CELLS[2]]
-    assert sorted(report["done"]) == sorted([CELLS[0], CELLS[1], CELLS[3]])  # the others are kept
-    assert any(f"cell {CELLS[2]} failed again" in line for line in report["lines"])
-    # the rerun skips the three finished cells and runs the failed one
-    assert sorted(report["skipped"]) == sorted([CELLS[0], CELLS[1], CELLS[3]]) and not report["failed_again"]
 
 
 @pytest.mark.timeout(120)

@@ -1,6 +1,7 @@
 """``uncertnav-rl train|eval|report`` (or ``python -m uncertnav_env.cli.rl``): a thin parser over
 :func:`uncertnav_env.rl.training.train` (a run folder: periodic evaluation, checkpoints, CSV/TensorBoard logs,
-``--resume``), :func:`uncertnav_env.rl.seeds.train_seeds` (``--seeds``: a seed group, ``--jobs`` at a time),
+``--resume``), :func:`uncertnav_env.rl.rllib.train_rllib` (``--algo rllib-ppo``: RLlib PPO, the same run folder),
+:func:`uncertnav_env.rl.seeds.train_seeds` (``--seeds``: a seed group, ``--jobs`` at a time or ``--ray``),
 :func:`uncertnav_env.rl.run_evaluation.evaluate_run` (a run, a checkpoint or, with ``--policy``, a baseline) and
 :func:`uncertnav_env.rl.report.write_report` (IQM tables and learning curves beside the baselines). Bad input
 prints ``uncertnav-rl: error: MESSAGE`` and exits 2; Ctrl-C in a training says where its last checkpoints are
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,12 +26,14 @@ from uncertnav_env.evaluation import DEFAULT_ENV_ID, evaluate
 from uncertnav_env.rl.checkpoints import CheckpointError, checkpoint_dir, checkpoint_state, read_json_object
 from uncertnav_env.rl.config import HyperparameterError, TrainConfig
 from uncertnav_env.rl.report import write_report
+from uncertnav_env.rl.rllib import ALGO as RLLIB_ALGO
+from uncertnav_env.rl.rllib import VECTORIZE, evaluate_rllib_run, is_rllib_run
 from uncertnav_env.rl.run_evaluation import evaluate_run
 from uncertnav_env.rl.seeds import SeedRunError, is_group, parse_seeds, read_group, seed_folder, train_seeds
 from uncertnav_env.rl.training import run_state, train
 
 _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
-    "--algo": ("algo", str, "ppo or sac (default ppo)"),
+    "--algo": ("algo", str, f"ppo, sac or {RLLIB_ALGO} (RLlib PPO; default ppo)"),
     "--steps": ("total_steps", int, "env steps of the run, all envs together (default 200000)"),
     "--n-envs": ("n_envs", int, "parallel envs (default 16)"),
     "--seed": ("seed", int, "training seed (default 0)"),
@@ -56,6 +59,18 @@ _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
 }
 
 
+_RLLIB_OPTIONS = {  # option -> (RLlibConfig field, type, help): --algo rllib-ppo only
+    "--env-runners": ("env_runners", int, f"{RLLIB_ALGO}: remote env-runner actors, one CPU each (default 0: sampling here)"),
+    "--learners": ("learners", int, f"{RLLIB_ALGO}: remote learner actors, one CPU each (default 0: updates here)"),
+    "--vectorize": ("vectorize", str, f"{RLLIB_ALGO}: how an env runner batches its --n-envs robots: vector_entry_point "
+                    "(the native vector env, default), sync or async (gymnasium's vectorisers)"),
+}  # fmt: skip
+_NOT_RLLIB = {  # options of `train` for SB3 runs only (besides _TRAIN_OPTIONS without an RLlibConfig field)
+    "--seeds": "seeds", "--jobs": "jobs", "--no-normalize": "no_normalize", "--normalize-obs": "normalize_obs",
+    "--no-tensorboard": "no_tensorboard",
+}  # fmt: skip
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uncertnav-rl",
@@ -73,9 +88,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="train one run per seed into --out/seed_N: 0-4, 0,2,5 or 0-2,7 (instead of --seed)")  # fmt: skip
     t.add_argument("--jobs", type=int, metavar="N",
                    help="with --seeds: seeds trained at a time, each in a worker process on one thread (default 1)")  # fmt: skip
+    t.add_argument("--ray", metavar="auto|local|ADDRESS",
+                   help=f"with --seeds: train each seed as a Ray task; with --algo {RLLIB_ALGO}: the Ray its env runners "
+                   "and learners run on (default local): local (a new local Ray), auto (the running cluster), HOST:PORT "
+                   "or ray://HOST:PORT")  # fmt: skip
     add_env_arguments(t, env_default=None)
     for option, (_, kind, text) in _TRAIN_OPTIONS.items():
         t.add_argument(option, type=kind, help=text)
+    for option, (_, kind, text) in _RLLIB_OPTIONS.items():
+        t.add_argument(option, type=kind, choices=VECTORIZE if option == "--vectorize" else None, help=text)
     t.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
                    help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128); types and ranges "
                    "are checked before anything is written")  # fmt: skip
@@ -156,7 +177,18 @@ def main(argv: list[str] | None = None) -> int:
 def _train(args: argparse.Namespace) -> int:
     """``uncertnav-rl train``: 0, or 130 after Ctrl-C."""
     given = _train_config(args)
+    if given.get("algo") == RLLIB_ALGO or (args.resume and "algo" not in given and is_rllib_run(args.out)):
+        return _train_rllib(args, given)
+    rllib_only = [
+        o for o, (_, _, _) in _RLLIB_OPTIONS.items() if getattr(args, o[2:].replace("-", "_")) is not None
+    ]
+    if rllib_only:
+        raise ValueError(f"{rllib_only[0]}: applies to --algo {RLLIB_ALGO} only")
     group = args.seeds is not None or (args.resume and is_group(args.out))
+    if args.ray is not None and not group:
+        raise ValueError(
+            f"--ray {args.ray}: runs the seeds of --seeds as Ray tasks (or --algo {RLLIB_ALGO}); give --seeds"
+        )
     if args.jobs is not None and not group:
         raise ValueError(
             "--jobs: trains the seeds of --seeds at a time; give --seeds (or --resume a seed group)"
@@ -178,7 +210,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         if group:
             results = train_seeds(config, args.out, seeds, jobs=1 if args.jobs is None else args.jobs, resume=args.resume,
-                                  progress=progress, time_limit_s=limit)  # fmt: skip
+                                  progress=progress, time_limit_s=limit, ray=args.ray)  # fmt: skip
         else:
             results = {
                 None: train(config, args.out, resume=args.resume, progress=progress, time_limit_s=limit)
@@ -201,6 +233,44 @@ def _train(args: argparse.Namespace) -> int:
         print(
             f"seed group {args.out}: {len(results)} seed(s); report: uncertnav-rl report {args.out} --out REPORT"
         )
+    return 0
+
+
+def _train_rllib(args: argparse.Namespace, given: dict[str, Any]) -> int:
+    """``uncertnav-rl train --algo rllib-ppo`` (or ``--resume`` of such a run): 0, or 130 after Ctrl-C."""
+    from uncertnav_env.rl.rllib import RLlibConfig, train_rllib
+
+    rllib_fields = {f.name for f in fields(RLlibConfig)}
+    unused = [o for o, dest in _NOT_RLLIB.items() if getattr(args, dest) not in (None, False)]
+    unused += [o for o, (fld, _, _) in _TRAIN_OPTIONS.items() if fld in given and fld not in rllib_fields]
+    if unused:
+        raise ValueError(f"{unused[0]}: not an option of --algo {RLLIB_ALGO}")
+    given |= {
+        fld: v
+        for o, (fld, _, _) in _RLLIB_OPTIONS.items()
+        if (v := getattr(args, o[2:].replace("-", "_"))) is not None
+    }
+    try:  # before anything is written: a bad hyper-parameter names its --hp option
+        if args.resume:
+            saved = RLlibConfig.from_dict(read_json_object(args.out / "config.json", "--resume"))
+            config = replace(saved, **given)
+        else:
+            config = RLlibConfig(**given)
+    except HyperparameterError as exc:
+        raise _named_by_hp(exc, args.hp) from None
+    limit = None if args.time_limit is None else 60.0 * args.time_limit
+    try:
+        result = train_rllib(config, args.out, resume=args.resume, progress=not args.no_progress, time_limit_s=limit,
+                             ray=args.ray or "local")  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"uncertnav-rl: {_interrupted(args.out)}", file=sys.stderr)
+        return 130
+    s = result["final_evaluation"]
+    print(
+        f"{result['steps']} steps ({result['env_steps_per_s'] or 0:.0f} env-steps/s of training, last session); "
+        f"final evaluation: success {s['success']['rate']:.1%}, collision {s['collision']['rate']:.1%}; "
+        f"run folder {args.out}"
+    )
     return 0
 
 
@@ -233,7 +303,7 @@ def _evaluate(args: argparse.Namespace) -> int:
                 progress=sys.stderr.isatty(),
             )
         else:
-            result = evaluate_run(
+            result = (evaluate_rllib_run if is_rllib_run(args.run) else evaluate_run)(
                 args.run,
                 env_id=args.env,
                 world=args.world,

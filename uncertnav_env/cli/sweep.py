@@ -10,8 +10,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from uncertnav_env.cluster import check_ray
 from uncertnav_env.outpaths import OutputLock, check_folder
-from uncertnav_env.sweep.executors import RayExecutor, SerialExecutor, check_ray_address, ray_available
+from uncertnav_env.sweep.executors import RayExecutor, SerialExecutor
 from uncertnav_env.sweep.pool import format_pooled
 from uncertnav_env.sweep.run import SWEEP_ENTRIES, SWEEP_FILES, run_locked
 from uncertnav_env.sweep.spec import load_sweep
@@ -70,9 +71,7 @@ def _main(args: argparse.Namespace) -> int:
     out = args.out or DEFAULT_OUT / args.sweep.stem
     check_folder(out, SWEEP_ENTRIES, SWEEP_FILES, default=args.out is None)
     if args.ray is not None:
-        if not ray_available():
-            raise ValueError(f'--ray {args.ray}: Ray is not installed (pip install -e ".[ray]")')
-        check_ray_address(args.ray)
+        check_ray(args.ray)
     with OutputLock(out, "uncertnav-sweep"):  # before load_sweep writes the generated worlds into OUT/worlds
         sweep = load_sweep(args.sweep, generated_dir=out / "worlds", trips=args.trips)
         if args.ray is not None:

@@ -230,7 +230,7 @@ class UncertaintyMapVectorWrapper(gym.vector.VectorWrapper):
             {**env.single_observation_space.spaces, "map": self.config.space}
         )
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
-        threads = base.threads  # the env's numba threads (its LidarBatch's)
+        threads = base.threads  # the env's numba threads now (its LidarBatch's budget)
         self.robot_maps = RobotMaps(self.config, base.envs[0], self.num_envs, threads)
         self._all = np.arange(self.num_envs)
         self._starts = np.zeros(self.num_envs, dtype=bool)
@@ -269,4 +269,5 @@ class UncertaintyMapVectorWrapper(gym.vector.VectorWrapper):
         base = self.env.unwrapped
         for i in np.flatnonzero(starts).tolist():
             self.robot_maps.clear(i, base.envs[i].world)
+        self.robot_maps.batch.threads = base.threads  # the env's thread budget, lowered under load
         return {**obs, "map": self.robot_maps.update(self._all, base.poses, base.last_scans)}

@@ -74,9 +74,10 @@ class UncertNavVectorEnv(VectorEnv):
         max_episode_steps: time limit per episode (``None``: none); ``gymnasium.make_vec`` passes the id's.
         render_mode: ``None`` or ``"rgb_array"`` (a frame of robot 0).
         autoreset_mode: ``"NextStep"`` (default) or ``"SameStep"`` (module docstring).
-        threads: threads of the batched lidar call (numba) and network forward (torch): 1 (default: the
-            serial kernel, one torch thread) or more / ``"auto"`` (the cores; :class:`~uncertnav_env.sensing.lidar.LidarBatch`):
-            faster on an idle machine, slower beside other busy threads (e.g. torch's during RL training).
+        threads: at most this many threads for the batched lidar call (numba) and network forward: ``"auto"``
+            (default: the usable cores) or an integer >= 1; fewer while other processes keep the cores busy
+            (:class:`~uncertnav_env.threads.ThreadBudget`, re-checked every 2 s), so no setting is slower than
+            one thread on a loaded machine. The results are the same on any number of threads.
         **env_kwargs: the :class:`~.uncertnav.UncertNavEnv` arguments, the same for every robot.
     """
 
@@ -88,7 +89,7 @@ class UncertNavVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        threads: int | str = 1,
+        threads: int | str = "auto",
         **env_kwargs: Any,
     ):
         if not is_int(num_envs, numpy=True) or num_envs < 1:
@@ -171,7 +172,8 @@ class UncertNavVectorEnv(VectorEnv):
 
     @property
     def threads(self) -> int:
-        """Threads of the batched kernels and network forward (the ``threads`` argument, resolved)."""
+        """Threads the batched kernels and the network forward use now (the ``threads`` setting, lowered under
+        load)."""
         return self._batch.threads
 
     @property
@@ -179,7 +181,6 @@ class UncertNavVectorEnv(VectorEnv):
         """The estimator shared by all robots (loaded on first use, like the single env's)."""
         est = self.envs[0].estimator
         if est is not None and est is not self.envs[-1]._estimator:
-            est.threads = self._batch.threads
             for env in self.envs[1:]:
                 env._estimator = est
         return est
@@ -351,6 +352,9 @@ class UncertNavVectorEnv(VectorEnv):
                 rng = np.random.default_rng(
                     [int(self.envs[i].np_random.integers(0, 2**63 - 1)) for i in indices.tolist()]
                 )
+            threads = self._batch.threads
+            if est.threads != threads:  # the budget's current decision (a session rebuilds only on a change)
+                est.threads = threads
             y_hat, u_hat = est.predict(x, rng)
         if y_hat is not None:  # a scale beyond the range says nothing more
             r = first.lidar_config.max_range
@@ -471,7 +475,7 @@ class UncertNavVectorEnv(VectorEnv):
         return self.sync(0).render_frame()
 
     def close_extras(self, **kwargs):
-        for env in self.envs:
+        for env in getattr(self, "envs", ()):  # () when the constructor raised
             env.close()
 
 

@@ -152,7 +152,7 @@ class MapBatch:
         if self.threads == 1 or r < 2:
             _update_rows(*args)
         else:
-            numba.set_num_threads(self.threads)
+            numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
             with numba.parallel_chunksize(
                 1
             ):  # one robot at a time: a thread slowed by other work takes fewer

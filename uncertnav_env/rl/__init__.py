@@ -1,7 +1,7 @@
 """Reinforcement learning on the env with Stable-Baselines3: hyper-parameters and run configuration (config),
 training and evaluation envs (envs), checkpoints (checkpoints), training runs (training), several seeds of one
-configuration (seeds), the PPO-Lagrangian callback (lagrangian), the evaluation of runs (run_evaluation) and
-their report (report: IQM over seeds, baselines on the same tasks, learning curves); the command
+configuration (seeds; as Ray tasks: seeds_ray), the PPO-Lagrangian callback (lagrangian), the evaluation of
+runs (run_evaluation), RLlib PPO runs in the same run folders (rllib) and their report (report: IQM over seeds, baselines on the same tasks, learning curves); the command
 ``uncertnav-rl`` lives in :mod:`uncertnav_env.cli.rl`. Names load on first use."""
 
 from uncertnav_env.lazy import homes_of, lazy_getattr
@@ -13,6 +13,7 @@ _HOMES = homes_of(
     training="train phase_threads_callback",
     run_evaluation="evaluate_run",
     seeds="train_seeds parse_seeds read_group SeedRunError",
+    rllib="RLlibConfig RLlibPolicy train_rllib evaluate_rllib_run load_rllib_policy",
     lagrangian="LagrangianCallback",
     report="write_report",
 )

@@ -10,7 +10,8 @@ holds nothing but the files above (and each run's lock ``.seed_N.lock`` left by 
 while it trains. A new group needs an empty or new folder. ``resume`` goes on seed by seed: a finished run is
 left as it is, an interrupted one resumes from its last checkpoint, one not begun starts; seeds not in the group
 yet join it (the same configuration). A worker process runs one seed on one thread (torch, numba and the BLAS
-libraries limited to 1)."""
+libraries limited to 1); so does a Ray task (``ray``: :mod:`uncertnav_env.rl.seeds_ray`, on a local Ray or a
+cluster)."""
 
 from __future__ import annotations
 
@@ -134,14 +135,16 @@ def train_seeds(
     resume: bool = False,
     progress: bool = True,
     time_limit_s: float | None = None,
+    ray: str | None = None,
 ) -> dict[int, dict[str, Any]]:
     """Train ``config`` once per seed into the seed group folder ``out_dir`` (layout: module docstring), seed
     N's run in ``seed_N/`` with ``config.seed = N``; returns each seed's ``train.json`` content (a finished run's
     read back).
 
     ``jobs`` > 1 runs that many seeds at a time, each in a worker process on one thread (then ``config``'s
-    ``torch_threads`` and ``numba_threads`` must be 1); ``progress`` shows one bar per seed in this process, one
-    line per seed with workers. With ``resume`` (``config`` may be None: the group's own) the group goes on seed
+    ``torch_threads`` and ``numba_threads`` must be 1); ``ray`` (``auto``, ``local``, ``[ray://]HOST:PORT``) runs
+    each seed as a Ray task on one thread instead (:mod:`uncertnav_env.rl.seeds_ray`; the same per-seed results).
+    ``progress`` shows one bar per seed in this process, one line per seed with workers or Ray tasks. With ``resume`` (``config`` may be None: the group's own) the group goes on seed
     by seed, and ``seeds`` (default: the group's) may add seeds. ``time_limit_s`` [s] limits each seed's session.
     Raises ValueError naming the option before anything is written, :class:`SeedRunError` when a worker fails
     (the other seeds running then finish; no new one starts) and whatever :func:`train` raises for a seed run
@@ -151,13 +154,28 @@ def train_seeds(
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     if not is_int(jobs) or not 1 <= jobs <= cores:
         raise ValueError(f"jobs: expected an int from 1 to the {cores} CPU cores here, got {jobs!r}")
+    if ray is not None:
+        from uncertnav_env.cluster import check_ray
+
+        if jobs != 1:
+            raise ValueError(
+                f"jobs {jobs}: Ray runs as many seeds at a time as its cluster has CPUs; give one of the two"
+            )
+        check_ray(ray)  # before anything is written
     out = Path(out_dir)
     known = read_group(out)[1] if resume and is_group(out) else ()
     out = check_folder(out, _entries((*known, *(seeds or ()))), GROUP_FILES)
     with OutputLock(out, "uncertnav-rl train"):
-        config, seeds, todo = _plan(config, out, seeds, resume, jobs)
+        config, seeds, todo = _plan(config, out, seeds, resume, "Ray" if ray is not None else jobs)
         runs = [(s, replace(config, seed=s), seed_folder(out, s), state) for s, state in todo]
-        if jobs == 1:
+        if ray is not None:
+            from uncertnav_env.rl.seeds_ray import train_on_ray
+
+            errors = train_on_ray(runs, ray, lambda line: _say(progress, line), time_limit_s,
+                                  env_vars={**dict.fromkeys(ONE_THREAD, "1"), "TQDM_DISABLE": "1"})  # fmt: skip
+            if errors:
+                raise SeedRunError("; ".join(errors))
+        elif jobs == 1:
             for seed, cfg, folder, state in runs:
                 _say(
                     progress,
@@ -171,10 +189,11 @@ def train_seeds(
 
 
 def _plan(
-    config: TrainConfig | None, out: Path, seeds: tuple[int, ...] | None, resume: bool, jobs: int
+    config: TrainConfig | None, out: Path, seeds: tuple[int, ...] | None, resume: bool, jobs: int | str
 ) -> tuple[TrainConfig, tuple[int, ...], list[tuple[int, str]]]:
     """The group's config and seeds, and the seeds to train with their run's state (:func:`run_state`), once
-    everything is checked and the group file says so (written here)."""
+    everything is checked and the group file says so (written here). ``jobs``: the worker processes, or
+    ``"Ray"`` (Ray tasks: one thread each, as worker processes)."""
     if resume:
         if not is_group(out):
             raise ValueError(f"--resume: {out} is not a seed group (it has no {GROUP_FILE})")
@@ -203,13 +222,15 @@ def _plan(
         for s in seeds:
             replace(config, seed=s)  # each seed's config is checked before anything is written
         group = seeds
-    if jobs > 1:
+    if jobs == "Ray" or jobs > 1:
         many = {k: v for k in ("torch_threads", "numba_threads") if (v := getattr(config, k)) != 1}
         if many:
             name, value = next(iter(many.items()))
+            where = (
+                "--ray: each seed's Ray task" if jobs == "Ray" else f"jobs {jobs}: each seed's worker process"
+            )
             raise ValueError(
-                f"jobs {jobs}: each seed's worker process runs on one thread, but {name} is {value} "
-                f"(--{name.replace('_', '-')} 1, or jobs 1)"
+                f"{where} runs on one thread, but {name} is {value} (--{name.replace('_', '-')} 1, or jobs 1)"
             )
     states = [(s, run_state(seed_folder(out, s))) for s in seeds]
     _write_group(out, config, group)

@@ -1,18 +1,21 @@
 """Where a sweep's cells run: :class:`SerialExecutor` (one after the other in this process) and
 :class:`RayExecutor` (one Ray task with one CPU per cell); both report a cell attempt that did not return as a
-:class:`Failure`. :func:`check_ray_address` checks a ``--ray`` address before Ray is started."""
+:class:`Failure`. ``ray_available`` and ``check_ray_address`` (a ``--ray`` address checked before Ray is started)
+are those of :mod:`uncertnav_env.cluster`."""
 
 from __future__ import annotations
 
-import socket
 import time
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from uncertnav_env.cluster import RaySession, check_ray_address, ray_available
 from uncertnav_env.sweep.spec import Cell
 from uncertnav_env.sweep.worker import CellTask, Fault, run_cell
+
+__all__ = ["Failure", "RayExecutor", "SerialExecutor", "check_ray_address", "ray_available"]
 
 
 @dataclass
@@ -54,32 +57,6 @@ class SerialExecutor:
         pass
 
 
-def ray_available() -> bool:
-    """Whether Ray is installed (``pip install -e ".[ray]"``)."""
-    import importlib.util
-
-    return importlib.util.find_spec("ray") is not None
-
-
-def check_ray_address(address: str, timeout: float = 5.0) -> None:
-    """``--ray`` must be ``auto``, ``local`` or ``[ray://]HOST:PORT``; a HOST:PORT must accept a TCP connection
-    within ``timeout`` [s]. Raises ValueError naming ``--ray`` otherwise (so an unreachable cluster fails at
-    once instead of after Ray's minute of reconnecting)."""
-    if address in ("auto", "local"):
-        return
-    hostport = address.removeprefix("ray://")
-    host, sep, port = hostport.rpartition(":")
-    if not sep or not host or not port.isdigit():
-        raise ValueError(f"--ray {address}: expected auto, local, HOST:PORT or ray://HOST:PORT")
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
-            pass
-    except OSError as exc:
-        raise ValueError(
-            f"--ray {address}: cannot reach a Ray cluster there ({exc.strerror or exc})"
-        ) from None
-
-
 class RayExecutor:
     """Runs each cell as one Ray task (one CPU, no Ray-side retries: the sweep retries a failed cell once
     itself and names it). ``address``: ``local`` starts a new local Ray (``num_cpus`` CPUs, default all),
@@ -90,30 +67,10 @@ class RayExecutor:
     name = "ray"
 
     def __init__(self, address: str = "local", num_cpus: int | None = None, results_only: bool = False):
-        if not ray_available():
-            raise ValueError(f'--ray {address}: Ray is not installed (pip install -e ".[ray]")')
-        import ray
-
-        self._ray = ray
-        self.startup_s = 0.0
-        self._owns = not ray.is_initialized()
-        if self._owns:
-            check_ray_address(address)
-            t0 = time.perf_counter()
-            kwargs: dict[str, Any] = {
-                "runtime_env": {"env_vars": {"TQDM_DISABLE": "1"}},
-                "log_to_driver": True,
-            }
-            if address == "local":
-                kwargs |= {"num_cpus": num_cpus, "include_dashboard": False}
-            elif num_cpus is not None:
-                raise ValueError(f"--num-cpus applies to --ray local only, not to --ray {address}")
-            try:
-                ray.init(address=address, **kwargs)
-            except ConnectionError as exc:
-                raise ValueError(f"--ray {address}: {exc}") from None
-            self.startup_s = time.perf_counter() - t0
-        self._task = ray.remote(num_cpus=1, max_retries=0)(_ray_cell)
+        self._session = RaySession(address, num_cpus, env_vars={"TQDM_DISABLE": "1"})
+        self._ray = self._session.ray
+        self.startup_s = self._session.startup_s
+        self._task = self._ray.remote(num_cpus=1, max_retries=0)(_ray_cell)
         self._refs: dict[Any, tuple[Cell, int]] = {}
         self._submitted: dict[Any, float] = {}
         self._weights: dict[str, Any] = {}
@@ -121,7 +78,7 @@ class RayExecutor:
 
     @property
     def cpus(self) -> float:
-        return float(self._ray.cluster_resources().get("CPU", 0))
+        return float(self._session.cpus)
 
     def submit(self, cell: Cell, attempt: int, fault: Fault = None) -> None:
         label = cell.weights.label
@@ -157,8 +114,7 @@ class RayExecutor:
         for ref in list(self._refs):
             self._ray.cancel(ref, force=True)
         self._refs.clear()
-        if self._owns:
-            self._ray.shutdown()
+        self._session.close()
 
 
 def _ray_cell(
