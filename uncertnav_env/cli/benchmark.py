@@ -17,7 +17,7 @@ DEFAULT_OUT = Path("benchmarks/results/collision")
 
 _SIMULATOR_OPTIONS = (
     "--world", "--floors", "--floor-seed", "--methods", "--paper-only", "--viewpoint-rounds", "--viewpoint-faces",
-    "--pose-noise", "--tour-speed", "--scan-period", "--weights", "--mc-dropout-passes",
+    "--pose-noise", "--tour-speed", "--scan-period", "--weights", "--mc-dropout-passes", "--jobs",
 )  # fmt: skip
 """The benchmark's simulator-mode options: an error in the external-maps mode, which has no use for them.
 Their argparse default is None (False for ``--paper-only``), so only the options given count; the defaults
@@ -80,6 +80,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mc-dropout-passes", type=int, metavar="N",
                    help=f"stochastic passes per scan of the MC Dropout map (default 50, the paper's; 2 to "
                    f"{MAX_MC_DROPOUT_PASSES})")  # fmt: skip
+    p.add_argument("--jobs", metavar="N",
+                   help="worker processes for the maps, plans and scores: an integer >= 1 (1: all in one "
+                   "process) or 'auto', one per available core (default auto); the results are the same "
+                   "for every N")  # fmt: skip
     p.add_argument("--update-results", type=Path, metavar="PATH",
                    help="also rewrite the results block (<!-- results:start --> ... <!-- results:end -->) of "
                    "this Markdown file, e.g. docs/results.md (default: none)")  # fmt: skip
@@ -97,6 +101,23 @@ def parser() -> argparse.ArgumentParser:
 
 @reports_user_errors(PROG)
 def main(argv: list[str] | None = None) -> int:
+    from uncertnav_env.collision.pool import WorkerError, keep_freed_memory
+
+    args = parser().parse_args(argv)
+    keep_freed_memory()  # this process builds the maps with --jobs 1
+    try:
+        return _main(args)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted (a run that did not finish leaves {args.out} as it was)", file=sys.stderr)
+        return 130
+    except WorkerError as exc:  # a worker process died: not bad input (exit 2), a failure
+        if args.debug:
+            raise
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _main(args: argparse.Namespace) -> int:
     from uncertnav_env import collision
     from uncertnav_env.collision.outdir import RESULT_ENTRIES, RESULTS
     from uncertnav_env.collision.report import (
@@ -107,7 +128,6 @@ def main(argv: list[str] | None = None) -> int:
         rewrite_results_block,
     )
 
-    args = parser().parse_args(argv)
     if args.trips < 1:
         parser().error(f"--trips must be at least 1, got {args.trips}")
     # before the mapping run: a bad --out or --update-results fails in a second, not after a minute
@@ -167,6 +187,8 @@ def _external_run(args: argparse.Namespace, common: dict) -> tuple[list[dict], d
 def _simulator_run(args: argparse.Namespace, common: dict) -> tuple[list[dict], dict[str, Path]]:
     """The simulator mode: a mapping run in ``--world`` (or ``--floors`` generated floors), then the trips."""
     from uncertnav_env import collision
+    from uncertnav_env.collision.pool import parse_jobs
+    from uncertnav_env.threads import AUTO
     from uncertnav_env.world.loader import load_world
 
     procedural_only = _given(args, ("--floors", "--floor-seed"))
@@ -176,6 +198,10 @@ def _simulator_run(args: argparse.Namespace, common: dict) -> tuple[list[dict], 
         raise ValueError("--methods and --paper-only: give one of them")
     if args.viewpoint_rounds is not None and args.viewpoint_rounds < 0:
         raise ValueError(f"--viewpoint-rounds {args.viewpoint_rounds}: must be an integer >= 0")
+    try:
+        jobs = parse_jobs(AUTO if args.jobs is None else args.jobs)
+    except ValueError:
+        raise ValueError(f"--jobs {args.jobs}: must be an integer >= 1 or {AUTO!r}") from None
     viewpoints = {"rounds": args.viewpoint_rounds, "faces": args.viewpoint_faces}
     noise = args.pose_noise or (None, None)
     config = _benchmark_config(
@@ -197,7 +223,7 @@ def _simulator_run(args: argparse.Namespace, common: dict) -> tuple[list[dict], 
     if config.world != collision.PROCEDURAL:  # the benchmark checks reachability itself
         world = load_world(config.world, check_reachable=False)
         _check_goal_count(len(world.goals), f"--world {config.world} ({world.source})")
-    return collision.run_benchmark(config, args.out)
+    return collision.run_benchmark(config, args.out, jobs)
 
 
 def _check_goal_count(n_goals: int, where: str) -> None:

@@ -20,6 +20,9 @@ Pipeline (docs/design.md section 5):
    driven in Pymunk colliding. Also success, SPL-style path efficiency against the shortest safe path, and
    planning time. Wilson 95% confidence intervals on every proportion.
 
+Stages 2-4 run as independent tasks on ``jobs`` worker processes (:mod:`~uncertnav_env.collision.stages`,
+:mod:`~uncertnav_env.collision.pool`), merged in a fixed order: the results are the same for any number of them.
+
 The same evaluation runs on externally supplied ROS maps (:func:`run_external_benchmark`): no simulator, so only
 (a), (b), success and SPL.
 """

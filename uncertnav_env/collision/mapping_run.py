@@ -17,7 +17,7 @@ from uncertnav_env.robot import RobotConfig
 from uncertnav_env.sensing.lidar import Lidar
 from uncertnav_env.survey.mapping_run import MappingRun, method_costs, oracle_log_odds, survey_world
 from uncertnav_env.survey.mapping_run import record_mapping_run as record_mapping_run  # named here too
-from uncertnav_env.survey.viewpoints import face_coverage, near_normal_hits, required_hits
+from uncertnav_env.survey.viewpoints import Faces, face_coverage, near_normal_hits, required_hits
 from uncertnav_env.world.model import World
 from uncertnav_env.world.raster import disc_cells, label_solids, rasterize_solids
 
@@ -63,13 +63,14 @@ def scoring_rasters(
 
 
 def coverage_evidence(
-    run: MappingRun, lidar: Lidar, grid: GridSpec, config: BenchmarkConfig
+    faces: Faces, poses: np.ndarray, y: np.ndarray, lidar: Lidar, grid: GridSpec, config: BenchmarkConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """What the coverage of ``run`` needs besides the costmaps: the near-normal hits per face point and the
-    oracle map's log-odds (:func:`~uncertnav_env.survey.viewpoints.face_coverage`)."""
-    hits = near_normal_hits(run.faces, run.poses, lidar.beam_angles, run.y.astype(np.float64),
-                            lidar.config.max_range, grid.resolution, config.viewpoints)  # fmt: skip
-    return hits, oracle_log_odds(run.poses, lidar, run.y, grid, config)
+    """What the coverage of a mapping run (its ``faces``, ``poses`` and true distances ``y``) needs besides the
+    costmaps: the near-normal hits per face point and the oracle map's log-odds
+    (:func:`~uncertnav_env.survey.viewpoints.face_coverage`)."""
+    hits = near_normal_hits(faces, poses, lidar.beam_angles, y.astype(np.float64), lidar.config.max_range,
+                            grid.resolution, config.viewpoints)  # fmt: skip
+    return hits, oracle_log_odds(poses, lidar, y, grid, config)
 
 
 def mapping_coverage(
@@ -133,6 +134,7 @@ def simulator_scenario(
     progress("costmaps")
     rasters = scoring_rasters(world, survey.grid, survey.robot, survey.lidar.config.height, config)
     costs = method_costs(survey.maps, config.costmap)
-    evidence = coverage_evidence(survey.run, survey.lidar, survey.grid, config)
+    run = survey.run
+    evidence = coverage_evidence(run.faces, run.poses, run.y, survey.lidar, survey.grid, config)
     coverage = mapping_coverage(survey.run, evidence, survey.grid, config, costs)
     return build_scenario(world, survey.grid, survey.maps, costs, rasters, survey.run.poses, coverage)

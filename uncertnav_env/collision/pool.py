@@ -6,19 +6,22 @@ under, and the caller merges results by key in a fixed order, so a run writes th
 of workers. ``jobs=1`` runs each task in this process when it is submitted: the serial path, no processes.
 
 Workers are spawned (a fresh interpreter each: no forked torch or numba thread pools), with one thread each for
-torch and numba (``OMP_NUM_THREADS``/``MKL_NUM_THREADS``/``NUMBA_NUM_THREADS`` = 1 in their environment) and
-with SIGINT blocked, so Ctrl-C reaches only the main process, which stops the workers. A task's exception is
-raised again in the main process with its type and message (the worker's traceback added as a note); a worker
-that dies raises :class:`WorkerError` naming the task it was running.
+torch and numba (:data:`WORKER_ENVIRONMENT`), malloc keeping freed memory (:func:`keep_freed_memory`) and
+SIGINT ignored, so a
+Ctrl-C (which a terminal sends to every process of the group) stops only the main process, which then stops
+the workers. A task's exception is raised again in the main process with its type and message (the worker's
+traceback added as a note); a worker that dies raises :class:`WorkerError` naming the task it was running.
 """
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import multiprocessing as mp
 import os
 import pickle
 import signal
+import threading
 import time
 import traceback
 from collections import deque
@@ -27,15 +30,18 @@ from contextlib import contextmanager
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-JOBS_AUTO = "auto"
-"""``jobs`` value: one worker per core this process may run on (:func:`available_cores`)."""
-ONE_THREAD = {
+from uncertnav_env.threads import AUTO, check_threads, usable_cores
+
+WORKER_ENVIRONMENT = {
     "OMP_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "NUMBA_NUM_THREADS": "1",
 }
-"""The environment of every worker: one thread each, as many workers as cores."""
+"""The environment of every worker: one thread each, as many workers as cores (a variable the user set is
+kept)."""
+_MALLOC_MMAP_THRESHOLD, _MALLOC_TRIM_THRESHOLD = -3, -1
+"""glibc's ``mallopt`` parameters ``M_MMAP_THRESHOLD`` and ``M_TRIM_THRESHOLD``."""
 _STOP_S = 5.0
 """Seconds a worker gets to exit after its pipe closes before it is terminated."""
 
@@ -44,23 +50,26 @@ class WorkerError(RuntimeError):
     """A worker process died (or sent a result that cannot be read) while running a task."""
 
 
-def available_cores() -> int:
-    """The cores this process may run on (its CPU affinity; the CPU count where there is none)."""
+def keep_freed_memory() -> None:
+    """Make glibc's malloc serve blocks up to 32 MiB from its heap and keep up to 256 MiB of freed memory for
+    reuse, instead of mapping fresh pages for every big block and returning them when it is freed: MC Dropout's
+    chunks of passes allocate 16 MiB arrays by the hundred, and without this a third of their time went to page
+    faults. Process-wide, numbers unchanged; nothing where the C library has no ``mallopt``."""
     try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(_MALLOC_MMAP_THRESHOLD, 32 * 2**20)  # glibc's largest on 64-bit machines
+    mallopt(_MALLOC_TRIM_THRESHOLD, 256 * 2**20)
 
 
 def parse_jobs(value: object) -> int:
-    """Worker count of ``value``: an integer >= 1, or ``"auto"`` (:func:`available_cores`); ValueError otherwise."""
-    if value == JOBS_AUTO:
-        return available_cores()
-    if isinstance(value, str) and value.strip().isdigit():
+    """The worker count of a ``jobs`` setting: an integer >= 1 (or its digits, as typed), or ``"auto"``: one per
+    usable core (:func:`~uncertnav_env.threads.usable_cores`); a ``ValueError`` naming the value otherwise."""
+    if isinstance(value, str) and value.isascii() and value.isdigit():
         value = int(value)
-    if isinstance(value, int) and not isinstance(value, bool) and value >= 1:
-        return value
-    raise ValueError(f"expected an integer >= 1 or {JOBS_AUTO!r}, got {value!r}")
+    jobs = check_threads(value, "jobs")
+    return usable_cores() if jobs == AUTO else jobs
 
 
 class TaskPool:
@@ -70,7 +79,8 @@ class TaskPool:
     queues ``fn(*args)`` under ``key``; :meth:`next_result` blocks for the next finished task and returns
     ``(key, result)`` (in finishing order: merge by key). ``seconds[key]`` and ``cpu_seconds[key]`` are the wall
     and CPU time [s] the task took where it ran. With ``jobs=1`` :meth:`submit` runs the task at once in this
-    process. ``preload``: modules every worker imports when it starts (before its first task).
+    process. ``preload``: modules every worker imports when it starts (before its first task). ``on_start``:
+    called with a task's key as the task starts here or is handed to a worker (a progress display).
     """
 
     def __init__(self, jobs: int | str, preload: tuple[str, ...] = ()):
@@ -82,12 +92,13 @@ class TaskPool:
         self._finished: deque[tuple[Hashable, Any]] = deque()
         self._workers: list[tuple[mp.process.BaseProcess, Connection]] = []
         self._running: dict[int, Hashable] = {}  # worker index -> key of its task
+        self.on_start: Callable[[Hashable], None] = lambda _: None
 
     def __enter__(self) -> TaskPool:
         if self.jobs > 1:
             ctx = mp.get_context("spawn")
             try:
-                with _one_thread_environment(), _sigint_blocked():  # both inherited by the children
+                with _worker_environment(), _sigint_ignored():  # both inherited by the workers
                     for k in range(self.jobs):
                         here, there = ctx.Pipe()
                         process = ctx.Process(target=_work, args=(there, self.preload), daemon=True,
@@ -111,6 +122,7 @@ class TaskPool:
     def submit(self, key: Hashable, fn: Callable, *args) -> None:
         """Queue ``fn(*args)`` under ``key`` (run it now with ``jobs=1``; its exception propagates)."""
         if not self._workers:
+            self.on_start(key)
             t0, c0 = time.perf_counter(), time.process_time()
             result = fn(*args)
             self.seconds[key], self.cpu_seconds[key] = time.perf_counter() - t0, time.process_time() - c0
@@ -166,6 +178,7 @@ class TaskPool:
             if k not in self._running:
                 key, fn, args = self._queue.popleft()
                 self._running[k] = key
+                self.on_start(key)
                 try:
                     self._workers[k][1].send((fn, args))
                 except OSError:  # the worker is gone: next_result reports it
@@ -194,6 +207,7 @@ def _describe(key: Hashable) -> str:
 def _work(conn: Connection, preload: tuple[str, ...]) -> None:
     """A worker: import ``preload``, then run each ``(fn, args)`` received and send back ``(ok, result or
     (exception, traceback), wall seconds, CPU seconds)``; return when the pipe closes."""
+    keep_freed_memory()
     for name in preload:
         importlib.import_module(name)
     while True:
@@ -226,9 +240,10 @@ def _portable(exc: Exception) -> Exception:
 
 
 @contextmanager
-def _one_thread_environment():
-    old = {name: os.environ.get(name) for name in ONE_THREAD}
-    os.environ.update(ONE_THREAD)
+def _worker_environment():
+    """:data:`WORKER_ENVIRONMENT` meanwhile, for the processes started meanwhile (the user's own values kept)."""
+    old = {name: os.environ.get(name) for name in WORKER_ENVIRONMENT}
+    os.environ.update({k: v for k, v in WORKER_ENVIRONMENT.items() if old[k] is None})
     try:
         yield
     finally:
@@ -240,13 +255,16 @@ def _one_thread_environment():
 
 
 @contextmanager
-def _sigint_blocked():
-    """Block SIGINT in this thread (children started meanwhile keep it blocked: Ctrl-C is the main process's)."""
-    if not hasattr(signal, "pthread_sigmask"):
+def _sigint_ignored():
+    """Ignore SIGINT meanwhile (in the main thread, the one that may set handlers): processes started meanwhile
+    keep ignoring it, since Python leaves an inherited ignored SIGINT ignored. A Ctrl-C in these milliseconds is
+    lost."""
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or old is None:  # None: set outside Python
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        signal.signal(signal.SIGINT, old)

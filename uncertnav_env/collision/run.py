@@ -93,7 +93,13 @@ def run_benchmark(
         return rows, folder.publish(staged)
 
 
-_STAGES = {"rasters": "costmaps", "plan": "trips", "score": "trips", "figure": "figures"}
+_STAGES = {
+    "rasters": "costmaps",
+    "evidence": "costmaps",
+    "plan": "trips",
+    "score": "trips",
+    "figure": "figures",
+}
 """The stage_seconds entry of each kind of task (maps: ``"SLAM map"`` and ``"<key> map"``)."""
 
 
@@ -108,9 +114,15 @@ def _run_all(
     started: list[SimulatorRun] = []
     with tqdm(total=len(runs), desc="runs", unit="run", leave=False) as bar:
 
+        def show(key: tuple) -> None:  # the task just started, as the progress bar's postfix
+            _, kind, name = key
+            task = {"map": f"{name} map", "plan": f"plans on {name}", "score": "scoring", "figure": name}
+            bar.set_postfix_str(f"{task.get(kind, kind)}; {pool.pending} tasks left")
+
+        pool.on_start = show
+
         def collect(block: bool) -> None:
             while pool.pending:
-                bar.set_postfix_str(f"maps, plans, scores: {pool.pending} tasks left")
                 got = pool.next_result(None if block else 0.0)
                 if got is None:
                     return

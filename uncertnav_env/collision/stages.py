@@ -3,7 +3,8 @@
 
 * before the mapping run: the world's scoring rasters and the safe path lengths of the trips' pairs;
 * the mapping run, in this process (it draws from the run's random generator, as do the pose noises);
-* the map of each method from the scans of the mapping run (the slowest, MC Dropout's, first);
+* the map of each method from the scans of the mapping run (the slowest, MC Dropout's, first), then the
+  coverage evidence of the mapping run;
 * per method, once its map and the SLAM map are in: its costmap and the plan of every trip;
 * the scoring of the plans (the three collision scores; a plan that several maps share once), in chunks;
 * the figures of the run, once its maps and then its plans are in.
@@ -94,8 +95,9 @@ class SimulatorRun:
         self.pairs = distinct_pairs(self.sequence)
         self.robot, self.lidar, self.grid = survey_setup(world, config)
         self.seconds: dict[str, tuple[float, float]] = {}
-        """Wall and CPU seconds of the stages run in this process (the mapping run, the coverage evidence)."""
+        """Wall and CPU seconds of the stages run in this process (the mapping run)."""
         self.rasters: ScoringRasters | None = None
+        self.evidence: tuple[np.ndarray, np.ndarray] | None = None
         self.safe_lengths: dict[tuple[int, int], float] = {}
         self.maps: dict[str, RosMap] = {}
         self.costs: dict[str, np.ndarray] = {}
@@ -125,25 +127,23 @@ class SimulatorRun:
         angles, max_range = self.lidar.beam_angles, self.lidar.config.max_range
         learned = sorted((m for m in self.methods if m.estimator is not None),
                          key=lambda m: m.estimator not in SLOWEST_FIRST)  # fmt: skip
-        for m in [
-            *learned[:1],
-            None,
-            *learned[1:],
-        ]:  # the SLAM map after the slowest one: every plan needs it
+        # the SLAM map (None) right after the slowest map: every plan needs it
+        for m in [*learned[:1], None, *learned[1:]]:
             if m is None:
                 self._submit("map", "slam", slam_map, poses, run.slam_angles, run.slam_x, max_range, self.grid,
                              self.config)  # fmt: skip
             else:
                 self._submit("map", m.key, method_map, m, poses, angles, run.x, run.y, max_range, self.grid,
                              self.config)  # fmt: skip
-        t0, c0 = time.perf_counter(), time.process_time()
-        self.evidence = coverage_evidence(run, self.lidar, self.grid, self.config)  # while the workers map
-        self.seconds["costmaps"] = (time.perf_counter() - t0, time.process_time() - c0)
+        self._submit("evidence", "", coverage_evidence, run.faces, run.poses, run.y, self.lidar, self.grid,
+                     self.config)  # fmt: skip
 
     def take(self, kind: str, name: Hashable, result) -> None:
         """The ``result`` of this run's task ``(kind, name)``."""
         if kind == "rasters":
             self.rasters, self.safe_lengths = result
+        elif kind == "evidence":
+            self.evidence = result
         elif kind == "map":
             self.maps[name] = result
             for key in list(self.maps) if name == "slam" else [name] if "slam" in self.maps else []:
@@ -182,15 +182,14 @@ class SimulatorRun:
             plans = {m.key: found_plans(self.plans[m.key]) for m in self.methods}
             self._submit("figure", "fig_paths", _figure_task, "paths_figure", self._maps_scenario(), self.methods,
                          plans, slam)  # fmt: skip
-        if (
-            self.rasters is not None
-        ):  # the waiting plans in chunks (the rest once all are planned), after the figures
+        # the plans waiting to be scored, in chunks (the rest once all are planned), queued after the figures
+        if self.rasters is not None:
             while len(self._unscored) >= SCORE_CHUNK or (planned and self._unscored):
                 keys = tuple(self._unscored[:SCORE_CHUNK])
                 del self._unscored[:SCORE_CHUNK]
                 self._submit("score", keys, _score_task, self.world, self.config, self._scoring_scenario(),
                              [self._scoring[k] for k in keys])  # fmt: skip
-        if self._result is None and maps_in and planned and not self._scoring:
+        if self._result is None and maps_in and planned and not self._scoring and self.evidence is not None:
             self._result = self._results()
         if self._result is not None and all(name in self.figures for name in self._figures_asked):
             self.outcome = replace(self._result, figures=dict(self.figures))

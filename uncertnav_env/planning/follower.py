@@ -11,11 +11,11 @@ swinging the robot into the jamb. It reads poses only (no physics), so any simul
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from uncertnav_env.validate import is_number
 
@@ -80,7 +80,6 @@ class PathFollower:
         seg = np.diff(self.path, axis=0)
         self._seg_len = np.hypot(seg[:, 0], seg[:, 1])
         self._arc = np.concatenate([[0.0], np.cumsum(self._seg_len)])
-        self._arc_list, self._vertices = self._arc.tolist(), self.path.tolist()
         self._progress = 0.0
 
     @property
@@ -100,73 +99,18 @@ class PathFollower:
         """Whether ``pose = (x, y, yaw)`` is within the goal tolerance of the path's last point."""
         return math.dist(pose[:2], self.path[-1]) <= self.config.goal_tolerance
 
-    def _point_at(self, s: float) -> np.ndarray:
-        s = min(max(s, 0.0), self.length)
-        i = min(bisect.bisect_right(self._arc_list, s) - 1, len(self._seg_len) - 1)
-        if i < 0:
-            return self.path[0]
-        t = (s - self._arc[i]) / self._seg_len[i]
-        return self.path[i] + t * (self.path[i + 1] - self.path[i])
-
-    def _update_progress(self, xy: np.ndarray) -> None:
-        if len(self.path) < 2:
-            return
-        window = self._progress + 2.0 * self.config.lookahead + self.config.max_linear_speed
-        lo = max(int(np.searchsorted(self._arc, self._progress, side="right")) - 1, 0)
-        hi = max(int(np.searchsorted(self._arc, window, side="right")), lo + 1)
-        a, b = self.path[lo:hi], self.path[lo + 1 : hi + 1]
-        n = min(len(a), len(b))
-        a, b = a[:n], b[:n]
-        ab = b - a
-        seg_len2 = np.maximum(self._seg_len[lo : lo + n] ** 2, 1e-300)
-        t = np.clip(np.einsum("ij,ij->i", xy - a, ab) / seg_len2, 0.0, 1.0)
-        d = np.hypot(*(a + t[:, None] * ab - xy).T)
-        j = int(np.argmin(d))
-        self._progress = max(self._progress, float(self._arc[lo + j] + t[j] * self._seg_len[lo + j]))
-
-    def _pursued_point(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
-        """The point one lookahead along the path and the share of ``lookahead`` used: ``max_shortcut``
-        halves it until the arc to the pursued point keeps to the path."""
-        cfg = self.config
-        share = 1.0
-        for _ in range(SHORTCUT_HALVINGS if cfg.max_shortcut is not None else 0):
-            s_end = self._progress + share * cfg.lookahead
-            target = self._point_at(s_end)
-            if self._shortcut(xy, yaw, target, s_end) <= cfg.max_shortcut:
-                return target, share
-            share *= 0.5
-        return self._point_at(self._progress + share * cfg.lookahead), share
-
-    def _shortcut(self, xy: np.ndarray, yaw: float, target: np.ndarray, s_end: float) -> float:
-        """How far [m] the pure-pursuit arc from ``xy`` (heading ``yaw``) to ``target`` may stray from the path
-        vertices up to arc length ``s_end``: the arc's bulge off its chord, ``(L / 2) tan(alpha / 2)``, plus
-        the largest distance from the chord to those vertices (0 when the path runs straight ahead)."""
-        dx, dy = float(target[0] - xy[0]), float(target[1] - xy[1])
-        chord2 = dx * dx + dy * dy
-        alpha = abs(math.remainder(math.atan2(dy, dx) - yaw, math.tau))
-        bulge = 0.5 * math.sqrt(chord2) * math.tan(min(alpha, _MAX_BULGE_ANGLE) / 2.0)
-        if bulge > self.config.max_shortcut:
-            return bulge
-        # a few vertices per lookahead: plain Python beats numpy's per-call overhead here
-        lo = bisect.bisect_right(self._arc_list, self._progress)
-        hi = bisect.bisect_left(self._arc_list, s_end)
-        x0, y0, worst, denom = float(xy[0]), float(xy[1]), 0.0, max(chord2, 1e-300)
-        for vx, vy in self._vertices[lo:hi]:
-            rx, ry = vx - x0, vy - y0
-            t = min(max((rx * dx + ry * dy) / denom, 0.0), 1.0)
-            worst = max(worst, (rx - t * dx) ** 2 + (ry - t * dy) ** 2)
-        return bulge + math.sqrt(worst)
-
     def command(self, pose: np.ndarray) -> tuple[float, float]:
         """Commands ``(v [m/s], w [rad/s])`` for ``pose = (x [m], y [m], yaw [rad])``; (0, 0) once done."""
         x, y, yaw = (float(v) for v in pose)
         if self.done(pose):
             return 0.0, 0.0
         cfg = self.config
-        xy = np.array([x, y])
-        self._update_progress(xy)
-        target, share = self._pursued_point(xy, yaw)
-        dx, dy = target[0] - x, target[1] - y
+        shortcut = -1.0 if cfg.max_shortcut is None else cfg.max_shortcut
+        self._progress, tx, ty, share = _track(
+            self.path, self._seg_len, self._arc, self._progress, x, y, yaw, cfg.lookahead,
+            cfg.max_linear_speed, shortcut, 2.0,
+        )  # fmt: skip
+        dx, dy = tx - x, ty - y
         c, s = math.cos(yaw), math.sin(yaw)
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         alpha = math.atan2(ly, lx)
@@ -181,3 +125,105 @@ class PathFollower:
             v *= cfg.max_angular_speed / abs(w)
             w = math.copysign(cfg.max_angular_speed, w)
         return v, w
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The tracking kernel (the closest point, the pursued point and the bounded shortcut) in numba: 0.5 us instead
+# of ~60 us of numpy and Python per command. It keeps the arithmetic of the plain Python and numpy version it
+# replaced operation for operation (max/min with their tie rules, a float's ``v ** 2`` as libm's ``pow``,
+# ``math.remainder`` exactly, no fused multiply-adds), so the commands are the same to the bit.
+
+
+@njit(cache=True, inline="always")
+def _pymax(a, b):
+    return b if b > a else a  # Python's max(a, b): the first of equal values
+
+
+@njit(cache=True, inline="always")
+def _pymin(a, b):
+    return b if b < a else a
+
+
+@njit(cache=True, inline="always")
+def _remainder(x, y):
+    """``math.remainder(x, y)`` for finite ``x`` and ``y > 0`` (CPython's algorithm; the result is exact)."""
+    absx, absy = abs(x), abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit(cache=True)
+def _point_at(path, seg_len, arc, s):
+    """The point at arc length ``s`` [m] (clamped to the path)."""
+    s = _pymin(_pymax(s, 0.0), arc[-1])
+    i = min(np.searchsorted(arc, s, side="right") - 1, seg_len.shape[0] - 1)
+    if i < 0:
+        return path[0, 0], path[0, 1]
+    t = (s - arc[i]) / seg_len[i]
+    return path[i, 0] + t * (path[i + 1, 0] - path[i, 0]), path[i, 1] + t * (path[i + 1, 1] - path[i, 1])
+
+
+@njit(cache=True)
+def _shortcut(path, arc, progress, x, y, yaw, tx, ty, s_end, max_shortcut, two):
+    """How far [m] the pure-pursuit arc from ``(x, y)`` (heading ``yaw``) to ``(tx, ty)`` may stray from the
+    path vertices up to arc length ``s_end``: the arc's bulge off its chord, ``(L / 2) tan(alpha / 2)``, plus
+    the largest distance from the chord to those vertices (0 when the path runs straight ahead). ``two`` is
+    2.0, passed in so that ``pow(v, two)`` stays libm's ``pow`` (Python's ``v ** 2``)."""
+    dx, dy = tx - x, ty - y
+    chord2 = dx * dx + dy * dy
+    alpha = abs(_remainder(math.atan2(dy, dx) - yaw, 2.0 * math.pi))
+    bulge = 0.5 * math.sqrt(chord2) * math.tan(_pymin(alpha, _MAX_BULGE_ANGLE) / 2.0)
+    if bulge > max_shortcut:
+        return bulge
+    lo = np.searchsorted(arc, progress, side="right")
+    hi = min(np.searchsorted(arc, s_end, side="left"), path.shape[0])
+    worst, denom = 0.0, _pymax(chord2, 1e-300)
+    for k in range(lo, hi):
+        rx, ry = path[k, 0] - x, path[k, 1] - y
+        t = _pymin(_pymax((rx * dx + ry * dy) / denom, 0.0), 1.0)
+        worst = _pymax(worst, math.pow(rx - t * dx, two) + math.pow(ry - t * dy, two))
+    return bulge + math.sqrt(worst)
+
+
+@njit(cache=True)
+def _track(path, seg_len, arc, progress, x, y, yaw, lookahead, max_speed, max_shortcut, two):
+    """One command's tracking: the new progress (the arc length of the closest point of the path within a
+    window ahead, never less than before) and the pursued point one lookahead beyond it, with the share of the
+    lookahead used (``max_shortcut < 0``: no shortcut bound). Returns ``(progress, tx, ty, share)``."""
+    n_pts = path.shape[0]
+    if n_pts >= 2:
+        window = progress + 2.0 * lookahead + max_speed
+        lo = max(np.searchsorted(arc, progress, side="right") - 1, 0)
+        hi = max(np.searchsorted(arc, window, side="right"), lo + 1)
+        n = min(max(0, min(hi, n_pts) - lo), max(0, min(hi + 1, n_pts) - lo - 1))
+        if n == 0:
+            raise ValueError("attempt to get argmin of an empty sequence")
+        best, best_t, j = np.inf, 0.0, 0
+        for i in range(n):
+            k = lo + i
+            ax, ay = path[k, 0], path[k, 1]
+            abx, aby = path[k + 1, 0] - ax, path[k + 1, 1] - ay
+            t = ((x - ax) * abx + (y - ay) * aby) / max(seg_len[k] * seg_len[k], 1e-300)
+            t = t if t > 0.0 else 0.0  # np.clip(t, 0, 1)
+            t = t if t < 1.0 else 1.0
+            d = math.hypot(ax + t * abx - x, ay + t * aby - y)
+            if d < best:
+                best, best_t, j = d, t, i
+        progress = _pymax(progress, arc[lo + j] + best_t * seg_len[lo + j])
+    share = 1.0
+    if max_shortcut >= 0.0:
+        for _ in range(SHORTCUT_HALVINGS):
+            s_end = progress + share * lookahead
+            tx, ty = _point_at(path, seg_len, arc, s_end)
+            if _shortcut(path, arc, progress, x, y, yaw, tx, ty, s_end, max_shortcut, two) <= max_shortcut:
+                return progress, tx, ty, share
+            share *= 0.5
+    tx, ty = _point_at(path, seg_len, arc, progress + share * lookahead)
+    return progress, tx, ty, share
