@@ -192,3 +192,23 @@ def test_the_speed_benchmark_writes_its_rows(tmp_path, capsys):
         inference_speed.main(["--backends", "tensorflow", "--out", str(tmp_path / "x.json")])
     assert exit_.value.code == 2
     assert "--backends: unknown tensorflow (known: eager_no_grad" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(120)
+def test_async_fork_after_the_parent_ran_onnxruntime_does_not_hang():
+    """onnxruntime's thread pools do not survive fork: a child forked after the parent built a session runs
+    its estimator on torch (``backend="auto"``) instead of hanging."""
+    import gymnasium as gym
+
+    import uncertnav_env  # noqa: F401
+
+    env = gym.make("UncertNav-v0", uncertainty="laplace")
+    env.reset(seed=0)  # a session in this process
+    venv = gym.make_vec("UncertNav-v0", 2, vectorization_mode="async", vector_kwargs={"context": "fork"},
+                        uncertainty="laplace")  # fmt: skip
+    try:
+        obs, _ = venv.reset(seed=0)
+        obs, *_ = venv.step(np.zeros((2, 2), np.float32))
+        assert obs["uncertainty"].shape == (2, 128)
+    finally:
+        venv.close()

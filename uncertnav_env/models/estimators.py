@@ -110,6 +110,18 @@ def onnxruntime_available() -> bool:
     return importlib.util.find_spec("onnxruntime") is not None
 
 
+def _onnx_usable_here() -> bool:
+    """Whether onnxruntime sessions can run in this process (:func:`.onnx_backend.usable_here`; importing that
+    module imports onnxruntime, so it is only asked once onnxruntime has been imported)."""
+    import sys
+
+    if "uncertnav_env.models.onnx_backend" not in sys.modules:
+        return True
+    from uncertnav_env.models.onnx_backend import usable_here
+
+    return usable_here()
+
+
 class Estimator:
     """Base class: scaling, shape handling and the backends; subclasses implement ``_forward`` (scaled
     values in and out), ``_graph`` (their ONNX graph) and ``_torch_outputs`` (the same on the torch modules)."""
@@ -159,8 +171,10 @@ class Estimator:
     @property
     def runs_on(self) -> str:
         """The backend that ``predict`` uses: ``"onnxruntime"`` or ``"torch"`` (``backend`` resolved)."""
-        if self._backend == "auto":
-            return "onnxruntime" if onnxruntime_available() else "torch"
+        if (
+            self._backend == "auto"
+        ):  # torch in a child forked after the parent ran onnxruntime (it would hang)
+            return "onnxruntime" if onnxruntime_available() and _onnx_usable_here() else "torch"
         return self._backend
 
     def __getstate__(self) -> dict[str, Any]:

@@ -14,6 +14,7 @@ package (whose import takes seconds) is not needed.
 
 from __future__ import annotations
 
+import os
 import struct
 
 import numpy as np
@@ -173,6 +174,16 @@ def distance(g: GraphBuilder, net: HallucinationNet | HallucinationPlusNet, x: s
     return hallucination(g, net, x)
 
 
+_STARTED_IN: int | None = None
+"""The process that built the first session: onnxruntime's global thread pools do not survive ``fork``, and a
+forked child that builds a session of its own hangs."""
+
+
+def usable_here() -> bool:
+    """Whether sessions can run in this process: no session was built before it was forked from its parent."""
+    return _STARTED_IN is None or _STARTED_IN == os.getpid()
+
+
 def session(model: bytes, threads: int | None) -> ort.InferenceSession:
     """An onnxruntime CPU session of ``model`` on ``threads`` intra-op threads (None: onnxruntime's default,
     one per core). Idle pool threads sleep instead of spinning (the machine is shared with the simulation)."""
@@ -183,4 +194,11 @@ def session(model: bytes, threads: int | None) -> ort.InferenceSession:
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.log_severity_level = 3  # errors only: no optimiser notes on the user's terminal
+    global _STARTED_IN
+    if not usable_here():
+        raise RuntimeError(
+            f"onnxruntime cannot run in process {os.getpid()}: it was forked from process {_STARTED_IN} after "
+            "that built onnxruntime sessions (start workers with 'spawn' or 'forkserver', or use backend='torch')"
+        )
+    _STARTED_IN = os.getpid() if _STARTED_IN is None else _STARTED_IN
     return ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
