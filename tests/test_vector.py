@@ -118,7 +118,9 @@ def test_same_step_autoreset_reports_the_final_observation():
 
 
 def test_lidar_batch_over_several_worlds_equals_one_scan_per_robot(monkeypatch):
-    monkeypatch.setattr("uncertnav_env.threads.busy_elsewhere", lambda: 0.0)  # two threads even on a busy machine
+    monkeypatch.setattr(
+        "uncertnav_env.threads.busy_elsewhere", lambda: 0.0
+    )  # two threads even on a busy machine
     worlds = [load_world("teaching_room"), generate_office(np.random.default_rng(3))]
     lidars = [Lidar(w) for w in worlds]
     rng = np.random.default_rng(0)

@@ -55,6 +55,7 @@ from uncertnav_env.rl.checkpoints import (
 from uncertnav_env.rl.config import HyperparameterError, PPOParams, SB3Params
 from uncertnav_env.rl.envs import make_evaluation_env, training_env_kwargs
 from uncertnav_env.rl.training import RUN_ENTRIES, RUN_FILES, _curve_csv, _next_multiple
+from uncertnav_env.safe_io import read_json_file
 from uncertnav_env.validate import is_int
 
 ALGO = "rllib-ppo"
@@ -201,7 +202,7 @@ def is_rllib_run(path: str | os.PathLike[str]) -> bool:
     for config in (path / "config.json", path / "state.json"):
         if config.is_file():
             try:
-                data = json.loads(config.read_text(encoding="utf-8"))
+                data = read_json_file(config)
             except (OSError, ValueError):
                 return False
             data = data.get("config", data) if config.name == "state.json" else data
