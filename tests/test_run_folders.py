@@ -81,7 +81,7 @@ def _stub_heavy_calls(monkeypatch) -> None:
     from uncertnav_env.teaching import lesson
     from uncertnav_env.world.loader import load_world
 
-    def collect(out_dir, seed=0):
+    def collect(out_dir, seed=0, floors="diverse"):
         atomic_write_bytes(Path(out_dir) / "train.npz", b"scans")
 
     frame = np.zeros((8, 8, 3), np.uint8)
