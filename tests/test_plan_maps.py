@@ -86,9 +86,13 @@ def room_maps(surveys):
 
 @pytest.fixture(scope="module")
 def university(cache):
-    """The university floor with its SLAM and H+ Laplace maps in the cache: the benchmark's committed maps,
-    stored under the keys the env computes (what a build writes, as the slow test checks)."""
+    """The university floor with its SLAM and H+ Laplace maps in the cache: the benchmark's maps where a run of
+    the main job left them, stored under the keys the env computes (what a build writes, as the slow test
+    checks); built where they are missing (a fresh clone)."""
     world = load_world("university_floor")
+    if not (BENCHMARK_MAPS / "slam.yaml").is_file():  # a fresh clone (the maps are not committed): build them
+        prior.prior_maps(world, ["slam", "laplace+"])
+        return world
     slam = read_ros_map(BENCHMARK_MAPS / "slam.yaml")
     for name in ("slam", "laplace+"):
         method = prior.method(name)
