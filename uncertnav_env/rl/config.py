@@ -180,6 +180,24 @@ def sb3_class(algo: str):
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
+def build_params(cls: type, hyperparameters: dict[str, Any], algo: str) -> Any:
+    """``cls`` (a hyper-parameter dataclass of ``algo``) with ``hyperparameters`` applied; an unknown name is a
+    :class:`HyperparameterError` listing the known ones (the one check of the SB3 and RLlib configs)."""
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(hyperparameters) - names)
+    if unknown:
+        raise HyperparameterError(
+            unknown[0],
+            f"unknown {algo} hyper-parameter (known: {', '.join(sorted(names))})",
+            f"hyperparameters: unknown {algo} hyper-parameter(s) {', '.join(map(repr, unknown))} "
+            f"(known: {', '.join(sorted(names))})",
+        )
+    hp = dict(hyperparameters)
+    if isinstance(hp.get("net_arch"), list):
+        hp["net_arch"] = tuple(hp["net_arch"])
+    return cls(**hp)
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. Unknown keys (:meth:`from_dict`) and unknown hyper-parameters are errors."""
@@ -274,20 +292,7 @@ class TrainConfig:
     def params(self) -> SB3Params:
         """The algorithm's hyper-parameters with :attr:`hyperparameters` applied (:class:`HyperparameterError`
         for an unknown or bad one)."""
-        cls = ALGORITHMS[self.algo]
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(self.hyperparameters) - names)
-        if unknown:
-            raise HyperparameterError(
-                unknown[0],
-                f"unknown {self.algo} hyper-parameter (known: {', '.join(sorted(names))})",
-                f"hyperparameters: unknown {self.algo} hyper-parameter(s) {', '.join(map(repr, unknown))} "
-                f"(known: {', '.join(sorted(names))})",
-            )
-        hp = dict(self.hyperparameters)
-        if isinstance(hp.get("net_arch"), list):
-            hp["net_arch"] = tuple(hp["net_arch"])
-        return cls(**hp)
+        return build_params(ALGORITHMS[self.algo], self.hyperparameters, self.algo)
 
     def to_dict(self) -> dict[str, Any]:
         return to_jsonable(asdict(self))

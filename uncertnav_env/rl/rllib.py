@@ -52,9 +52,9 @@ from uncertnav_env.rl.checkpoints import (
     checkpoint_state,
     read_json_object,
 )
-from uncertnav_env.rl.config import HyperparameterError, PPOParams, SB3Params
+from uncertnav_env.rl.config import HyperparameterError, PPOParams, SB3Params, build_params
 from uncertnav_env.rl.envs import make_evaluation_env, training_env_kwargs
-from uncertnav_env.rl.training import RUN_ENTRIES, RUN_FILES, _curve_csv, _next_multiple
+from uncertnav_env.rl.training import RUN_ENTRIES, RUN_FILES, _curve_csv, _next_multiple, check_new_run
 from uncertnav_env.safe_io import read_json_file
 from uncertnav_env.validate import is_int
 
@@ -171,19 +171,7 @@ class RLlibConfig:
 
     def params(self) -> RLlibPPOParams:
         """The hyper-parameters with :attr:`hyperparameters` applied (:class:`HyperparameterError` for a bad one)."""
-        names = {f.name for f in fields(RLlibPPOParams)}
-        unknown = sorted(set(self.hyperparameters) - names)
-        if unknown:
-            raise HyperparameterError(
-                unknown[0],
-                f"unknown {ALGO} hyper-parameter (known: {', '.join(sorted(names))})",
-                f"hyperparameters: unknown {ALGO} hyper-parameter(s) {', '.join(map(repr, unknown))} "
-                f"(known: {', '.join(sorted(names))})",
-            )
-        hp = dict(self.hyperparameters)
-        if isinstance(hp.get("net_arch"), list):
-            hp["net_arch"] = tuple(hp["net_arch"])
-        return RLlibPPOParams(**hp)
+        return build_params(RLlibPPOParams, self.hyperparameters, ALGO)
 
     def to_dict(self) -> dict[str, Any]:
         return to_jsonable(asdict(self))
@@ -380,16 +368,7 @@ def _run_config(config: RLlibConfig | None, out: Path, resume: bool) -> tuple[RL
                 "nothing to resume, nothing changed"
             )
         return saved, folder
-    if config is None:
-        raise ValueError("config: a new run needs an RLlibConfig")
-    held = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
-    if {"config.json", "checkpoints"} & set(held):
-        raise ValueError(
-            f"--out {out}: already holds a run (resume it with --resume, or choose another folder)"
-        )
-    if held:
-        raise ValueError(f"--out {out}: holds {', '.join(held)}; a new run needs an empty or new folder")
-    return config, None
+    return check_new_run(config, out, "an RLlibConfig"), None
 
 
 def _check_cpus(config: RLlibConfig, session) -> None:

@@ -231,8 +231,14 @@ def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[Tr
                 "nothing to resume, nothing changed"
             )
         return saved, folder
+    return check_new_run(config, out, "a TrainConfig"), None
+
+
+def check_new_run(config: Any, out: Path, kind: str) -> Any:
+    """``config`` for a new run into ``out`` (a ``kind`` config; ``ValueError`` for None), which must be new or
+    empty: a folder holding a run, or anything else, is refused (the one check of the SB3 and RLlib trainers)."""
     if config is None:
-        raise ValueError("config: a new run needs a TrainConfig")
+        raise ValueError(f"config: a new run needs {kind}")
     held = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
     if {"config.json", "checkpoints"} & set(held):
         raise ValueError(
@@ -240,7 +246,7 @@ def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[Tr
         )
     if held:
         raise ValueError(f"--out {out}: holds {', '.join(held)}; a new run needs an empty or new folder")
-    return config, None
+    return config
 
 
 def _last_checkpoint(out: Path) -> tuple[Path | None, int | None]:
