@@ -101,3 +101,11 @@ def test_provenance_is_taken_when_the_run_starts(monkeypatch):
     monkeypatch.setattr(prov, "git_state", lambda: ("after" if started else "before", False))
     result = evaluate("random", "UncertNavTeaching-v0", episodes=1, env_kwargs={"max_episode_steps": 3})
     assert started and result.setup["provenance"]["commit"] == "before"
+
+
+def test_an_evaluation_records_the_weights_of_its_plan_map():
+    """A waypoint planned on a learned map depends on that estimator's weights even without its channels."""
+    kwargs = {"max_episode_steps": 5, "waypoint": 0.5, "waypoint_map": "gaussian+", "uncertainty": "laplace"}
+    record = evaluate("random", "UncertNavRoomTask-v0", episodes=1, env_kwargs=kwargs).setup["provenance"]
+    assert record == env_provenance("UncertNavRoomTask-v0", kwargs)
+    assert sorted(record["weights"]) == ["gaussian+.pt", "laplace.pt"]

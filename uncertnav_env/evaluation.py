@@ -50,6 +50,7 @@ from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.models.registry import weights_files
 from uncertnav_env.provenance import provenance
 from uncertnav_env.stats import Z_95, wilson_interval
+from uncertnav_env.survey.methods import METHODS
 from uncertnav_env.validate import is_int, short_repr
 
 DEFAULT_ENV_ID = "UncertNavTeaching-v0"
@@ -99,9 +100,19 @@ def check_env_options(env_id: str, env_kwargs: dict[str, Any]) -> None:
 
 def env_provenance(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """:func:`uncertnav_env.provenance.provenance` of ``gym.make(env_id, **env_kwargs)``: the weights of its
-    uncertainty channels (the registered options, overridden by ``env_kwargs``)."""
+    uncertainty channels and of its waypoint map's estimator (the registered options, overridden by
+    ``env_kwargs``)."""
     kwargs = {**gym.spec(registered_id(env_id)).kwargs, **env_kwargs}
-    return provenance(weights_files([kwargs.get("uncertainty")], kwargs.get("weights")))
+    return provenance(weights_files(_estimators(kwargs), kwargs.get("weights")))
+
+
+def _estimators(options: Any) -> list[str | None]:
+    """The estimator names an env with these options runs (a dict of options or the env): its uncertainty
+    channels and its waypoint map's estimator (``online:<name>`` or a collision-benchmark map's)."""
+    get = options.get if isinstance(options, dict) else lambda key: getattr(options, key, None)
+    plan = str(get("waypoint_map") or "")
+    method = METHODS.get(plan)
+    return [get("uncertainty"), plan.removeprefix("online:") if method is None else method.estimator]
 
 
 def make_env(env_id: str = DEFAULT_ENV_ID, world: Any = None, **env_kwargs) -> gym.Env:
@@ -384,7 +395,7 @@ def evaluate_env(
         raise ValueError(f"seed: expected an int, got {short_repr(seed)}")
     act = as_action_function(policy, env, deterministic)
     base = env.unwrapped
-    made_by = provenance(weights_files([getattr(base, "uncertainty", None)], getattr(base, "weights", None)))
+    made_by = provenance(weights_files(_estimators(base), getattr(base, "weights", None)))
     records = []
     iterator = range(episodes)
     if progress:
