@@ -113,7 +113,9 @@ def markdown(record: dict[str, Any]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--env", default="UncertNavRoomTask-v0", help="registered task preset")
     parser.add_argument("--plans", nargs="+", default=list(PLANS), help="rows: none or a waypoint_map value")
     parser.add_argument("--report", type=Path, action="append", default=[], help="uncertnav-rl report.json")
