@@ -9,13 +9,20 @@ every method, plans driven in Pymunk. Measures, against the targets:
   while it was ready, plus the time from its end to the driver receiving its result) and *all-in*
   ((CPUs x Ray wall time - sum of the cells' run times) / cells: Ray start-up, worker start-up, imports, idle
   tail, transfer), each as a share of the mean cell run time (target <= 5%);
-* how much slower a cell runs on Ray than serially (two workers share the 2 cores, with whatever else runs).
+* how much slower a cell runs on Ray than serially (two workers share the 2 cores, with whatever else runs);
+* where the time goes inside each cell, serially and on Ray (``breakdown``, seconds): the mapping run, the maps
+  and their costmaps, the trips (of which planning: ``plan_ms_per_trip`` x trips), the figures, the world load
+  and set-up (the benchmark's wall time outside its stages), the time outside the benchmark (imports, which the
+  first cell of a process pays: the process start, the temporary files, the outputs) and on Ray the dispatch;
+  summed over the cells per part, with the ratio Ray / serial, which shows the parts that a speed-up under
+  1.8x lost.
 
 Writes JSON (``--out``) and a PNG beside it: wall times and a timeline of the cells on each worker. ``--load 1``
 runs both halves beside one busy process (default out ``scaling_load1.json``).
 
     python benchmarks/sweep_scaling.py                       # the full sweep: about 10-15 minutes
     python benchmarks/sweep_scaling.py --load 1              # the same beside one busy process
+    python benchmarks/sweep_scaling.py --quick               # 4 cells (2 worlds x 2 seeds): a few minutes
     python benchmarks/sweep_scaling.py --worlds teaching_room --seeds 2 --trips 50   # a quick look
 """
 
@@ -41,12 +48,22 @@ from uncertnav_env.sweep.worker import outcome
 
 DEFAULT_OUT = Path("benchmarks/results/sweep_scaling/scaling.json")
 LOADED_OUT = DEFAULT_OUT.with_name("scaling_load1.json")
+WORLDS, SEEDS = ["teaching_room", "office_floor3", "university_floor"], 4
+QUICK_WORLDS, QUICK_SEEDS = ["teaching_room", "office_floor3"], 2
+"""``--quick``: the small and the middle world, 2 seeds each (4 cells, two of each size: the 2 CPUs stay busy)."""
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--worlds", nargs="+", default=["teaching_room", "office_floor3", "university_floor"])
-    p.add_argument("--seeds", type=int, default=4, help="seeds 0 .. N-1 per world")
+    p.add_argument(
+        "--worlds", nargs="+", help=f"default {' '.join(WORLDS)} (--quick: {' '.join(QUICK_WORLDS)})"
+    )
+    p.add_argument(
+        "--seeds", type=int, help=f"seeds 0 .. N-1 per world (default {SEEDS}; --quick: {QUICK_SEEDS})"
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="the --quick worlds and seeds (4 cells); out *_quick.json"
+    )
     p.add_argument("--trips", type=int, default=400)
     p.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray")
     p.add_argument(
@@ -54,8 +71,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--out", type=Path, help=f"default {DEFAULT_OUT} (--load 1: {LOADED_OUT})")
     args = p.parse_args(argv)
+    args.worlds = args.worlds or (QUICK_WORLDS if args.quick else WORLDS)
+    args.seeds = args.seeds or (QUICK_SEEDS if args.quick else SEEDS)
     if args.out is None:  # the script's own default path (its parent folders are created)
         args.out = LOADED_OUT if args.load else DEFAULT_OUT
+        if args.quick:
+            args.out = args.out.with_name(f"{args.out.stem.replace('scaling', 'scaling_quick')}.json")
         p.set_defaults(out=args.out)
     if not ray_available():
         print('sweep_scaling: Ray is not installed (pip install -e ".[ray]")', file=sys.stderr)
@@ -98,6 +119,9 @@ def main(argv: list[str] | None = None) -> int:
             f"(target <= 5%); a cell runs {s['cell_slowdown_on_ray']:.2f}x as long on Ray as serially; "
             f"load average {load_before[0]:.1f} -> {load_after[0]:.1f}\n{args.out}\n{png}"
         )
+        b = result["breakdown"]
+        print("where the time went, summed over the cells (serial -> Ray [s]): " + ", ".join(
+            f"{part.removesuffix('_s')} {b['serial_s'][part]:.1f} -> {b['ray_s'][part]:.1f}" for part in PARTS))  # fmt: skip
         return 0 if s["identical"] else 1
 
 
@@ -161,7 +185,52 @@ def _measure(sweep, serial, ray_res, ray_wall: float, cpus: int) -> dict:
         "cell_slowdown_on_ray": busy / serial_busy,
         "ray_workers": len(by_worker),
     }
-    return {"summary": summary, "cells": cells}
+    return {"summary": summary, "cells": cells, "breakdown": _time_split(names, serial, ray_res, cells)}
+
+
+PARTS = ("mapping_run_s", "maps_s", "trips_s", "planning_s", "figures_s", "world_and_setup_s", "process_start_s",
+         "outside_benchmark_s", "ray_dispatch_s")  # fmt: skip
+"""The parts of a cell's time (:func:`breakdown`); ``planning_s`` is a part of ``trips_s``."""
+
+
+def breakdown(cell: dict, first: bool) -> dict[str, float]:
+    """Where the time of one cell went [s], from its sweep record (rows, the benchmark's meta, timing): the
+    benchmark's stages (the mapping run; the maps and costmaps; the trips: planning, scoring, driving; the
+    figures), of the trips the planning (``plan_ms_per_trip`` x trips), the benchmark's wall time outside its
+    stages (world load, reachability, set-up) and the cell's time outside the benchmark: for the ``first`` cell
+    of a process its imports (``process_start_s``), for the others the temporary files and the outputs."""
+    stages, benchmark_s = cell["meta"]["stage_seconds"], cell["meta"]["wall_time_s"]
+    outside = cell["timing"]["cell_s"] - benchmark_s
+    return {
+        "mapping_run_s": stages.get("mapping run", 0.0),
+        "maps_s": sum(v for k, v in stages.items() if k.endswith(" map") or k == "costmaps"),
+        "trips_s": stages.get("trips", 0.0),
+        "planning_s": sum(r["plan_ms_per_trip"] * r["trips"] for r in cell["rows"] if r.get("run") != "all")
+        / 1e3,
+        "figures_s": stages.get("figures", 0.0),
+        "world_and_setup_s": benchmark_s - sum(stages.values()),
+        "process_start_s": outside if first else 0.0,
+        "outside_benchmark_s": 0.0 if first else outside,
+    }
+
+
+def _time_split(names: list[str], serial, ray_res, cells: list[dict]) -> dict:
+    """Each cell's :func:`breakdown` serially and on Ray (with its dispatch), and per part the sums over the
+    cells and their ratio Ray / serial."""
+    first_ray = {min((c for c in cells if c["ray_worker"] == w), key=lambda c: c["ray_started"])["name"]
+                 for w in {c["ray_worker"] for c in cells}}  # fmt: skip
+    first_serial = min(cells, key=lambda c: c["serial_started"])["name"]
+    for name, c in zip(names, cells, strict=True):
+        c["serial_breakdown"] = breakdown(serial.cells[name], name == first_serial) | {"ray_dispatch_s": 0.0}
+        c["ray_breakdown"] = breakdown(ray_res.cells[name], name in first_ray) | {
+            "ray_dispatch_s": c["dispatch_s"]
+        }
+    sums = {
+        way: {part: sum(c[f"{way}_breakdown"][part] for c in cells) for part in PARTS}
+        for way in ("serial", "ray")
+    }
+    ratio = {part: sums["ray"][part] / sums["serial"][part] for part in PARTS if sums["serial"][part] > 0}
+    return {"serial_s": sums["serial"], "ray_s": sums["ray"], "ray_over_serial": ratio}
 
 
 def _figure(result: dict) -> bytes:

@@ -20,8 +20,8 @@ def pytest_configure(config):
 @pytest.fixture(scope="session")
 def ray_local():
     """One local Ray (2 CPUs, no dashboard) shared by every Ray test of this test process, started on first use
-    and shut down at the end of the session; the Ray tests live in one file, so one worker starts it. Skips where
-    Ray is not installed (CI installs it: the ``test`` extra)."""
+    and shut down at the end of the session; the Ray tests live in two files (test_sweep_ray.py, test_scaleout.py),
+    so at most two workers start one. Skips where Ray is not installed (CI installs it: the ``test`` extra)."""
     ray = pytest.importorskip("ray", reason='Ray is not installed (pip install -e ".[test]")')
     address = os.environ.pop("RAY_ADDRESS", None)  # a local Ray of its own, not the cluster RAY_ADDRESS names
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -35,6 +35,7 @@ def ray_local():
 
 HEAVY_FIRST = (
     "test_rllib.py",
+    "test_scaleout.py",
     "test_teach.py",
     "test_collision.py",
     "test_vector.py",

@@ -50,6 +50,9 @@ env = gym.make("UncertNav-v0")
 obs, info = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 print("world", env.unwrapped.world.name, env.unwrapped.world.source)
+from uncertnav_env import policies
+assert str(policies.SHIPPED_POLICIES_DIR).startswith(sys.prefix), policies.SHIPPED_POLICIES_DIR
+print("policies", sorted(policies.available(policies.SHIPPED_POLICIES_DIR)))
 """
 
 
@@ -84,6 +87,10 @@ def test_built_wheel_runs_from_a_fresh_venv(tmp_path):
         names = set(zf.namelist())
     assert {f"uncertnav_env/worlds/{p.name}" for p in (ROOT / "worlds").glob("*.yaml")} <= names
     assert "uncertnav_env/models/weights/laplace.pt" in names
+    # the policies' README and every file of every shipped policy (hidden names: a lock, a packaging under way)
+    shipped = ROOT / "uncertnav_env" / "policies" / "data"
+    policy_files = {p.relative_to(shipped) for p in shipped.glob("*/*") if not p.parent.name.startswith(".")}
+    assert {f"uncertnav_env/policies/data/{p}" for p in [*policy_files, "README.md"]} <= names
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py, bin_dir = env_dir / "bin" / "python", env_dir / "bin"
@@ -96,6 +103,7 @@ def test_built_wheel_runs_from_a_fresh_venv(tmp_path):
     work.mkdir()
     smoke = _run([str(py), "-c", SMOKE], work, 120)
     assert "world university_floor" in smoke.stdout and str(env_dir) in smoke.stdout
+    assert f"policies {sorted({p.parts[0] for p in policy_files})}" in smoke.stdout
     out = tmp_path / "results"
     _run([str(bin_dir / "uncertnav-benchmark"), "--trips", "5", "--out", str(out)], work, 300)
     results = json.loads((out / "results.json").read_text())

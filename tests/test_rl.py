@@ -190,7 +190,7 @@ def test_command_line_help(monkeypatch):
     monkeypatch.setenv("COLUMNS", "100")  # the same wrapping here and in the subprocess
     parser = _parser()
     (commands,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(commands.choices) == {"train", "eval", "report"}
+    assert set(commands.choices) == {"train", "eval", "package", "report", "search"}
     for argv, sub in [([], parser), *(([name], p) for name, p in commands.choices.items())]:
         out = subprocess.run(
             [sys.executable, "-m", "uncertnav_env.cli.rl", *argv, "--help"],

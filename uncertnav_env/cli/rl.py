@@ -2,8 +2,11 @@
 :func:`uncertnav_env.rl.training.train` (a run folder: periodic evaluation, checkpoints, CSV/TensorBoard logs,
 ``--resume``), :func:`uncertnav_env.rl.rllib.train_rllib` (``--algo rllib-ppo``: RLlib PPO, the same run folder),
 :func:`uncertnav_env.rl.seeds.train_seeds` (``--seeds``: a seed group, ``--jobs`` at a time or ``--ray``),
-:func:`uncertnav_env.rl.run_evaluation.evaluate_run` (a run, a checkpoint or, with ``--policy``, a baseline) and
-:func:`uncertnav_env.rl.report.write_report` (IQM tables and learning curves beside the baselines). Bad input
+:func:`uncertnav_env.rl.run_evaluation.evaluate_run` (a run, a checkpoint or, with ``--policy``, a baseline;
+``--pretrained NAME``: a pretrained policy of :mod:`uncertnav_env.policies`),
+:func:`uncertnav_env.policies.package_run` (``package``: a run as a pretrained policy) and
+:func:`uncertnav_env.rl.report.write_report` (IQM tables and learning curves beside the baselines) and
+:func:`uncertnav_env.rl.search.run_search` (``search``: a hyper-parameter grid x seeds). Bad input
 prints ``uncertnav-rl: error: MESSAGE`` and exits 2; Ctrl-C in a training says where its last checkpoints are
 and exits 130."""
 
@@ -23,11 +26,14 @@ from uncertnav_env.cli.evaluation_options import (
     report,
 )
 from uncertnav_env.evaluation import DEFAULT_ENV_ID, evaluate
+from uncertnav_env.policies.package import package_run
+from uncertnav_env.policies.store import POLICIES_ENV, available, search_path
+from uncertnav_env.policies.store import load as load_pretrained
 from uncertnav_env.rl.checkpoints import CheckpointError, checkpoint_dir, checkpoint_state, read_json_object
 from uncertnav_env.rl.config import HyperparameterError, TrainConfig
 from uncertnav_env.rl.report import write_report
 from uncertnav_env.rl.rllib import ALGO as RLLIB_ALGO
-from uncertnav_env.rl.rllib import VECTORIZE, evaluate_rllib_run, is_rllib_run
+from uncertnav_env.rl.rllib import VECTORIZE, is_rllib_run
 from uncertnav_env.rl.run_evaluation import evaluate_run
 from uncertnav_env.rl.seeds import SeedRunError, is_group, parse_seeds, read_group, seed_folder, train_seeds
 from uncertnav_env.rl.training import run_state, train
@@ -65,18 +71,62 @@ _RLLIB_OPTIONS = {  # option -> (RLlibConfig field, type, help): --algo rllib-pp
     "--vectorize": ("vectorize", str, f"{RLLIB_ALGO}: how an env runner batches its --n-envs robots: vector_entry_point "
                     "(the native vector env, default), sync or async (gymnasium's vectorisers)"),
 }  # fmt: skip
+_OTHER_FIELDS = {  # option -> the config field it gives (besides _TRAIN_OPTIONS)
+    "--env": "env_id", "--world": "world", "--env-kwarg": "env_kwargs", "--hp": "hyperparameters",
+    "--no-normalize": "normalize", "--normalize-obs": "normalize_obs", "--no-tensorboard": "tensorboard",
+}  # fmt: skip
 _NOT_RLLIB = {  # options of `train` for SB3 runs only (besides _TRAIN_OPTIONS without an RLlibConfig field)
     "--seeds": "seeds", "--jobs": "jobs", "--no-normalize": "no_normalize", "--normalize-obs": "normalize_obs",
     "--no-tensorboard": "no_tensorboard",
 }  # fmt: skip
 
 
+def _add_run_options(t: argparse.ArgumentParser, rllib: bool) -> None:
+    """The options of a run's configuration and session, shared by ``train`` and ``search`` (``rllib``: with
+    those of ``--algo rllib-ppo``)."""
+    add_env_arguments(t, env_default=None)
+    for option, (_, kind, text) in _TRAIN_OPTIONS.items():
+        t.add_argument(option, type=kind, help=text)
+    for option, (_, kind, text) in _RLLIB_OPTIONS.items() if rllib else ():
+        t.add_argument(option, type=kind, choices=VECTORIZE if option == "--vectorize" else None, help=text)
+    t.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
+                   help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128); types and ranges "
+                   "are checked before anything is written")  # fmt: skip
+    t.add_argument("--no-normalize", action="store_true", help="no VecNormalize (reward normalisation)")
+    t.add_argument("--normalize-obs", action="store_true", help="running observation normalisation too")
+    t.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--time-limit", type=float, metavar="MINUTES",
+                   help="stop this session after MINUTES of training (final evaluation and checkpoint as usual)")  # fmt: skip
+
+
+def _add_search_parser(sub) -> None:
+    """``uncertnav-rl search``: the grid (or a random sample of it) x seeds, each point a seed group."""
+    s = sub.add_parser("search", help="hyper-parameter search: a grid x seeds")
+    s.add_argument("--out", type=Path, required=True,
+                   help="search folder: config_KK/ (a seed group per point), report/, summary.md, summary.json")  # fmt: skip
+    s.add_argument("--resume", action="store_true", help="go on with the search in --out (its own settings)")
+    s.add_argument("--grid", action="append", default=[], metavar="KEY=[V1,V2]",
+                   help="a hyper-parameter and the values to try, read as YAML (repeat: the grid is the product)")  # fmt: skip
+    s.add_argument(
+        "--sample", type=int, metavar="N", help="random search: N points of the grid, drawn at random"
+    )
+    s.add_argument("--sample-seed", type=int, default=0, help="seed of the --sample draw (default 0)")
+    s.add_argument("--seeds", metavar="SEEDS", help="the seeds of every point: 0-4, 0,2,5 or 0-2,7")
+    s.add_argument("--jobs", type=int, metavar="N",
+                   help="seeds trained at a time, each in a worker process on one thread (default 1)")  # fmt: skip
+    s.add_argument("--ray", metavar="auto|local|ADDRESS",
+                   help="train each seed of each point as a Ray task: local, auto, HOST:PORT or ray://HOST:PORT")  # fmt: skip
+    s.add_argument("--reps", type=int, default=50_000, help="bootstrap resamples (default 50000)")
+    _add_run_options(s, rllib=False)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uncertnav-rl",
         description="Stable-Baselines3 PPO/SAC on the UncertNav ids: train (periodic evaluation, checkpoints, "
-        "CSV/TensorBoard logs, --resume; --seeds: a seed group), eval (a run, a checkpoint or a baseline) and report "
-        "(IQM over seeds beside the baselines, learning curves).",
+        "CSV/TensorBoard logs, --resume; --seeds: a seed group), eval (a run, a checkpoint or a baseline), report "
+        "(IQM over seeds beside the baselines, learning curves) and search (a grid of hyper-parameters x seeds).",
     )
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train (or --resume) a run, or a seed group, into --out")
@@ -92,26 +142,24 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"with --seeds: train each seed as a Ray task; with --algo {RLLIB_ALGO}: the Ray its env runners "
                    "and learners run on (default local): local (a new local Ray), auto (the running cluster), HOST:PORT "
                    "or ray://HOST:PORT")  # fmt: skip
-    add_env_arguments(t, env_default=None)
-    for option, (_, kind, text) in _TRAIN_OPTIONS.items():
-        t.add_argument(option, type=kind, help=text)
-    for option, (_, kind, text) in _RLLIB_OPTIONS.items():
-        t.add_argument(option, type=kind, choices=VECTORIZE if option == "--vectorize" else None, help=text)
-    t.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
-                   help="hyper-parameter override, value read as YAML (repeat: --hp n_steps=128); types and ranges "
-                   "are checked before anything is written")  # fmt: skip
-    t.add_argument("--no-normalize", action="store_true", help="no VecNormalize (reward normalisation)")
-    t.add_argument("--normalize-obs", action="store_true", help="running observation normalisation too")
-    t.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--time-limit", type=float, metavar="MINUTES",
-                   help="stop this session after MINUTES of training (final evaluation and checkpoint as usual)")  # fmt: skip
+    _add_run_options(t, rllib=True)
+    _add_search_parser(sub)
     e = sub.add_parser("eval", help="evaluate a run, a checkpoint, or a baseline policy")
     src = e.add_mutually_exclusive_group(required=True)
     src.add_argument("run", nargs="?", type=Path, help="run or checkpoint folder")
     src.add_argument("--policy", help="a baseline instead of a trained model (go_to_goal, random)")
+    src.add_argument("--pretrained", metavar="NAME",
+                     help=f"a pretrained policy (uncertnav_env.policies; folders of ${POLICIES_ENV} first) on its own env "
+                     "id and options, unless --env, --world or --env-kwarg (one option each) override them")  # fmt: skip
     add_env_arguments(e, env_default=None)
     add_evaluation_arguments(e, seed_default=None)
+    k = sub.add_parser("package", help="package a run as a pretrained policy (uncertnav_env.policies.load)")
+    k.add_argument("run", type=Path, metavar="RUN",
+                   help="SB3 run folder (or a seed group's seed_N): its latest checkpoint, config.json, eval/final.json")  # fmt: skip
+    k.add_argument("--name", required=True, help="the policy's name: letters, digits, _ . + -")
+    k.add_argument("--description", default="", help="one line on what the policy is")
+    k.add_argument("--into", type=Path, metavar="FOLDER",
+                   help=f"policies folder (default: the first folder of ${POLICIES_ENV}, else the package's own)")  # fmt: skip
     r = sub.add_parser(
         "report", help="IQM tables and learning curves of runs and seed groups, beside baselines"
     )
@@ -167,7 +215,7 @@ def _named_by_hp(exc: HyperparameterError, items: list[str]) -> ValueError:
 def main(argv: list[str] | None = None) -> int:
     p = _parser()
     args = p.parse_args(argv)
-    commands = {"train": _train, "eval": _evaluate, "report": _report}
+    commands = {"train": _train, "eval": _evaluate, "package": _package, "report": _report, "search": _search}
     try:
         return commands[args.command](args)
     except (ValueError, TypeError, OSError, SeedRunError) as exc:
@@ -287,11 +335,60 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _search(args: argparse.Namespace) -> int:
+    """``uncertnav-rl search``: the summary table on stdout, and where the files are; 130 after Ctrl-C."""
+    from uncertnav_env.rl.search import SearchSpec, run_search
+
+    given = _train_config(args)
+    if args.seed is not None:
+        raise ValueError(f"--seed {args.seed}: a search trains the seeds of --seeds at every point")
+    if args.resume:
+        named = [
+            o for o, v in (("--grid", args.grid), ("--sample", args.sample), ("--seeds", args.seeds)) if v
+        ]
+        named += [o for o, (fld, _, _) in _TRAIN_OPTIONS.items() if fld in given]
+        named += [o for o, fld in _OTHER_FIELDS.items() if fld in given]
+        if named:
+            raise ValueError(
+                f"--resume: goes on with the search's own settings; {named[0]} cannot change them"
+            )
+        spec = None
+    else:
+        if args.seeds is None:
+            raise ValueError("--seeds: a search needs the seeds of every point (such as --seeds 0-4)")
+        try:  # before anything is written: a bad hyper-parameter names its --hp option
+            base = TrainConfig(**given)
+        except HyperparameterError as exc:
+            raise _named_by_hp(exc, args.hp) from None
+        grid = parse_env_kwargs(args.grid, option="--grid")
+        spec = SearchSpec(base, parse_seeds(args.seeds), grid, args.sample, args.sample_seed)
+    limit = None if args.time_limit is None else 60.0 * args.time_limit
+    try:
+        run_search(spec, args.out, resume=args.resume, jobs=1 if args.jobs is None else args.jobs, ray=args.ray,
+                   progress=not args.no_progress, time_limit_s=limit, reps=args.reps)  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"uncertnav-rl: interrupted; continue with `uncertnav-rl search --out {args.out} --resume`",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    print((args.out / "summary.md").read_text(), end="")
+    for name in ("summary.md", "summary.json", "report/report.md", "report/learning_curves.png"):
+        print(f"wrote {args.out / name}")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
-    """``uncertnav-rl eval``: a run or checkpoint folder, or a baseline with ``--policy``."""
+    """``uncertnav-rl eval``: a run or checkpoint folder, a baseline with ``--policy`` or a pretrained policy
+    with ``--pretrained``."""
     with evaluation_output(args.out, "uncertnav-rl eval") as out:  # a file prefix: OUT.json, OUT.csv, ...
         kwargs = parse_env_kwargs(args.env_kwarg) if args.env_kwarg else None
-        if args.policy is not None:
+        if args.pretrained is not None:
+            if kwargs and "world" in kwargs and args.world is not None:
+                raise ValueError(f"--world {args.world}: conflicts with --env-kwarg world={kwargs['world']}")
+            result = load_pretrained(args.pretrained).evaluate(
+                env_id=args.env, world=args.world, env_kwargs=kwargs, episodes=args.episodes, seed=args.seed,
+                deterministic=not args.stochastic, progress=sys.stderr.isatty(),
+            )  # fmt: skip
+        elif args.policy is not None:
             result = evaluate(
                 args.policy,
                 args.env or DEFAULT_ENV_ID,
@@ -303,7 +400,7 @@ def _evaluate(args: argparse.Namespace) -> int:
                 progress=sys.stderr.isatty(),
             )
         else:
-            result = (evaluate_rllib_run if is_rllib_run(args.run) else evaluate_run)(
+            result = evaluate_run(
                 args.run,
                 env_id=args.env,
                 world=args.world,
@@ -314,6 +411,17 @@ def _evaluate(args: argparse.Namespace) -> int:
                 progress=sys.stderr.isatty(),
             )
         report(result, out)
+    return 0
+
+
+def _package(args: argparse.Namespace) -> int:
+    """``uncertnav-rl package``: the new policy folder and how to use it."""
+    folder = package_run(args.run, args.name, description=args.description, into=args.into)
+    print(f"packaged {args.run} as policy {args.name!r}: {folder}")
+    print(f"  {available(folder.parent)[args.name]}")
+    print(f"  uncertnav-rl eval --pretrained {args.name}   |   uncertnav-teach --policy {args.name}")
+    if folder.parent.resolve() not in [p.resolve() for p in search_path()]:
+        print(f"  (found by name with {POLICIES_ENV}={folder.parent})")
     return 0
 
 

@@ -1,5 +1,6 @@
 """``uncertnav-teach`` (also ``python -m uncertnav_env.cli.teach``): the teaching window, the scripted lesson,
-its video. The window is :class:`uncertnav_env.teaching.app.App`, the lesson :mod:`uncertnav_env.teaching.lesson`.
+its video, or (``--policy NAME``) a pretrained policy driving. The window is :class:`uncertnav_env.teaching.app.App`,
+the lesson :mod:`uncertnav_env.teaching.lesson`, the policy's mode :mod:`uncertnav_env.teaching.autopilot`.
 """
 
 from __future__ import annotations
@@ -29,9 +30,12 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--world", default=None, help="built-in world or world file (default teaching_room)")
-    p.add_argument("--uncertainty", choices=UNCERTAINTY_ESTIMATORS, default="laplace",
-                   help="network giving y-hat and u-hat (default laplace)")  # fmt: skip
+    p.add_argument("--uncertainty", choices=UNCERTAINTY_ESTIMATORS,
+                   help="network giving y-hat and u-hat (default laplace; with --policy: the policy's)")  # fmt: skip
     p.add_argument("--lesson", choices=["glass"], help="play a scripted lesson (teaching_room)")
+    p.add_argument("--policy", metavar="NAME",
+                   help="a pretrained policy drives (uncertnav_env.policies; folders of $UNCERTNAV_POLICIES first) "
+                   "through seeded tasks of its env, in its world unless --world: task i resets with --seed + i")  # fmt: skip
     p.add_argument("--record", type=Path, metavar="OUT.gif|OUT.mp4",
                    help="write a video (one frame per simulation step)")  # fmt: skip
     p.add_argument("--headless", action="store_true",
@@ -56,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--width must be >= 800, got {args.width}")
     if not (args.fps > 0 and args.speed > 0):
         p.error("--fps and --speed must be > 0")
+    if args.policy is not None:
+        for option, given in (("--lesson", args.lesson), ("--uncertainty", args.uncertainty)):
+            if given is not None:
+                p.error(f"{option} {given}: conflicts with --policy {args.policy} (it drives its own env)")
     if args.lesson is not None:
         from uncertnav_env.teaching import lesson
 
@@ -69,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             lock = OutputLock(check_file(args.record, "--record"), PROG, "--record")
         with lock:
             return _play(args)
-    except OutputPathError as exc:
+    except (OutputPathError, ValueError) as exc:  # ValueError: a policy that cannot be loaded or shown
         p.error(str(exc))
 
 
@@ -79,17 +87,20 @@ def _play(args: argparse.Namespace) -> int:
     from uncertnav_env.teaching.app import App
     from uncertnav_env.teaching.session import TeachConfig, TeachSession
 
+    uncertainty = args.uncertainty or "laplace"
     if args.headless:
         t = time.perf_counter()
-        frames = lesson.record_lesson(
-            args.record, uncertainty=args.uncertainty, width=args.width, seed=args.seed
-        )
+        frames = lesson.record_lesson(args.record, uncertainty=uncertainty, width=args.width, seed=args.seed)
         print(f"wrote {args.record}: {frames} frames in {time.perf_counter() - t:.1f} s")
         return 0
-    config = TeachConfig(
-        world=args.world or "teaching_room", uncertainty=args.uncertainty, width=args.width, seed=args.seed
-    )
-    session = TeachSession(config)
+    policy = None
+    if args.policy is not None:
+        from uncertnav_env.policies import load
+
+        policy = load(args.policy)
+    world = args.world if policy is not None else args.world or "teaching_room"
+    config = TeachConfig(world=world, uncertainty=uncertainty, width=args.width, seed=args.seed)
+    session = TeachSession(config, policy)
     script = None
     if args.lesson is not None:
         script = lesson.play(session, lesson.GLASS, fps=10.0 * args.speed)

@@ -1,7 +1,7 @@
 """Reinforcement learning on the env with Stable-Baselines3: hyper-parameters and run configuration (config),
 training and evaluation envs (envs), checkpoints (checkpoints), training runs (training), several seeds of one
 configuration (seeds; as Ray tasks: seeds_ray), the PPO-Lagrangian callback (lagrangian), the evaluation of
-runs (run_evaluation), RLlib PPO runs in the same run folders (rllib) and their report (report: IQM over seeds, baselines on the same tasks, learning curves); the command
+runs (run_evaluation), RLlib PPO runs in the same run folders (rllib), their report (report: IQM over seeds, baselines on the same tasks, learning curves) and a hyper-parameter search over seed groups (search); the command
 ``uncertnav-rl`` lives in :mod:`uncertnav_env.cli.rl`. Names load on first use."""
 
 from uncertnav_env.lazy import homes_of, lazy_getattr
@@ -16,6 +16,7 @@ _HOMES = homes_of(
     rllib="RLlibConfig RLlibPolicy train_rllib evaluate_rllib_run load_rllib_policy",
     lagrangian="LagrangianCallback",
     report="write_report",
+    search="run_search SearchSpec",
 )
 __getattr__ = lazy_getattr(__name__, _HOMES)
 __all__ = sorted(_HOMES)

@@ -125,32 +125,47 @@ def load_checkpoint(path: str | os.PathLike[str], venv=None, device: str = "cpu"
         config = TrainConfig.from_dict(state["config"], f"{folder / 'state.json'}: config")
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint: {folder / 'state.json'} has no valid config ({exc})") from exc
+    return (*load_model_files(folder, config, venv, device), state)
+
+
+def load_model_files(
+    folder: Path,
+    config: TrainConfig,
+    venv=None,
+    device: str = "cpu",
+    what: str = "checkpoint",
+    error=CheckpointError,
+):
+    """``(model, vec_normalize or None)`` from ``folder/model.zip`` and, with ``config.normalize``,
+    ``folder/vecnormalize.pkl`` (a checkpoint or a packaged policy); ``venv`` as in :func:`load_checkpoint`.
+    A missing or corrupt file raises ``error`` (a ValueError) starting ``WHAT: FILE``."""
     model_path = folder / "model.zip"
     if not model_path.is_file():
-        raise CheckpointError(f"checkpoint: {model_path} does not exist")
+        raise error(f"{what}: {model_path} does not exist")
     vec_normalize = None
     if config.normalize:
         stats = folder / "vecnormalize.pkl"
         if not stats.is_file():
-            raise CheckpointError(f"checkpoint: {stats} does not exist")
-        raw = read_bytes(stats, limit=MAX_BINARY_BYTES, error=lambda _, __, message: CheckpointError(
-            f"checkpoint: {stats}: {message}"))  # fmt: skip
+            raise error(f"{what}: {stats} does not exist")
+        raw = read_bytes(stats, limit=MAX_BINARY_BYTES, error=lambda _, __, message: error(
+            f"{what}: {stats}: {message}"))  # fmt: skip
         try:
             vec_normalize = pickle.loads(raw)
         except Exception as exc:  # a truncated or foreign pickle raises many kinds of error
-            raise CheckpointError(f"checkpoint: {stats} is corrupt ({type(exc).__name__}: {exc})") from exc
+            raise error(f"{what}: {stats} is corrupt ({type(exc).__name__}: {exc})") from exc
         if venv is not None:
             vec_normalize.set_venv(venv)
             venv = vec_normalize
         else:
             vec_normalize.training = False
-    unreadable = f"checkpoint: {model_path} is not a readable SB3 {config.algo} model"
-    check_archive(model_path, error=lambda _, __, message: CheckpointError(f"{unreadable} ({message})"))
+    unreadable = f"{what}: {model_path} is not a readable SB3 {config.algo} model"
+    check_archive(model_path, error=lambda _, __, message: error(f"{unreadable} ({message})"))
+    algo = sb3_class(config.algo)  # outside the try: a missing stable-baselines3 is no damaged file
     try:
-        model = sb3_class(config.algo).load(model_path, env=venv, device=device)
+        model = algo.load(model_path, env=venv, device=device)
     except Exception as exc:  # SB3 raises zipfile, pickle, torch and key errors on a damaged file
-        raise CheckpointError(f"{unreadable} ({type(exc).__name__}: {exc})") from exc
-    return model, vec_normalize, state
+        raise error(f"{unreadable} ({type(exc).__name__}: {exc})") from exc
+    return model, vec_normalize
 
 
 def load_policy(path: str | os.PathLike[str]) -> TrainedPolicy:

@@ -10,7 +10,8 @@ heuristics evaluated on the same tasks, and the learning curves of the seeds. Wr
     learning_curves.png   success, collision and SPL against env steps: the IQM over seeds with its 95% band,
                           each seed thin, the baselines dashed
 
-A RUN is a run folder of ``uncertnav-rl train`` or a seed group (``--seeds``: every seed of it). The tasks are
+A RUN is a run folder of ``uncertnav-rl train`` (an SB3 run, or an RLlib PPO run of ``--algo rllib-ppo``) or a
+seed group (``--seeds``: every seed of it). The tasks are
 by default each run's final evaluation (``eval/final.json``: ``eval_episodes`` episodes from ``eval_seed`` on the
 training preset without curriculum), which the baselines are then run on; ``worlds``, ``episodes`` or ``seed``
 re-evaluate every run's final policy instead, one task per world (runs are resampled within each task). Either
@@ -36,6 +37,8 @@ from uncertnav_env.provenance import provenance
 from uncertnav_env.rl.checkpoints import read_json_object
 from uncertnav_env.rl.config import TrainConfig
 from uncertnav_env.rl.envs import make_evaluation_env
+from uncertnav_env.rl.rllib import ALGO as RLLIB_ALGO
+from uncertnav_env.rl.rllib import RLlibConfig
 from uncertnav_env.rl.run_evaluation import evaluate_run
 from uncertnav_env.rl.seeds import is_group, read_group, seed_folder
 from uncertnav_env.safe_io import read_json_file
@@ -54,9 +57,11 @@ NOT_THE_RUN = frozenset(
         "keep_checkpoints",
         "checkpoint_every",
         "eval_every",
+        "vectorize",
     }  # fmt: skip
 )
-"""TrainConfig fields that do not make two runs different configurations (a row group ignores them)."""
+"""TrainConfig (and RLlibConfig) fields that do not make two runs different configurations (a row group ignores
+them): an RLlib env runner's ``vectorize`` mode samples the same episodes in every mode."""
 RATES = ("success", "collision", "timeout")
 MEANS = ("spl", "cost")
 CURVE_METRICS = (("success", "success rate"), ("collision", "collision rate"), ("spl", "SPL"))
@@ -67,7 +72,7 @@ class Run:
     """One finished (or time-limited) training run read from its folder."""
 
     path: Path
-    config: TrainConfig
+    config: TrainConfig | RLlibConfig
     train: dict[str, Any]
     """Its ``train.json``."""
     curve: list[dict[str, Any]]
@@ -94,7 +99,8 @@ def read_runs(paths: Sequence[str | os.PathLike[str]]) -> list[Run]:
             raise ValueError(
                 f"RUN {folder}: has no train.json (still training, or interrupted: --resume it first)"
             )
-        config = TrainConfig.from_dict(read_json_object(folder / "config.json", f"RUN {folder}"), str(folder))
+        data = read_json_object(folder / "config.json", f"RUN {folder}")
+        config = (RLlibConfig if data.get("algo") == RLLIB_ALGO else TrainConfig).from_dict(data, str(folder))
         train = read_json_object(folder / "train.json", f"RUN {folder}")
         curve = read_json_file(folder / "evaluations.json", error=lambda source, _, message, run=folder: ValueError(
             f"RUN {run}: {source}: {message}"))  # fmt: skip
@@ -104,7 +110,7 @@ def read_runs(paths: Sequence[str | os.PathLike[str]]) -> list[Run]:
     return runs
 
 
-def _key(config: TrainConfig) -> str:
+def _key(config: TrainConfig | RLlibConfig) -> str:
     return json.dumps({k: v for k, v in config.to_dict().items() if k not in NOT_THE_RUN}, sort_keys=True)
 
 
@@ -123,13 +129,13 @@ def group_runs(runs: Sequence[Run]) -> list[list[Run]]:
     return list(groups.values())
 
 
-def group_label(config: TrainConfig) -> str:
-    """``ALGO on ENV_ID`` and the fields that differ from TrainConfig's defaults (the seed and others that do
-    not make a configuration aside)."""
-    default = TrainConfig(env_id=config.env_id, algo=config.algo).to_dict()
+def group_label(config: TrainConfig | RLlibConfig) -> str:
+    """``ALGO on ENV_ID`` and the fields that differ from the defaults of the config's class (the seed and others
+    that do not make a configuration aside)."""
+    default = type(config)(env_id=config.env_id, algo=config.algo).to_dict()
     mine = config.to_dict()
     parts = []
-    for f in fields(TrainConfig):
+    for f in fields(config):
         name, value = f.name, mine[f.name]
         if name in NOT_THE_RUN or name in ("algo", "env_id") or value == default[name]:
             continue
@@ -139,8 +145,9 @@ def group_label(config: TrainConfig) -> str:
     return f"{config.algo} on {config.env_id}" + (f" ({'; '.join(parts)})" if parts else "")
 
 
-def policy_name(config: TrainConfig) -> str:
-    lagrangian = f"-Lagrangian (cost budget {config.cost_budget:g})" if config.cost_budget is not None else ""
+def policy_name(config: TrainConfig | RLlibConfig) -> str:
+    budget = getattr(config, "cost_budget", None)  # RLlib runs: plain PPO
+    lagrangian = f"-Lagrangian (cost budget {budget:g})" if budget is not None else ""
     return f"{config.algo.upper()}{lagrangian}"
 
 
@@ -148,7 +155,7 @@ def policy_name(config: TrainConfig) -> str:
 # Evaluations on the tasks of a row group
 
 
-def _tasks(config: TrainConfig, worlds, episodes, seed) -> list[dict[str, Any]] | None:
+def _tasks(config: TrainConfig | RLlibConfig, worlds, episodes, seed) -> list[dict[str, Any]] | None:
     """The tasks of a row group: None for the runs' own final evaluations, else one per world."""
     if worlds is None and episodes is None and seed is None:
         return None
@@ -345,11 +352,13 @@ def write_report(
     return data
 
 
-def _pct(x: float) -> str:
+def percent(x: float) -> str:
+    """A rate as ``12.3%``."""
     return f"{100 * x:.1f}%"
 
 
-def _ci(entry: dict[str, Any], fmt=_pct) -> str:
+def interval(entry: dict[str, Any], fmt=percent) -> str:
+    """``entry["ci95"]`` as ``[low, high]`` (each through ``fmt``)."""
     low, high = entry["ci95"]
     return f"[{fmt(low)}, {fmt(high)}]"
 
@@ -379,20 +388,20 @@ def markdown(report: dict[str, Any]) -> str:
         seeds = ", ".join(str(r["seed"]) for r in p["runs"])
         steps = sorted({r["steps"] for r in p["runs"]})
         steps_text = f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}-{steps[-1]:,}"
-        per_seed = ", ".join(_pct(v) for v in m["success"]["per_run"])
+        per_seed = ", ".join(percent(v) for v in m["success"]["per_run"])
         lines.append(
-            f"| {p['name']} (IQM of {len(p['runs'])}) | {seeds} | {steps_text} | {_pct(m['success']['iqm'])} "
-            f"{_ci(m['success'])} | {per_seed} | {_pct(m['collision']['iqm'])} {_ci(m['collision'])} | "
-            + "".join(f"{_pct(m['collision/' + mat]['iqm'])} | " for mat in mats)
-            + f"{_pct(m['timeout']['iqm'])} | {m['spl']['iqm']:.3f} {_ci(m['spl'], '{:.3f}'.format)} |"
+            f"| {p['name']} (IQM of {len(p['runs'])}) | {seeds} | {steps_text} | {percent(m['success']['iqm'])} "
+            f"{interval(m['success'])} | {per_seed} | {percent(m['collision']['iqm'])} {interval(m['collision'])} | "
+            + "".join(f"{percent(m['collision/' + mat]['iqm'])} | " for mat in mats)
+            + f"{percent(m['timeout']['iqm'])} | {m['spl']['iqm']:.3f} {interval(m['spl'], '{:.3f}'.format)} |"
         )
         for b in g["baselines"]:
             bm = b["metrics"]
             lines.append(
-                f"| {b['name']} (heuristic) | - | - | {_pct(bm['success']['value'])} {_ci(bm['success'])} | - | "
-                f"{_pct(bm['collision']['value'])} {_ci(bm['collision'])} | "
-                + "".join(f"{_pct(bm['collision/' + mat]['value'])} | " for mat in mats)
-                + f"{_pct(bm['timeout']['value'])} | {bm['spl']['value']:.3f} {_ci(bm['spl'], '{:.3f}'.format)} |"
+                f"| {b['name']} (heuristic) | - | - | {percent(bm['success']['value'])} {interval(bm['success'])} | - | "
+                f"{percent(bm['collision']['value'])} {interval(bm['collision'])} | "
+                + "".join(f"{percent(bm['collision/' + mat]['value'])} | " for mat in mats)
+                + f"{percent(bm['timeout']['value'])} | {bm['spl']['value']:.3f} {interval(bm['spl'], '{:.3f}'.format)} |"
             )
     return "\n".join(lines) + "\n"
 

@@ -53,8 +53,9 @@ from uncertnav_env.rl.checkpoints import (
     read_json_object,
 )
 from uncertnav_env.rl.config import HyperparameterError, PPOParams, SB3Params, build_params
+from uncertnav_env.rl.curve import next_multiple, record_evaluation
 from uncertnav_env.rl.envs import make_evaluation_env, training_env_kwargs
-from uncertnav_env.rl.training import RUN_ENTRIES, RUN_FILES, _curve_csv, _next_multiple, check_new_run
+from uncertnav_env.rl.training import RUN_ENTRIES, RUN_FILES, check_new_run
 from uncertnav_env.safe_io import read_json_file
 from uncertnav_env.validate import is_int
 
@@ -432,7 +433,6 @@ def train_rllib(
 
 def _train(config, out: Path, resume: bool, progress: bool, time_limit_s, ray: str) -> dict[str, Any]:
     import torch
-    from tqdm import tqdm
 
     from uncertnav_env.cluster import RaySession
 
@@ -453,54 +453,17 @@ def _train(config, out: Path, resume: bool, progress: bool, time_limit_s, ray: s
             state = checkpoint_state(folder)
             evaluations = [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
         eval_env, setup = make_evaluation_env(config)
-        parts = sorted((out / "logs").glob("part_*")) if (out / "logs").is_dir() else []
-        log_path, rows = out / "logs" / f"part_{len(parts)}" / "progress.csv", []
 
         def evaluate(step: int, final: bool = False) -> Evaluation:
             policy = RLlibPolicy(algo.get_module(), eval_env.observation_space, eval_env.action_space,
                                  f"{ALGO}@{step}")  # fmt: skip
             result = evaluate_env(policy, eval_env, episodes=config.eval_episodes, seed=config.eval_seed,
                                   setup={**setup, "step": step})  # fmt: skip
-            result.write(out / "eval" / ("final" if final else f"step_{step:09d}"))
-            evaluations[:] = [e for e in evaluations if e["step"] != step] + [
-                {"step": step, **result.summary()}
-            ]
-            atomic_write_text(out / "evaluations.json", json.dumps(to_jsonable(evaluations), indent=1) + "\n")
-            atomic_write_text(out / "evaluations.csv", _curve_csv(evaluations))
+            evaluations[:] = record_evaluation(out, evaluations, step, result, final)
             return result
 
-        step = start = _steps(algo)
-        next_eval, next_ckpt = (
-            _next_multiple(step, config.eval_every),
-            _next_multiple(step, config.checkpoint_every),
-        )
-        t0, overhead = time.perf_counter(), 0.0
-        deadline = t0 + (math.inf if time_limit_s is None else time_limit_s)
-        with tqdm(total=config.total_steps, initial=step, unit="step", disable=not progress) as bar:
-            while step < config.total_steps and time.perf_counter() < deadline:
-                result = algo.train()
-                step = _steps(algo, result)
-                bar.update(step - bar.n)
-                runners = result.get("env_runners", {})
-                rows.append({"iteration": result.get("training_iteration"), "step": step,
-                             "episode_return_mean": runners.get("episode_return_mean", ""),
-                             "episode_len_mean": runners.get("episode_len_mean", ""),
-                             "episodes": runners.get("num_episodes_lifetime", ""),
-                             "time_s": round(time.perf_counter() - t0, 3)})  # fmt: skip
-                atomic_write_text(log_path, csv_text(rows, list(PROGRESS_COLUMNS)))
-                t1 = time.perf_counter()
-                if step >= next_eval and step < config.total_steps:
-                    s = evaluate(step).summary()
-                    bar.set_postfix(
-                        success=f"{s['success']['rate']:.2f}", collision=f"{s['collision']['rate']:.2f}"
-                    )
-                    next_eval = _next_multiple(step, config.eval_every)
-                if step >= next_ckpt and step < config.total_steps:
-                    write_rllib_checkpoint(out, config, step, algo, evaluations)
-                    next_ckpt = _next_multiple(step, config.checkpoint_every)
-                overhead += time.perf_counter() - t1
-        wall = time.perf_counter() - t0
-        learn_s = wall - overhead
+        start = _steps(algo)
+        step, wall, learn_s = _loop(algo, config, out, start, evaluate, evaluations, progress, time_limit_s)
         final = evaluate(step, final=True)
         write_rllib_checkpoint(out, config, step, algo, evaluations)
     finally:
@@ -522,6 +485,49 @@ def _train(config, out: Path, resume: bool, progress: bool, time_limit_s, ray: s
     }
     atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
     return result
+
+
+def _loop(algo, config: RLlibConfig, out: Path, step: int, evaluate, evaluations: list, progress: bool,
+          time_limit_s: float | None) -> tuple[int, float, float]:  # fmt: skip
+    """RLlib's training iterations from env step ``step`` to ``total_steps`` (or the time limit), one row of
+    ``logs/part_K/progress.csv`` each, with the periodic evaluations (``evaluate(step)``) and checkpoints;
+    returns the last step, the wall time [s] and the part of it spent training (without evaluations and
+    checkpoints)."""
+    from tqdm import tqdm
+
+    parts = sorted((out / "logs").glob("part_*")) if (out / "logs").is_dir() else []
+    log_path, rows = out / "logs" / f"part_{len(parts)}" / "progress.csv", []
+    next_eval, next_ckpt = (
+        next_multiple(step, config.eval_every),
+        next_multiple(step, config.checkpoint_every),
+    )
+    t0, overhead = time.perf_counter(), 0.0
+    deadline = t0 + (math.inf if time_limit_s is None else time_limit_s)
+    with tqdm(total=config.total_steps, initial=step, unit="step", disable=not progress) as bar:
+        while step < config.total_steps and time.perf_counter() < deadline:
+            result = algo.train()
+            step = _steps(algo, result)
+            bar.update(step - bar.n)
+            runners = result.get("env_runners", {})
+            rows.append({"iteration": result.get("training_iteration"), "step": step,
+                         "episode_return_mean": runners.get("episode_return_mean", ""),
+                         "episode_len_mean": runners.get("episode_len_mean", ""),
+                         "episodes": runners.get("num_episodes_lifetime", ""),
+                         "time_s": round(time.perf_counter() - t0, 3)})  # fmt: skip
+            atomic_write_text(log_path, csv_text(rows, list(PROGRESS_COLUMNS)))
+            t1 = time.perf_counter()
+            if step >= next_eval and step < config.total_steps:
+                s = evaluate(step).summary()
+                bar.set_postfix(
+                    success=f"{s['success']['rate']:.2f}", collision=f"{s['collision']['rate']:.2f}"
+                )
+                next_eval = next_multiple(step, config.eval_every)
+            if step >= next_ckpt and step < config.total_steps:
+                write_rllib_checkpoint(out, config, step, algo, evaluations)
+                next_ckpt = next_multiple(step, config.checkpoint_every)
+            overhead += time.perf_counter() - t1
+    wall = time.perf_counter() - t0
+    return step, wall, wall - overhead
 
 
 def _steps(algo, result: dict | None = None) -> int:

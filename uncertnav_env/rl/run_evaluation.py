@@ -1,5 +1,6 @@
 """The evaluation of a trained run: its policy on the env it was trained on (or another id, world or options),
-over seeded episodes (:func:`uncertnav_env.evaluation.evaluate_env`); ``uncertnav-rl eval`` runs it."""
+over seeded episodes (:func:`uncertnav_env.evaluation.evaluate_env`), for SB3 and RLlib runs alike;
+``uncertnav-rl eval`` and ``uncertnav-rl report`` run it."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from uncertnav_env.evaluation import Evaluation, evaluate_env
 from uncertnav_env.rl.checkpoints import checkpoint_dir, checkpoint_state, load_policy
 from uncertnav_env.rl.config import TrainConfig
 from uncertnav_env.rl.envs import make_evaluation_env
+from uncertnav_env.rl.rllib import evaluate_rllib_run, is_rllib_run
 from uncertnav_env.threads import ThreadBudget
 
 
@@ -24,10 +26,14 @@ def evaluate_run(
     deterministic: bool = True,
     progress: bool = False,
 ) -> Evaluation:
-    """Evaluate the trained policy of a run or checkpoint folder; the env id, world and env options default to
-    the run's (without curriculum), ``seed`` to its ``eval_seed``. Sets torch's thread count to at most the
-    run's ``torch_threads`` (1 by default: one-observation forwards are 10x slower with two threads on a busy
-    2-core machine; more only while other processes leave the cores free, :mod:`uncertnav_env.threads`)."""
+    """Evaluate the trained policy of a run or checkpoint folder, an SB3 or an RLlib one
+    (:func:`uncertnav_env.rl.rllib.evaluate_rllib_run`); the env id, world and env options default to the run's
+    (without curriculum), ``seed`` to its ``eval_seed``. Sets torch's thread count to at most the run's
+    ``torch_threads`` (1 by default: one-observation forwards are 10x slower with two threads on a busy 2-core
+    machine; more only while other processes leave the cores free, :mod:`uncertnav_env.threads`)."""
+    if is_rllib_run(path):
+        return evaluate_rllib_run(path, env_id=env_id, world=world, env_kwargs=env_kwargs, episodes=episodes,
+                                  seed=seed, deterministic=deterministic, progress=progress)  # fmt: skip
     import torch
 
     policy = load_policy(path)

@@ -11,10 +11,12 @@ while it trains. A new group needs an empty or new folder. ``resume`` goes on se
 left as it is, an interrupted one resumes from its last checkpoint, one not begun starts; seeds not in the group
 yet join it (the same configuration). A worker process runs one seed on one thread (torch, numba and the BLAS
 libraries limited to 1); so does a Ray task (``ray``: :mod:`uncertnav_env.rl.seeds_ray`, on a local Ray or a
-cluster)."""
+cluster). :func:`open_group` and :func:`run_seeds`, the two halves of :func:`train_seeds`, let a hyper-parameter
+search (:mod:`uncertnav_env.rl.search`) train the seeds of many groups in one pool."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -22,7 +24,7 @@ import signal
 import subprocess
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import fields, replace
 from pathlib import Path
@@ -151,6 +153,17 @@ def train_seeds(
     here; KeyboardInterrupt stops every seed at its last checkpoint."""
     if seeds is not None:
         seeds = check_seeds(seeds)
+    check_runner(jobs, ray)
+    kind = "Ray" if ray is not None else jobs
+    with open_group(config, out_dir, seeds, resume=resume, jobs=kind) as (config, seeds, runs):
+        run_seeds(runs, jobs=jobs, ray=ray, progress=progress, time_limit_s=time_limit_s)
+        return {s: read_json_object(seed_folder(out_dir, s) / "train.json", f"seed {s}") for s in seeds}
+
+
+def check_runner(jobs: int, ray: str | None) -> None:
+    """``jobs`` worker processes (1 to the CPU cores here) or the Ray at ``ray`` (with ``jobs`` 1: Ray runs as
+    many seeds at a time as its cluster has CPUs): ValueError naming the option otherwise, an unreachable Ray
+    included (:func:`uncertnav_env.cluster.check_ray`), before anything is written."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     if not is_int(jobs) or not 1 <= jobs <= cores:
         raise ValueError(f"jobs: expected an int from 1 to the {cores} CPU cores here, got {jobs!r}")
@@ -161,31 +174,62 @@ def train_seeds(
             raise ValueError(
                 f"jobs {jobs}: Ray runs as many seeds at a time as its cluster has CPUs; give one of the two"
             )
-        check_ray(ray)  # before anything is written
+        check_ray(ray)
+
+
+SeedRun = tuple[int, TrainConfig, Path, str]
+"""One seed to train: its seed, config, run folder and the folder's state (:func:`run_state`)."""
+
+
+@contextlib.contextmanager
+def open_group(
+    config: TrainConfig | None,
+    out_dir: str | os.PathLike[str],
+    seeds: Sequence[int] | None,
+    *,
+    resume: bool,
+    jobs: int | str,
+) -> Iterator[tuple[TrainConfig, tuple[int, ...], list[SeedRun]]]:
+    """The seed group folder ``out_dir`` checked and locked for the body of the ``with``, its group file
+    written: yields ``(config, seeds, runs)``, the group's config and seeds and the seeds still to train, for
+    :func:`run_seeds`. ``resume``, ``seeds`` and the errors as :func:`train_seeds`; ``jobs``: the worker
+    processes, or ``"Ray"`` (each seed on one thread: ``config``'s thread counts must then be 1)."""
+    if seeds is not None:
+        seeds = check_seeds(seeds)
     out = Path(out_dir)
     known = read_group(out)[1] if resume and is_group(out) else ()
     out = check_folder(out, _entries((*known, *(seeds or ()))), GROUP_FILES)
     with OutputLock(out, "uncertnav-rl train"):
-        config, seeds, todo = _plan(config, out, seeds, resume, "Ray" if ray is not None else jobs)
-        runs = [(s, replace(config, seed=s), seed_folder(out, s), state) for s, state in todo]
-        if ray is not None:
-            from uncertnav_env.rl.seeds_ray import train_on_ray
+        config, seeds, todo = _plan(config, out, seeds, resume, jobs)
+        yield config, seeds, [(s, replace(config, seed=s), seed_folder(out, s), state) for s, state in todo]
 
-            errors = train_on_ray(runs, ray, lambda line: _say(progress, line), time_limit_s,
-                                  env_vars={**dict.fromkeys(ONE_THREAD, "1"), "TQDM_DISABLE": "1"})  # fmt: skip
-            if errors:
-                raise SeedRunError("; ".join(errors))
-        elif jobs == 1:
-            for seed, cfg, folder, state in runs:
-                _say(
-                    progress,
-                    f"seed {seed}: {'resuming' if state == 'unfinished' else 'training'} in {folder}",
-                )
-                train(None if state == "unfinished" else cfg, folder, resume=state == "unfinished",
-                      progress=progress, time_limit_s=time_limit_s)  # fmt: skip
-        else:
-            _in_workers(runs, jobs, progress, time_limit_s)
-        return {s: read_json_object(seed_folder(out, s) / "train.json", f"seed {s}") for s in seeds}
+
+def run_seeds(
+    runs: Sequence[SeedRun],
+    *,
+    jobs: int = 1,
+    ray: str | None = None,
+    progress: bool = True,
+    time_limit_s: float | None = None,
+) -> None:
+    """Train ``runs`` (of one seed group or of several, as :func:`open_group` yields them, their folders
+    locked): one after the other in this process, ``jobs`` at a time in worker processes, or as Ray tasks on
+    the Ray at ``ray`` (options checked by :func:`check_runner`). :class:`SeedRunError` names every seed that
+    failed in a worker or a Ray task."""
+    if ray is not None:
+        from uncertnav_env.rl.seeds_ray import train_on_ray
+
+        errors = train_on_ray(list(runs), ray, lambda line: _say(progress, line), time_limit_s,
+                              env_vars={**dict.fromkeys(ONE_THREAD, "1"), "TQDM_DISABLE": "1"})  # fmt: skip
+        if errors:
+            raise SeedRunError("; ".join(errors))
+    elif jobs == 1:
+        for seed, cfg, folder, state in runs:
+            _say(progress, f"seed {seed}: {'resuming' if state == 'unfinished' else 'training'} in {folder}")
+            train(None if state == "unfinished" else cfg, folder, resume=state == "unfinished",
+                  progress=progress, time_limit_s=time_limit_s)  # fmt: skip
+    else:
+        _in_workers(list(runs), jobs, progress, time_limit_s)
 
 
 def _plan(
@@ -222,6 +266,15 @@ def _plan(
         for s in seeds:
             replace(config, seed=s)  # each seed's config is checked before anything is written
         group = seeds
+    check_threads(config, jobs)
+    states = [(s, run_state(seed_folder(out, s))) for s in seeds]
+    _write_group(out, config, group)
+    return config, seeds, [(s, state) for s, state in states if state != "finished"]
+
+
+def check_threads(config: TrainConfig, jobs: int | str) -> None:
+    """A seed in a worker process (``jobs`` > 1) or a Ray task (``jobs`` ``"Ray"``) runs on one thread:
+    ValueError naming the option where ``config``'s ``torch_threads`` or ``numba_threads`` is not 1."""
     if jobs == "Ray" or jobs > 1:
         many = {k: v for k in ("torch_threads", "numba_threads") if (v := getattr(config, k)) != 1}
         if many:
@@ -232,9 +285,6 @@ def _plan(
             raise ValueError(
                 f"{where} runs on one thread, but {name} is {value} (--{name.replace('_', '-')} 1, or jobs 1)"
             )
-    states = [(s, run_state(seed_folder(out, s))) for s in seeds]
-    _write_group(out, config, group)
-    return config, seeds, [(s, state) for s, state in states if state != "finished"]
 
 
 def _say(progress: bool, line: str) -> None:

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.evaluation import Evaluation, csv_text, env_provenance, evaluate_env, to_jsonable
+from uncertnav_env.evaluation import Evaluation, env_provenance, evaluate_env, to_jsonable
 from uncertnav_env.outpaths import OutputLock, check_entries, check_folder
 from uncertnav_env.rl.checkpoints import (
     TrainedPolicy,
@@ -55,6 +55,7 @@ from uncertnav_env.rl.checkpoints import (
     write_checkpoint,
 )
 from uncertnav_env.rl.config import TrainConfig, sb3_class
+from uncertnav_env.rl.curve import next_multiple, record_evaluation
 from uncertnav_env.rl.envs import make_evaluation_env, make_training_env, training_env_kwargs
 from uncertnav_env.threads import ThreadBudget, set_numba_threads
 
@@ -85,13 +86,7 @@ class _Run:
             seed=self.config.eval_seed,
             setup={**self.eval_setup, "step": step},
         )
-        result.write(self.out / "eval" / ("final" if final else f"step_{step:09d}"))
-        summary = result.summary()
-        self.evaluations = [e for e in self.evaluations if e["step"] != step] + [{"step": step, **summary}]
-        atomic_write_text(
-            self.out / "evaluations.json", json.dumps(to_jsonable(self.evaluations), indent=1) + "\n"
-        )
-        atomic_write_text(self.out / "evaluations.csv", _curve_csv(self.evaluations))
+        self.evaluations = record_evaluation(self.out, self.evaluations, step, result, final)
         self.overhead_s += time.perf_counter() - t0
         return result
 
@@ -112,25 +107,6 @@ class _Run:
 
     def close(self) -> None:
         self.eval_env.close()
-
-
-def _curve_csv(evaluations: list[dict[str, Any]]) -> str:
-    rows = []
-    for e in evaluations:
-        row = {"step": e["step"]}
-        for key in ("success", "collision", "timeout"):
-            row[f"{key}_rate"] = e[key]["rate"]
-            row[f"{key}_ci95_low"], row[f"{key}_ci95_high"] = e[key]["ci95"]
-        for key in ("spl", "cost", "length", "return"):
-            row[f"{key}_mean"] = e[key]["mean"]
-        for name, r in e["collision_by_obstacle"].items():
-            row[f"collision_rate/{name}"] = r["rate"]
-        rows.append(row)
-    columns = list(dict.fromkeys(k for row in rows for k in row))
-    return csv_text(
-        [{k: row.get(k, 0.0 if k.startswith("collision_rate/") else "") for k in columns} for row in rows],
-        columns,
-    )
 
 
 def _tensorboard_available() -> bool:
@@ -174,8 +150,8 @@ def _callback(run: _Run, progress: bool, deadline: float):
 
             done = self.model.num_timesteps
             self.pbar = tqdm(total=config.total_steps, initial=done, unit="step", disable=not progress)
-            self.next_eval = _next_multiple(done, config.eval_every)
-            self.next_checkpoint = _next_multiple(done, config.checkpoint_every)
+            self.next_eval = next_multiple(done, config.eval_every)
+            self.next_checkpoint = next_multiple(done, config.checkpoint_every)
 
         def _on_step(self) -> bool:
             n = self.num_timesteps
@@ -193,10 +169,10 @@ def _callback(run: _Run, progress: bool, deadline: float):
                 self.pbar.set_postfix(
                     success=f"{s['success']['rate']:.2f}", collision=f"{s['collision']['rate']:.2f}"
                 )
-                self.next_eval = _next_multiple(n, config.eval_every)
+                self.next_eval = next_multiple(n, config.eval_every)
             if n >= self.next_checkpoint and n < config.total_steps:
                 run.checkpoint(self.model, vec_normalize, n)
-                self.next_checkpoint = _next_multiple(n, config.checkpoint_every)
+                self.next_checkpoint = next_multiple(n, config.checkpoint_every)
             return time.perf_counter() < deadline  # False stops the training (time limit)
 
         def _on_training_end(self) -> None:
@@ -204,10 +180,6 @@ def _callback(run: _Run, progress: bool, deadline: float):
                 self.pbar.close()
 
     return RunCallback()
-
-
-def _next_multiple(done: int, every: int) -> int | float:
-    return math.inf if every == 0 else (done // every + 1) * every
 
 
 def _run_config(config: TrainConfig | None, out: Path, resume: bool) -> tuple[TrainConfig, Path | None]:

@@ -52,7 +52,8 @@ class App:
         pg = self.pg
         pg.display.init()
         lay = self.session.layout
-        pg.display.set_caption(f"uncertnav-teach: {self.session.world.name} (h: help)")
+        driver = "" if self.session.policy is None else f", policy {self.session.policy.name}"
+        pg.display.set_caption(f"uncertnav-teach: {self.session.world.name}{driver} (h: help)")
         self.screen = pg.display.set_mode((lay.width, lay.height))
         pg.key.set_repeat(300, 80)
 

@@ -35,11 +35,11 @@ KEYS: tuple[Key, ...] = (
     Key(("7",), "layer: the path planned on the uncertainty map", "layer:plan"),
     Key(("8",), "layer: the path planned on the SLAM map", "layer:slam_plan"),
     Key(("m",), "map layer shows: uncertainty map (Algorithm 1) / SLAM map", "map_source"),
-    Key(("g",), "goal: the next named goal of the world (the planner drives)", "next_goal"),
+    Key(("g",), "goal: the next named goal (the planner drives; --policy: the next task)", "next_goal"),
     Key(("p",), "pause / resume", "pause"),
     Key(("n",), "single step (pauses)", "single_step"),
     Key(("c",), "screenshot (PNG in the screenshot folder)", "screenshot"),
-    Key(("r",), "reset: robot back to the start, maps cleared", "reset"),
+    Key(("r",), "reset: robot back to the start, maps cleared (--policy: this task again)", "reset"),
     Key(("h",), "help on / off", "help"),
     Key(("escape", "q"), "quit (the window's close button too)", "quit"),
 )

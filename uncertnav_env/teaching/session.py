@@ -1,7 +1,9 @@
 """A teaching session: the env with its network channels, the robot's own maps (the Algorithm-1 uncertainty map
 of :class:`~uncertnav_env.envs.map_wrapper.UncertaintyMapWrapper` and a laser-only SLAM map), planning on them, a
 pure-pursuit follower, and the picture of it all. No window here: :mod:`uncertnav_env.teaching.app` shows the
-frames with pygame, :mod:`uncertnav_env.teaching.lesson` scripts a session, and tests drive it directly.
+frames with pygame, :mod:`uncertnav_env.teaching.lesson` scripts a session, and tests drive it directly. With a
+pretrained ``policy`` the policy drives instead, through seeded tasks of its own env
+(:mod:`uncertnav_env.teaching.autopilot`).
 
 Planning on the robot's maps follows the benchmark's costmap (:mod:`uncertnav_env.planning.costmap`): the SLAM
 map is the trinary static layer, the uncertainty map (scale mode, occupied 0.75, free 0.02) the second layer,
@@ -28,8 +30,9 @@ from uncertnav_env.mapping.rosmap import RosMap
 from uncertnav_env.planning.costmap import CostmapParams, build_costmap
 from uncertnav_env.planning.follower import FollowerConfig, PathFollower
 from uncertnav_env.planning.navfn import NavfnPlanner
+from uncertnav_env.render.palette import PLAN
 from uncertnav_env.render.renderer import FrameState, Layers, Renderer
-from uncertnav_env.teaching import panel
+from uncertnav_env.teaching import autopilot, panel
 from uncertnav_env.teaching.keys import ANGULAR_STEP, LINEAR_STEP
 from uncertnav_env.validate import is_int
 from uncertnav_env.world.model import World
@@ -53,8 +56,10 @@ class TeachConfig:
     """A teaching session's settings.
 
     Attributes:
-        world: built-in world name or world-file path.
-        uncertainty: estimator of y-hat and u-hat: ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"``.
+        world: built-in world name or world-file path; None: ``teaching_room``, or with a policy the world it
+            was trained in.
+        uncertainty: estimator of y-hat and u-hat: ``"laplace"``, ``"gaussian"`` or ``"mc_dropout"`` (with a
+            policy: its env's).
         width: window width [px] (map view + side panel), >= 800.
         map_resolution: cell size [m] of the robot's maps; default 0.05 for a world of at most
             :data:`SMALL_WORLD` [m] a side, else 0.1 (a whole floor stays fast to draw and to plan on).
@@ -63,12 +68,13 @@ class TeachConfig:
             scans agree on reach "occupied" within seconds.
         replan_every: steps between replans while driving to a goal (the plan follows the growing map);
             default 10 (1 s), 20 on maps of more than :data:`LARGE_MAP` cells.
-        seed: seed of the env's first reset (lidar noise, MC Dropout masks).
+        seed: seed of the env's first reset (lidar noise, MC Dropout masks); with a policy, task i resets
+            with ``seed + i``.
         costmap: footprint and inflation of the planner's costmap.
         follower: the pure-pursuit follower that drives planned paths.
     """
 
-    world: str | os.PathLike[str] = "teaching_room"
+    world: str | os.PathLike[str] | None = "teaching_room"
     uncertainty: Literal["laplace", "gaussian", "mc_dropout"] = "laplace"
     width: int = 1280
     map_resolution: float | None = None
@@ -99,17 +105,24 @@ def window_layout(world: World, robot_radius: float, width: int) -> tuple[Render
 
 
 class TeachSession:
-    """One robot in one world, its maps and plans, and the window picture (see the module docstring)."""
+    """One robot in one world, its maps and plans, and the window picture (see the module docstring); with
+    ``policy`` (a :class:`~uncertnav_env.policies.store.PretrainedPolicy`) the policy drives."""
 
-    def __init__(self, config: TeachConfig | None = None):
+    def __init__(self, config: TeachConfig | None = None, policy=None):
         config = TeachConfig() if config is None else config
-        self.config = config
-        base = UncertNavEnv(config.world, uncertainty=config.uncertainty, collision="continue")
+        self.config, self.policy = config, policy
+        if policy is None:
+            inner = UncertNavEnv(
+                config.world or "teaching_room", uncertainty=config.uncertainty, collision="continue"
+            )
+        else:
+            inner = autopilot.policy_env(policy, config.world)
+        base = inner.unwrapped
         x0, y0, x1, y1 = base.world.bounds
         resolution = config.map_resolution or (0.05 if max(x1 - x0, y1 - y0) <= SMALL_WORLD else 0.1)
         # the wrapper's egocentric crop is not used here: make it one cell
         self.env = UncertaintyMapWrapper(
-            base, resolution=resolution, crop_size=1, crop_resolution=resolution, alpha=config.map_alpha
+            inner, resolution=resolution, crop_size=1, crop_resolution=resolution, alpha=config.map_alpha
         )
         self.base = base
         self.world = base.world
@@ -130,6 +143,8 @@ class TeachSession:
         self.hints = True
         """Whether the HUD shows how to set a goal (a lesson turns it off)."""
         self._seeded = False
+        self.task = 0
+        """With a policy: the task driven now (it resets with ``config.seed + task``)."""
         self.reset()
         rows, cols = self.env.grid.shape
         self.replan_every = config.replan_every or (10 if rows * cols <= LARGE_MAP else 20)
@@ -142,7 +157,13 @@ class TeachSession:
         options = {} if start is None else {"start": start}
         seed = None if self._seeded else self.config.seed
         self._seeded = True
+        if self.policy is not None:  # the task's own start
+            seed, options = self.config.seed + self.task, {}
         self.obs, self.info = self.env.reset(seed=seed, options=options)
+        self.policy_obs = self.obs
+        """The env's observation as the policy sees it (``obs`` has the scan in metres for the picture)."""
+        if self.policy is not None:
+            self.obs = autopilot.display_obs(self.base, self.obs)
         self.slam = LaserOccupancyMap(self.env.grid)
         self._integrate_slam()
         self.trail = [self.pose[:2].copy()]
@@ -163,6 +184,13 @@ class TeachSession:
         self.reached = False
         self._goal_index = -1
         self._message, self._message_frames = "", 0
+        self.waypoint: np.ndarray | None = None
+        """With a policy whose env has a ``waypoint`` channel: its point (x [m], y [m])."""
+        self.outcome: str | None = None
+        """With a policy: what ended the task (shown until the next one begins)."""
+        self._hold = 0
+        if self.policy is not None:
+            self._follow_task()
 
     @property
     def pose(self) -> np.ndarray:
@@ -171,8 +199,8 @@ class TeachSession:
 
     @property
     def driving(self) -> bool:
-        """Whether the follower is driving to a goal."""
-        return self.follower is not None
+        """Whether the follower (or the policy) is driving to a goal."""
+        return self.follower is not None or (self.policy is not None and self.outcome is None)
 
     def say(self, message: str) -> None:
         """Show a status message in the caption bar for a while."""
@@ -185,13 +213,31 @@ class TeachSession:
     # -- driving ---------------------------------------------------------------------------------------------
 
     def step(self, command: tuple[float, float] | None = None) -> None:
-        """One env step with ``command`` (v [m/s], w [rad/s]); default the follower's or the teleop command."""
+        """One env step with ``command`` (v [m/s], w [rad/s]); default the follower's or the teleop command;
+        with a policy, the policy's action (``command`` ignored)."""
+        if self.policy is not None:
+            self._policy_step()
+            return
         if command is None:
             command = self._drive_command()
         rob = self.base.robot_config
         action = np.array([command[0] / rob.max_linear_speed, command[1] / rob.max_angular_speed], np.float32)
         self.last_command = command
-        self.obs, _, _, _, self.info = self.env.step(np.clip(action, -1.0, 1.0))
+        self._advance(np.clip(action, -1.0, 1.0))
+        if self.goal is not None and not self.reached:
+            if math.dist(self.pose[:2], self.goal) <= self.base.goal_tolerance:
+                self.reached, self.follower = True, None
+                self.say("goal reached")
+            elif self.driving and self.steps % self.replan_every == 0:
+                self.replan()
+
+    def _advance(self, action: np.ndarray) -> tuple[bool, bool]:
+        """Step the env with ``action`` and keep the maps, the trail and the contacts; ``(ended, terminated)``:
+        whether the episode ended (terminated or truncated), and whether it terminated."""
+        self.obs, _, terminated, truncated, self.info = self.env.step(action)
+        self.policy_obs = self.obs
+        if self.policy is not None:
+            self.obs = autopilot.display_obs(self.base, self.obs)
         self.steps += 1
         self._integrate_slam()
         self.trail.append(self.pose[:2].copy())
@@ -200,12 +246,34 @@ class TeachSession:
         if self.info["collision"]:
             self.contact_steps += 1
             self.last_contact = (self.info["collision_material"], self.info["collision_part"], self.steps)
-        if self.goal is not None and not self.reached:
-            if math.dist(self.pose[:2], self.goal) <= self.base.goal_tolerance:
-                self.reached, self.follower = True, None
-                self.say("goal reached")
-            elif self.driving and self.steps % self.replan_every == 0:
-                self.replan()
+        return bool(terminated or truncated), bool(terminated)
+
+    def _policy_step(self) -> None:
+        """One step of the policy's task; once it ended, :data:`~autopilot.HOLD_STEPS` steps of its outcome,
+        then the next task."""
+        if self.outcome is not None:
+            self._hold -= 1
+            if self._hold <= 0:
+                self.next_task()
+            return
+        action = np.asarray(self.policy(autopilot.policy_input(self.policy, self.policy_obs)), np.float32)
+        self.last_command = autopilot.command_of(self.base, action)
+        ended, terminated = self._advance(action)
+        self._follow_task()
+        if ended:
+            self.outcome, self._hold = autopilot.outcome(self.info, terminated), autopilot.HOLD_STEPS
+            self.say(f"task {self.task}: {self.outcome}")
+
+    def _follow_task(self) -> None:
+        """The policy's goal, success and plan as the env has them now."""
+        self.goal = np.asarray(self.info["goal_xy"], np.float64)
+        self.reached = bool(self.info["is_success"])
+        self.waypoint, self.plan = autopilot.plan_path(self.base, self.pose, self.goal)
+
+    def next_task(self) -> None:
+        """With a policy: the next task (maps cleared)."""
+        self.task += 1
+        self.reset()
 
     def _drive_command(self) -> tuple[float, float]:
         if self.follower is not None:
@@ -310,6 +378,9 @@ class TeachSession:
         left, top, w, h = self.layout.view
         if not (left <= x < left + w and top <= y < top + h):
             return
+        if self.policy is not None:
+            self.say(f"the policy {self.policy.name} chooses its goals: g for the next task")
+            return
         if button == 1:
             xy = self.renderer.to_world((x - left, y - top))
             if self.set_goal(xy):
@@ -320,11 +391,19 @@ class TeachSession:
 
     def handle(self, command: str) -> None:
         """Carry out a key command of :data:`uncertnav_env.teaching.keys.KEYS` (not the window's own:
-        screenshot and quit)."""
-        if command.startswith("layer:"):
+        screenshot and quit). With a policy, ``next_goal`` starts the next task, ``reset`` this task again,
+        and the teleop keys do nothing."""
+        if self.policy is not None and command in (autopilot.TELEOP | {"next_goal", "reset"}):
+            self._policy_command(command)
+        elif command.startswith("layer:"):
             name = command.split(":", 1)[1]
             self.layers = self.layers.toggled(name)
-            if name == "slam_plan" and self.layers.slam_plan and self.goal is not None:
+            if (
+                name == "slam_plan"
+                and self.layers.slam_plan
+                and self.goal is not None
+                and self.policy is None
+            ):
                 self.replan(slam=True)
         elif command in ("forward", "backward"):
             self.nudge(dv=LINEAR_STEP if command == "forward" else -LINEAR_STEP)
@@ -349,6 +428,17 @@ class TeachSession:
             self.show_help = not self.show_help
         else:
             raise ValueError(f"TeachSession.handle: unknown command {command!r}")
+
+    def _policy_command(self, command: str) -> None:
+        """A driving key while the policy drives (see :meth:`handle`)."""
+        if command == "next_goal":
+            self.next_task()
+            self.say(f"task {self.task}")
+        elif command == "reset":
+            self.reset()
+            self.say(f"task {self.task} again: robot at its start, maps cleared")
+        else:
+            self.say(f"the policy {self.policy.name} drives: g for the next task, r for this one again")
 
     # -- picture ---------------------------------------------------------------------------------------------
 
@@ -389,6 +479,7 @@ class TeachSession:
         return (
             self._resets, self.steps, self.layers, self.map_source, self.paused, self.show_help, self.caption,
             self._message, goal, id(self.plan), id(self.slam_plan), self.command, self.reached, self.hints,
+            self.task, self.outcome,
         )  # fmt: skip
 
     def frame(self, fps: float | None = None, redraw: bool = False) -> np.ndarray:
@@ -407,6 +498,12 @@ class TeachSession:
         canvas = self._canvas.copy()
         left, top, _, _ = lay.view
         canvas.paste(self.renderer.image(self.frame_state(), self.layers), (left, top))
+        if self.waypoint is not None and self.layers.plan:  # the policy's waypoint on its plan
+            px, py = self.renderer.to_pixels(self.waypoint) + (left, top)
+            r = max(4, round(self.text_size / 3))
+            ImageDraw.Draw(canvas).ellipse(
+                (px - r, py - r, px + r, py + r), fill=PLAN, outline=(0, 0, 0), width=2
+            )
         plot = self.plot.draw(
             self.obs["laser"], self.info["true_distance"], self.obs.get("hallucinated"),
             self.obs.get("uncertainty"), self.layers,
@@ -428,6 +525,8 @@ class TeachSession:
         white, grey, red, green = panel.BAR_TEXT, (160, 160, 160), (255, 110, 110), (130, 230, 130)
         v, w = self.last_command if self.driving else self.command
         row1 = [(f"step {self.steps}  t {self.steps * self.base.dt:.1f} s   ", white)]
+        if self.policy is not None:
+            row1.insert(0, (f"policy {self.policy.name}, task {self.task}   ", green))
         row1.append((f"v {v:+.2f} m/s  w {w:+.2f} rad/s   ", white))
         if self.last_contact is not None:
             material, part, step = self.last_contact
@@ -442,7 +541,9 @@ class TeachSession:
             d = math.dist(self.pose[:2], self.goal)
             row1.append((f"goal {d:.2f} m   ", white))
             state = (
-                "SUCCESS"
+                self.outcome
+                if self.outcome is not None
+                else "SUCCESS"
                 if self.reached
                 else "driving"
                 if self.driving
@@ -450,7 +551,8 @@ class TeachSession:
                 if self.plan is not None
                 else "no plan"
             )
-            row1.append((state, green if self.reached else red if state == "no plan" else white))
+            bad = state == "no plan" or state.startswith("COLLISION")
+            row1.append((state, green if self.reached else red if bad else white))
         elif self.hints:
             row1.append(("goal: click the map or press G", grey))
         row2: list[tuple[str, tuple[int, int, int]]] = []
