@@ -284,3 +284,11 @@ def test_sweep_scaling_breaks_a_cell_down_and_has_quick_cells(tmp_path, monkeypa
         sweep_scaling.main(["--quick", "--out", str(tmp_path / "quick.json")])
     assert [n.split("-shipped")[0] for n in seen] == [
         "teaching_room-s0", "teaching_room-s1", "office_floor3-s0", "office_floor3-s1"]  # fmt: skip
+
+
+def test_more_seeds_than_cpus_share_the_cpus_so_all_run_at_once():
+    from uncertnav_env.rl.seeds_ray import task_cpus
+
+    assert task_cpus(2, 2) == task_cpus(1, 64) == task_cpus(5, 64) == 1.0
+    assert task_cpus(5, 2) == 0.4 and 5 * task_cpus(5, 2) <= 2
+    assert 3 * task_cpus(3, 2) <= 2 < 3 * task_cpus(3, 2) + 0.001  # Ray's 4 decimals: all three fit

@@ -1,6 +1,7 @@
 """Random navigation tasks: start poses and goals drawn over the reachable free space of a world, a
 curriculum on the start-goal distance, geodesic goal distances for reward shaping, and the waypoint plans: on a
-free space (:class:`GoalField`) or on a collision-benchmark map's costmap (:class:`CostmapPlan`).
+free space (:class:`GoalField`), on a collision-benchmark map's costmap (:class:`CostmapPlan`) or on the robot's
+own maps, built during the episode (:class:`OnlinePlan`).
 
 Free space is the reached region of :func:`uncertnav_env.world.reachability.reachability` (every solid the robot can
 hit, glass and table tops included, grown by the robot radius plus :data:`CLEARANCE_MARGIN`, 4-connected to the
@@ -15,7 +16,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 from numba import njit
-from scipy.ndimage import distance_transform_edt
+from scipy.ndimage import distance_transform_edt, label
 
 from uncertnav_env.mapping.grid import GridSpec
 from uncertnav_env.planning.costmap import FREE_SPACE, LETHAL_OBSTACLE, CostmapParams
@@ -99,10 +100,26 @@ class GoalField:
     the straight-line distance, does not reward driving into a glass wall between the robot and its goal."""
 
     def __init__(
-        self, field: np.ndarray, origin: tuple[float, float], resolution: float, nearest: np.ndarray, goal_xy
+        self,
+        field: np.ndarray,
+        origin: tuple[float, float],
+        resolution: float,
+        nearest: np.ndarray | None,
+        goal_xy,
+        blocked: np.ndarray | None = None,
     ):
-        self.field, self.origin, self.resolution, self._nearest = field, origin, resolution, nearest
+        self.field, self.origin, self.resolution = field, origin, resolution
+        if nearest is not None:
+            self._nearest = nearest
+        self._blocked = blocked
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
+
+    @cached_property
+    def _nearest(self) -> np.ndarray:
+        """Every cell -> its nearest free cell (row, col), ``(2, rows, cols)``: given, or computed on first use
+        from ``blocked`` (the cells off the free space; an online plan's field: a few ms, needed only when the
+        robot is off the free space)."""
+        return distance_transform_edt(self._blocked, return_distances=False, return_indices=True)
 
     @cached_property
     def ceiling(self) -> float:
@@ -264,6 +281,162 @@ def costmap_plan(world: World, name: str, weights_dir: str | None, robot_radius:
             _PLANS.popitem(last=False)
     _PLANS.move_to_end(key)
     return _PLANS[key]
+
+
+ONLINE_REPLAN_EVERY = 10
+"""Default steps between two replans of an online plan (:class:`OnlinePlan`, the env's
+``online_replan_every``)."""
+ONLINE_ALPHA = 0.03
+"""Default correlation factor of an online plan's uncertainty layer (the env's ``online_alpha``): three times
+the mapping run's 0.01, which an episode's few scans per cell leave near P = 0.5 (docs/environment.md, "Online
+uncertainty-map plans")."""
+
+
+class OnlinePlan:
+    """Waypoints planned on the robot's own maps, built from its scans during the episode
+    (:class:`~uncertnav_env.survey.online.OnlineMap`: the laser layer and Algorithm 1's uncertainty layer of map
+    method ``method``): the env's ``waypoint_map="online:<estimator>"``.
+
+    At :meth:`reset` both layers are unknown over a window of the floor's grid (0.05 m cells over the world's
+    bounds, so no plan leaves the building through unseen space): the start-goal box and :data:`FIELD_MARGIN`
+    around it. :meth:`add_scan` adds each scan and, every ``replan_every`` scans from the first, rebuilds the
+    layered costmap over the window (the benchmark's: SLAM layer, uncertainty layer by maximum, inflation) and
+    navfn's potential from the goal cell, unknown space allowed (ROS navfn's ``allow_unknown: true``; every
+    cell no scan reached reads P = 0.5 in the uncertainty layer, cost 165 of 254, so the plan runs through
+    unseen space at the cost of an undecided cell). The window takes in the robot wherever it is at a replan, and grows (its margin doubled,
+    up to the whole floor, for the rest of the episode) while the robot's cell does not reach the goal within
+    it but both the goal's reachable cells and the robot's free region touch a side of the window that is not
+    the floor's edge. The waypoint descends the potential as on every plan (:class:`GoalField`). A replan
+    whose potential does not reach the robot (a goal the costmap blocks, or the uncertainty layer closing
+    every way) keeps the last plan that did, as ``move_base`` keeps following its last plan while the planner
+    fails; with none, the waypoint is the goal.
+
+    Args:
+        method: the map method of the uncertainty layer (its estimator gives u-hat).
+        beam_angles: the lidar's beam angles ``(N,)`` [rad].
+        max_range: the lidar's range [m].
+        robot_radius: the robot's radius [m] (the costmap's inscribed radius).
+        replan_every: scans between two replans, an integer >= 1.
+        alpha: Algorithm 1's correlation factor of the uncertainty layer, in (0, 1].
+    """
+
+    def __init__(
+        self,
+        method,
+        beam_angles: np.ndarray,
+        max_range: float,
+        robot_radius: float,
+        replan_every: int = ONLINE_REPLAN_EVERY,
+        alpha: float = ONLINE_ALPHA,
+    ):
+        from uncertnav_env.survey.mapping_run import SurveyConfig  # the survey's modules: on first use
+        from uncertnav_env.survey.online import OnlineMap
+
+        config = SurveyConfig(alpha=alpha, costmap=CostmapParams(robot_radius=robot_radius))
+        self.map = OnlineMap(method, beam_angles, max_range, config)
+        """The robot's maps (their window: ``map.grid``)."""
+        self.resolution = config.resolution
+        self.replan_every = int(replan_every)
+        self.field: GoalField | None = None
+        """The plan of the last replan (None before the first scan of an episode)."""
+        self.scans = 0
+        """Scans added this episode."""
+        self.replans = 0
+        """Replans this episode."""
+        self._scale = np.float32(self.resolution / COST_NEUTRAL)
+        self._floor = GridSpec(resolution=self.resolution)
+        self._goal = np.zeros(2)
+        self._cells = (np.zeros(2, int), np.ones(2, int))  # the window: [lo, hi) cells of the floor's grid
+        self._pad = 0
+        self._reached = False  # whether self.field reached the robot when it was planned
+
+    def reset(self, world: World, start_xy: np.ndarray, goal_xy: np.ndarray) -> None:
+        """A new episode on ``world`` from ``start_xy`` [m] to ``goal_xy`` [m]: empty maps over the window."""
+        self._floor = GridSpec.around(world.bounds, self.resolution, margin=0.0)
+        self._goal = np.asarray(goal_xy, dtype=np.float64).copy()
+        self._pad = math.ceil(FIELD_MARGIN / self.resolution)
+        self.field, self.scans, self.replans, self._reached = None, 0, 0, False
+        self._cells = self._window(np.asarray(start_xy, dtype=np.float64), fresh=True)
+        self.map.reset(self._grid())
+
+    def add_scan(self, pose: np.ndarray, x: np.ndarray, y_hat: np.ndarray, u_hat: np.ndarray) -> GoalField:
+        """Add the scan at ``pose`` (x [m], y [m], yaw [rad]; ``x``, ``y_hat``, ``u_hat`` (N,) [m]) to the maps,
+        replan when due (class docstring), and return the current plan."""
+        self.map.integrate(pose, x, y_hat, u_hat)
+        if self.scans % self.replan_every == 0:
+            self._replan(np.asarray(pose[:2], dtype=np.float64))
+        self.scans += 1
+        return self.field
+
+    def _window(self, xy: np.ndarray, fresh: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The cells ``[lo, hi)`` of the floor's grid within the margin of the box around ``xy`` and the goal,
+        joined with the current window (unless ``fresh``)."""
+        shape = np.array(self._floor.shape)
+        ends = np.clip(self._floor.world_to_cell(np.stack([xy, self._goal])), 0, shape - 1)
+        lo = np.maximum(ends.min(axis=0) - self._pad, 0)
+        hi = np.minimum(ends.max(axis=0) + self._pad + 1, shape)
+        if not fresh:
+            lo, hi = np.minimum(lo, self._cells[0]), np.maximum(hi, self._cells[1])
+        return lo, hi
+
+    def _grid(self) -> GridSpec:
+        lo, hi = self._cells
+        (ox, oy), res = self._floor.origin, self.resolution
+        return GridSpec((ox + lo[1] * res, oy + lo[0] * res), res, (int(hi[0] - lo[0]), int(hi[1] - lo[1])))
+
+    def _replan(self, robot_xy: np.ndarray) -> None:
+        """The costmap and navfn's potential over the window, grown until the robot reaches the goal or no bigger
+        window can connect them; a plan that does not reach the robot replaces only a plan that did not either
+        (class docstring)."""
+        while True:
+            cells = self._window(robot_xy)
+            if any((a != b).any() for a, b in zip(cells, self._cells, strict=True)):
+                self._cells = cells
+                self.map.resize(self._grid())
+            lo, hi = self._cells
+            costs = self.map.costs()
+            pot = potential(costs, tuple(self._floor.world_to_cell(self._goal) - lo), allow_unknown=True)
+            blocked = traversal_costs(costs, allow_unknown=True) >= COST_OBS
+            origin = self.map.grid.origin
+            field = GoalField(pot * self._scale, origin, self.resolution, None, self._goal, blocked)
+            start = _start_cell(field, blocked, self._floor.world_to_cell(robot_xy) - lo)
+            reaches = bool(np.isfinite(pot[start]))
+            if reaches or not _may_connect(field, blocked, start, lo, hi, self._floor):
+                break
+            self._pad *= 2
+        if reaches or not self._reached:
+            self.field, self._reached = field, reaches
+        self.replans += 1
+
+
+def _start_cell(field: GoalField, blocked: np.ndarray, cell: np.ndarray) -> tuple[int, int]:
+    """The cell the waypoint descends from for a robot in ``cell``: that cell, or its nearest free cell where
+    ``blocked`` holds it (:meth:`GoalField.waypoint`)."""
+    r, c = int(cell[0]), int(cell[1])
+    if blocked[r, c]:
+        r, c = int(field._nearest[0, r, c]), int(field._nearest[1, r, c])
+    return r, c
+
+
+def _may_connect(field: GoalField, blocked: np.ndarray, start: tuple[int, int], lo, hi, floor) -> bool:
+    """Whether a bigger window than ``[lo, hi)`` (cells of the ``floor`` grid) may connect the robot's free cell
+    ``start`` to the goal where ``field`` does not: only if both the goal's reachable cells (finite) and the
+    robot's free region (the 4-connected cells not ``blocked`` around ``start``) touch a side of the window
+    that is not the floor's edge."""
+    region, _ = label(~blocked)
+    sides = (lo, hi, floor.shape)
+    return _open_sides(np.isfinite(field.field), *sides) and _open_sides(region == region[start], *sides)
+
+
+def _open_sides(cells: np.ndarray, lo: np.ndarray, hi: np.ndarray, shape: tuple[int, int]) -> bool:
+    """Whether any of ``cells`` (bool, the window's) lies on a side of the window ``[lo, hi)`` that is not the
+    edge of the grid of ``shape``."""
+    return bool(
+        (lo[0] > 0 and cells[0].any())
+        or (hi[0] < shape[0] and cells[-1].any())
+        or (lo[1] > 0 and cells[:, 0].any())
+        or (hi[1] < shape[1] and cells[:, -1].any())
+    )
 
 
 class Curriculum:

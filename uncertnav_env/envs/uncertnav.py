@@ -11,11 +11,14 @@ import numpy as np
 from gymnasium import spaces
 
 from uncertnav_env.envs.tasks import (
+    ONLINE_ALPHA,
+    ONLINE_REPLAN_EVERY,
     SAMPLE_RESOLUTION,
     CostmapPlan,
     Curriculum,
     FreeSpace,
     GoalField,
+    OnlinePlan,
     costmap_plan,
     floor_pool,
     robot_reachability,
@@ -44,7 +47,13 @@ ORACLE_UNCERTAINTY = 0.05
 """u-hat [m] of the oracle channels (about the lidar's range noise and a map cell)."""
 WAYPOINT_MAPS = ("laser", "true", *METHODS)
 """``waypoint_map`` values: the world as the lidar sees it, the true world, and the collision benchmark's maps of
-the world (:data:`uncertnav_env.survey.methods.METHODS`: ``"slam"``, ``"laplace+"``, ...)."""
+the world (:data:`uncertnav_env.survey.methods.METHODS`: ``"slam"``, ``"laplace+"``, ...); and
+``"online:<estimator>"`` (:data:`ONLINE_ESTIMATORS`)."""
+ONLINE = "online:"
+"""Prefix of the ``waypoint_map`` values that plan on the robot's own maps, built during the episode."""
+ONLINE_ESTIMATORS = tuple(k for k, m in METHODS.items() if m.estimator in UNCERTAINTY_ESTIMATORS)
+"""The estimators an online plan's uncertainty layer may use (``waypoint_map="online:laplace+"``, ...): the
+learned ones that give u-hat."""
 WAYPOINT_REACH = 2.0
 """Cap of the observed waypoint distance, in lookaheads (a robot off the free space can be farther away from
 its path's point than the lookahead)."""
@@ -120,6 +129,13 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     around the glass. Each map is built once per world (about 20 s for the university floor, a progress bar on
     stderr), cached on disk (:mod:`uncertnav_env.survey.prior`: ``$UNCERTNAV_CACHE_DIR`` or
     ``~/.cache/uncertnav_env``) and shared by the envs of a process; ``world="procedural"`` refuses them.
+    ``"online:<estimator>"`` (``"online:laplace+"``, ``"online:gaussian+"``, ``"online:laplace"``,
+    ``"online:gaussian"``, ``"online:mc_dropout"``; any world, procedural floors too) plans on the robot's own
+    maps instead, built from its scans during the episode: the laser layer and Algorithm 1's layer of that
+    estimator (its y-hat and u-hat: the channels' when ``uncertainty`` is the same estimator, else it runs for
+    the plan), over a window around the start and the goal that grows on demand, with the benchmark's
+    costmap and navfn's potential rebuilt every ``online_replan_every`` steps; unseen space is passable
+    (:class:`~uncertnav_env.envs.tasks.OnlinePlan`).
 
     With ``observation="unit"`` every channel is divided by its range: laser, y-hat and u-hat by R (in
     [0, 1]), the goal distance by D and the waypoint distance by 2L (in [0, 1]) and the bearings by pi (in
@@ -197,8 +213,10 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     * ``action``: ``"normalized"`` or ``"velocity"`` (see Action Space).
     * ``task``, ``goal_distance`` [m], ``curriculum`` (see Starting State).
     * ``waypoint``: ``None`` or the lookahead L [m] (>= 0.1) of the ``waypoint`` channel; ``waypoint_map``:
-      ``"laser"``, ``"true"``, ``"slam"`` or a map method such as ``"laplace+"`` (see Observation Space;
-      :data:`WAYPOINT_MAPS`).
+      ``"laser"``, ``"true"``, ``"slam"``, a map method such as ``"laplace+"`` or ``"online:<estimator>"``
+      (see Observation Space; :data:`WAYPOINT_MAPS`, :data:`ONLINE_ESTIMATORS`); ``online_replan_every``
+      (default 10 steps) and ``online_alpha`` (default 0.03, Algorithm 1's correlation factor in (0, 1]) set
+      an online plan.
     * ``observation``: ``"metres"`` or ``"unit"`` (see Observation Space); ``max_goal_distance`` [m]: D
       (default the floor's diagonal; the task presets fix it at 32 m so that one policy reads every world alike).
     * ``reward``: ``"dense"`` or ``"sparse"``; ``progress``: ``"euclidean"`` or ``"geodesic"``; ``goal_tolerance`` [m], ``dt`` [s], ``progress_weight``,
@@ -248,6 +266,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         floor_seed: int = 0,
         waypoint: float | None = None,
         waypoint_map: str = "laser",
+        online_replan_every: int = ONLINE_REPLAN_EVERY,
+        online_alpha: float = ONLINE_ALPHA,
         goal_tolerance: float = 0.3,
         dt: float = 0.1,
         progress_weight: float = 1.0,
@@ -269,7 +289,8 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         _choice("observation", observation, ("metres", "unit"))
         _choice("reward", reward, ("dense", "sparse"))
         _choice("progress", progress, ("euclidean", "geodesic"))
-        _choice("waypoint_map", waypoint_map, WAYPOINT_MAPS)
+        self._online_method = _online_method(waypoint_map)
+        """The map method of an online ``waypoint_map`` (None for the others)."""
         _choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         if not isinstance(curriculum, bool):
             raise ValueError(f"UncertNavEnv: curriculum must be True or False, got {curriculum!r}")
@@ -284,6 +305,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.waypoint_map = waypoint_map
         self._prior_map = waypoint_map in METHODS
         """Whether the waypoints are planned on a map of the collision benchmark (:attr:`plan_space`)."""
+        self._init_online(online_replan_every, online_alpha)
         self._waypoint_cells = 0
         """Steps of the waypoint's descent: the lookahead in cells of the plan's map (set at reset)."""
         self._plan: tuple[World, FreeSpace | CostmapPlan] | None = None  # the world and map the waypoints use
@@ -321,12 +343,34 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._reset_failed = False
         """Whether the last reset raised after it began changing the state (then :meth:`step` raises)."""
 
+    def _init_online(self, replan_every: Any, alpha: Any) -> None:
+        """Check ``online_replan_every`` and ``online_alpha``; the online plan of an online ``waypoint_map``."""
+        if not is_int(replan_every, numpy=True) or replan_every < 1:
+            raise ValueError(
+                f"UncertNavEnv: online_replan_every must be an integer >= 1 (steps), got {replan_every!r}"
+            )
+        self.online_replan_every = int(replan_every)
+        """Steps between the replans of an online ``waypoint_map`` (unused by the others)."""
+        if not is_number(alpha) or not 0.0 < alpha <= 1.0:
+            raise ValueError(f"UncertNavEnv: online_alpha must be a number in (0, 1], got {alpha!r}")
+        self.online_alpha = float(alpha)
+        """Algorithm 1's correlation factor in an online ``waypoint_map``'s uncertainty layer (unused by the
+        others)."""
+        self._online: OnlinePlan | None = None
+        """The online plan (``waypoint_map="online:..."`` with a ``waypoint``): the robot's maps, built per step."""
+        if self._online_method is not None and self.waypoint is not None:
+            cfg, radius = self.lidar_config, self.robot_config.radius
+            self._online = OnlinePlan(self._online_method, cfg.beam_angles, cfg.max_range, radius,
+                                      self.online_replan_every, self.online_alpha)  # fmt: skip
+
     def _init_weights(self, weights: str | os.PathLike[str] | None) -> None:
         """Check the weights of the uncertainty channels and of the waypoint map's estimator now (a missing file
         fails here); they load on first use (fork safety)."""
         self._estimator = None
         self.weights = None if weights is None else os.fspath(weights)
         plan = METHODS[self.waypoint_map].estimator if self._prior_map else None
+        if self._online_method is not None:
+            plan = self._online_method.estimator
         learned = [n for n in dict.fromkeys((self.uncertainty, plan)) if n not in (None, ORACLE)]
         if weights is not None and not learned:
             raise ValueError(
@@ -424,17 +468,34 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         process that steps the env (fork safety: a parent that only builds the env never starts torch's thread
         pool) and limited to one torch thread per call."""
         if self._estimator is None and self.uncertainty not in (None, ORACLE):
-            from uncertnav_env.models import load_estimator
-
-            est = load_estimator(self.uncertainty, self.weights, threads=1)
-            cfg = self.lidar_config
-            if est.n_beams != cfg.n_beams or not math.isclose(est.max_range, cfg.max_range):
-                raise ValueError(
-                    f"UncertNavEnv: the {self.uncertainty!r} estimator takes {est.n_beams} beams of "
-                    f"max range {est.max_range} m, the lidar gives {cfg.n_beams} beams of {cfg.max_range} m"
-                )
-            self._estimator = est
+            self._estimator = self._load_estimator(self.uncertainty)
         return self._estimator
+
+    def _load_estimator(self, name: str):
+        """The estimator ``name`` of :attr:`weights`, on one thread, checked against the lidar."""
+        from uncertnav_env.models import load_estimator
+
+        est = load_estimator(name, self.weights, threads=1)
+        cfg = self.lidar_config
+        if est.n_beams != cfg.n_beams or not math.isclose(est.max_range, cfg.max_range):
+            raise ValueError(
+                f"UncertNavEnv: the {name!r} estimator takes {est.n_beams} beams of "
+                f"max range {est.max_range} m, the lidar gives {cfg.n_beams} beams of {cfg.max_range} m"
+            )
+        return est
+
+    @property
+    def plan_estimator(self):
+        """The estimator of an online ``waypoint_map`` when ``uncertainty`` is another (None otherwise: the plan
+        reads the channels), loaded on first use in the process that steps the env and shared by the envs of
+        that process (a native vector env's robots)."""
+        method = self._online_method
+        if method is None or method.estimator == self.uncertainty:
+            return None
+        key = (method.estimator, self.weights, os.getpid())
+        if key not in _PLAN_ESTIMATORS:
+            _PLAN_ESTIMATORS[key] = self._load_estimator(method.estimator)
+        return _PLAN_ESTIMATORS[key]
 
     @property
     def free_space(self) -> FreeSpace:
@@ -445,13 +506,16 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return self._free_space
 
     @property
-    def plan_space(self) -> FreeSpace | CostmapPlan:
+    def plan_space(self) -> FreeSpace | CostmapPlan | OnlinePlan:
         """What the ``waypoint`` path is planned over: the free space of the current world as the laser sees it
         (``waypoint_map="laser"``, :meth:`~uncertnav_env.world.model.World.seen_by_laser`) or the true one
         (``"true"``), built on first use per world (about 20 ms for a university floor; once per floor of a
-        procedural pool, shared by the envs of the process); or the layered costmap of a collision-benchmark
+        procedural pool, shared by the envs of the process); the layered costmap of a collision-benchmark
         map (:func:`~uncertnav_env.envs.tasks.costmap_plan`: read from the prior-map cache or built into it on
-        first use, then shared by the envs of the process)."""
+        first use, then shared by the envs of the process); or this env's own
+        :class:`~uncertnav_env.envs.tasks.OnlinePlan` (``"online:<estimator>"``, with a ``waypoint``)."""
+        if self._online is not None:
+            return self._online
         if self.waypoint_map == "true":
             return self.free_space
         if self._plan is None or self._plan[0] is not self.world:
@@ -528,7 +592,11 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._goal_distance = _distance(self._goal[0] - pose[0], self._goal[1] - pose[1])
         if self.progress_mode == "geodesic":
             self._goal_field = self.free_space.goal_field(self._goal, pose[:2])
-        if self.waypoint is not None:
+        if self._online is not None:  # planned from the first scan on (update_plan)
+            self._online.reset(self.world, pose[:2], self._goal)
+            self._plan_field = None
+            self._waypoint_cells = round(self.waypoint / self._online.resolution)
+        elif self.waypoint is not None:
             self._plan_field = self.plan_space.goal_field(self._goal, pose[:2])
             self._waypoint_cells = round(self.waypoint / self._plan_field.resolution)
         self._potential = self._goal_field(pose) if self.progress_mode == "geodesic" else self._goal_distance
@@ -656,6 +724,7 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if y_hat is not None:
             obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
         if self.waypoint is not None:
+            self.update_plan(pose, x, y_hat, u_hat)
             target = self.plan_target(pose)
             obs["waypoint"] = _distance_bearing(pose, target, WAYPOINT_REACH * self.waypoint)
         obs = self.scale_observation(obs)
@@ -677,6 +746,25 @@ class UncertNavEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "reward_terms": dict(terms),
         }
         return obs, info
+
+    def update_plan(
+        self, pose: np.ndarray, x: np.ndarray, y_hat: np.ndarray | None, u_hat: np.ndarray | None
+    ) -> None:
+        """Add the scan at ``pose`` (x [m], y [m], yaw [rad]) to an online plan's maps and replan when due
+        (:class:`~uncertnav_env.envs.tasks.OnlinePlan`; nothing for the other ``waypoint_map`` values):
+        ``x`` the laser ranges (N,) [m], ``y_hat`` and ``u_hat`` the channels of :meth:`sense` in metres,
+        clipped (None without ``uncertainty``), used where ``uncertainty`` is the plan's estimator (else the
+        plan runs its own, :attr:`plan_estimator`). :meth:`observe` calls it before :meth:`plan_target`; the
+        native vector env calls it for each robot."""
+        if self._online is None:
+            return
+        est = self.plan_estimator
+        if est is not None:
+            y_hat, u_hat = est.predict(x, self.np_random if est.stochastic else None)
+            r = self.lidar_config.max_range
+            np.clip(y_hat, 0.0, r, out=y_hat)
+            np.clip(u_hat, 0.0, r, out=u_hat)
+        self._plan_field = self._online.add_scan(pose, x, y_hat, u_hat)
 
     def plan_target(self, pose: np.ndarray) -> np.ndarray:
         """The ``waypoint`` channel's point ``(2,)`` float64 (x [m], y [m]) for the robot at ``pose`` (x [m],
@@ -757,6 +845,9 @@ def oracle_channels(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return y.copy(), np.full_like(y, ORACLE_UNCERTAINTY)
 
 
+_PLAN_ESTIMATORS: dict[tuple[str, str | None, int], Any] = {}
+"""The online plans' estimators by (name, weights folder, process id): one per process (a forked child loads its
+own)."""
 _NO_TERMS = {"progress": 0.0, "time": 0.0, "success": 0.0, "collision": 0.0}
 """``info["reward_terms"]`` after a reset."""
 
@@ -785,6 +876,24 @@ def _lookahead(value: Any) -> float | None:
             f"UncertNavEnv: waypoint must be None or a lookahead >= {SAMPLE_RESOLUTION} m, got {value!r}"
         )
     return float(value)
+
+
+def _online_method(waypoint_map: Any):
+    """The map method of an ``"online:<estimator>"`` ``waypoint_map`` (None for the other values), else
+    ``ValueError`` naming the option and listing the choices."""
+    online = ", ".join(repr(ONLINE + name) for name in ONLINE_ESTIMATORS)
+    if isinstance(waypoint_map, str) and waypoint_map.startswith(ONLINE):
+        name = waypoint_map.removeprefix(ONLINE)
+        if name not in ONLINE_ESTIMATORS:
+            raise ValueError(
+                f"UncertNavEnv: waypoint_map={waypoint_map!r}: unknown estimator {name!r} after {ONLINE!r} "
+                f"(choices: {online})"
+            )
+        return METHODS[name]
+    if waypoint_map not in WAYPOINT_MAPS or isinstance(waypoint_map, bool):
+        shown = ", ".join(repr(a) for a in WAYPOINT_MAPS)
+        raise ValueError(f"UncertNavEnv: waypoint_map must be one of {shown}, {online}, got {waypoint_map!r}")
+    return None
 
 
 def _choice(name: str, value: Any, allowed: tuple) -> None:

@@ -371,6 +371,10 @@ class UncertNavVectorEnv(VectorEnv):
         if y_hat is not None:
             obs["hallucinated"], obs["uncertainty"] = y_hat, u_hat
         if first.waypoint is not None:
+            if first._online is not None:  # online waypoint maps: each robot's scan into its own map first
+                for j, i in enumerate(indices.tolist()):
+                    rows = [None if s is None else s[j] for s in (y_hat, u_hat)]
+                    self.envs[i].update_plan(self.poses[i], x[j], *rows)
             targets = np.array([self.envs[i].plan_target(self.poses[i]) for i in indices.tolist()])
             waypoint = np.empty((indices.size, 2), np.float32)
             _distance_bearing(poses, targets, WAYPOINT_REACH * first.waypoint, waypoint)

@@ -1,6 +1,7 @@
 """The seeds of a seed group as Ray tasks (``uncertnav-rl train --seeds 0-4 --ray auto|local|ADDRESS``): one task
-with one CPU per seed, on a local Ray or any node of a cluster, each training its seed exactly as
-:func:`uncertnav_env.rl.training.train` does in this process (on one thread: same results as serial).
+per seed (one CPU each, or an equal share when there are more seeds than CPUs), on a local Ray or any node of a
+cluster, each training its seed exactly as :func:`uncertnav_env.rl.training.train` does in this process (on one
+thread: same results as serial).
 
 No shared file system is needed: a task gets the seed's run folder (for a resume: its config, checkpoints and
 evaluations so far) as bytes, trains in a temporary folder on its node and returns the whole run folder; this
@@ -12,6 +13,7 @@ report); Tune would add a second result layout and trial bookkeeping around the 
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from collections.abc import Mapping
@@ -76,19 +78,32 @@ def train_seed_task(
         return folder_files(folder)
 
 
+def task_cpus(seeds: int, cpus: float) -> float:
+    """The CPUs each seed's task asks for: one, or an equal share of the cluster's ``cpus`` when there are more
+    seeds than CPUs, so that every seed runs at once and no core idles while a last wave finishes (5 seeds on 2
+    CPUs: 0.4 each, the group done in about 5/2 seed-times instead of 3). A seed trains on one thread either way,
+    so its results do not depend on the share."""
+    if seeds <= cpus or cpus <= 0:
+        return 1.0
+    return (
+        math.floor(cpus / seeds * 10_000) / 10_000
+    )  # Ray keeps 4 decimals: round down, or the last one waits
+
+
 def train_on_ray(
     runs: list, address: str, say, time_limit_s: float | None, env_vars: Mapping[str, str]
 ) -> list[str]:
-    """Train ``runs`` (seed, config, folder, state) as Ray tasks on the Ray at ``address``, as many at a time as
-    the cluster has CPUs; ``say(line)`` reports each start and end. After a failure no new seed starts and the
+    """Train ``runs`` (seed, config, folder, state) as Ray tasks on the Ray at ``address``, each with
+    :func:`task_cpus` CPUs; ``say(line)`` reports each start and end. After a failure no new seed starts and the
     running ones finish; returns the failures, ``"seed N (FOLDER): ERROR"`` each. Ctrl-C cancels the tasks."""
     session = RaySession(address)
     ray = session.ray
-    task = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": dict(env_vars)})(train_seed_task)
+    cpus = task_cpus(len(runs), session.cpus)
+    task = ray.remote(num_cpus=cpus, max_retries=0, runtime_env={"env_vars": dict(env_vars)})(train_seed_task)
     todo, live, errors = list(runs), {}, []
     try:
         while todo or live:
-            while todo and not errors and len(live) < max(1, session.cpus):
+            while todo and not errors and len(live) < max(1, round(session.cpus / cpus)):
                 seed, config, folder, state = todo.pop(0)
                 resume = state == "unfinished"
                 files = folder_files(folder) if resume else {}

@@ -6,6 +6,8 @@ benchmark's first two stages, paper section IV-C), and those maps cached on disk
   Algorithm 1 (:mod:`.methods`: one :class:`~.methods.MapMethod` per map) and their layered costmaps.
 * :mod:`.prior`: one world's map of one method, built once and kept in a per-user cache folder (the env's
   ``waypoint_map`` plans on it).
+* :mod:`.online`: one robot's maps built scan by scan during an episode, and their costmap (the env's
+  ``waypoint_map="online:<estimator>"``).
 
 Above ``physics`` (the mapping run drives the robot), below ``envs`` and ``collision``, which both use it.
 """

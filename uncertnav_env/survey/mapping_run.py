@@ -286,8 +286,13 @@ def slam_map(
     ``poses`` (:attr:`MappingRun.slam_x`)."""
     slam = LaserOccupancyMap(grid)
     slam.integrate(poses, angles, x, max_range)
+    return slam_encoding(slam, config)
+
+
+def slam_encoding(slam: LaserOccupancyMap, config: SurveyConfig) -> RosMap:
+    """The trinary SLAM map of a laser occupancy grid, as map_saver writes it (``config.slam_thresholds``)."""
     occupied, free = config.slam_thresholds
-    return RosMap.from_ros_values(slam.trinary(occupied, free), grid, occupied, free)
+    return RosMap.from_ros_values(slam.trinary(occupied, free), slam.grid, occupied, free)
 
 
 def method_map(
@@ -321,8 +326,14 @@ def method_map(
     scale = u_hat * method.scale_factor if u_hat is not None else method.fixed_scale
     umap = UncertaintyMap(grid, alpha=config.alpha, model=method.spline)
     umap.integrate(poses, angles, y_hat, scale, max_range)
+    return uncertainty_encoding(umap, config)
+
+
+def uncertainty_encoding(umap: UncertaintyMap, config: SurveyConfig) -> RosMap:
+    """The scale-mode map image of an uncertainty map (``config.uncertainty_thresholds``): every cell known,
+    one never reached reads P(occupied) = 0.5."""
     occupied, free = config.uncertainty_thresholds
-    return RosMap.from_occupancy(umap.occupancy(), grid, "scale", occupied, free)
+    return RosMap.from_occupancy(umap.occupancy(), umap.grid, "scale", occupied, free)
 
 
 def layered_costs(slam: RosMap, layer: RosMap | None, params: CostmapParams) -> np.ndarray:
