@@ -3,7 +3,8 @@ in this process (``--jobs 1``), as Ray tasks on a new local Ray with 2 CPUs (``-
 processes (``--jobs 2``), idle and beside one busy process (``--load``). Measures, per load condition:
 
 * the wall time of each way (Ray's start-up included) and the speed-up serial / Ray (target >= 1.8) and
-  serial / ``--jobs 2``; with N seeds on C CPUs the waves bound it at N / ceil(N / C) (5 seeds on 2: 1.67);
+  serial / ``--jobs 2``; Ray runs every seed at once on an equal share of the C CPUs, so the bound is min(C, N)
+  (5 seeds on 2: 2.0), while ``--jobs 2``'s waves bound it at N / ceil(N / 2) (5 seeds: 1.67);
 * identical results: every seed's final evaluation (its episodes and summary) and the sha256 of its final
   model's parameters equal the serial run's, seed by seed;
 * where the time goes: each seed's training time (``train.json``: rollouts, updates) in each way, so how much
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_text(args.out, json.dumps(result, indent=2) + "\n")
         for load, s in summary.items():
             print(f"load {load}: serial {s['serial_s']:.1f} s, Ray {s['ray_s']:.1f} s ({s['speedup_ray']:.2f}x, target "
-                  f">= {TARGET}: {'met' if s['target_met'] else 'missed'}; the waves allow {s['ideal_speedup']:.2f}x), "
+                  f">= {TARGET}: {'met' if s['target_met'] else 'missed'}; at most {s['ideal_speedup']:.2f}x), "
                   f"--jobs 2 {s['jobs2_s']:.1f} s ({s['speedup_jobs2']:.2f}x); identical to serial: {s['identical']}")  # fmt: skip
         print(args.out)
         return 0 if all(s["identical"] for s in summary.values()) else 1
@@ -168,14 +169,15 @@ def summarise(cells: list[dict], n_seeds: int, cpus: int) -> dict:
         serial = by["serial"]
         same = {m: {s: _shared(r) for s, r in c["per_seed"].items()} for m, c in by.items()}
         train = {m: sum(r["train_s"] for r in c["per_seed"].values()) for m, c in by.items()}
-        parallel = {"serial": 1, "ray": min(cpus, n_seeds), "jobs2": min(2, n_seeds)}
+        parallel = {"serial": 1, "ray": n_seeds, "jobs2": min(2, n_seeds)}  # seeds running at once
         out[str(load)] = {
             "serial_s": serial["wall_s"],
             "ray_s": by["ray"]["wall_s"],
             "jobs2_s": by["jobs2"]["wall_s"],
             "speedup_ray": serial["wall_s"] / by["ray"]["wall_s"],
             "speedup_jobs2": serial["wall_s"] / by["jobs2"]["wall_s"],
-            "ideal_speedup": n_seeds / math.ceil(n_seeds / cpus),
+            "ideal_speedup": min(cpus, n_seeds),  # Ray: every seed at once on a share of the CPUs
+            "ideal_speedup_jobs2": n_seeds / math.ceil(n_seeds / 2),  # --jobs 2: waves of two
             "target_met": serial["wall_s"] / by["ray"]["wall_s"] >= TARGET,
             "identical": all(same[m] == same["serial"] for m in MODES),
             "identical_by_mode": {m: same[m] == same["serial"] for m in MODES},
