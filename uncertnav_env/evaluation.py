@@ -4,7 +4,9 @@ cost, episode length, with Wilson 95% intervals; JSON and CSV output.
 A policy is a callable ``obs -> action``, a Stable-Baselines3 model (anything with ``.predict(obs,
 deterministic=...)``), or a baseline name of :data:`uncertnav_env.baselines.BASELINES` (``"go_to_goal"``,
 ``"random"``). Episode ``i`` starts with ``env.reset(seed=seed + i)``, so every policy evaluated with the same
-``seed`` meets the same start, goal (and procedural floor) in episode ``i``.
+``seed`` meets the same start, goal (and procedural floor) in episode ``i``. A recurrent model (sb3-contrib's
+RecurrentPPO, :func:`is_recurrent`) has its state carried from step to step and reset at every episode start, so
+an episode's result does not depend on the episodes before it.
 
 Metrics (over the K episodes):
 
@@ -128,8 +130,39 @@ def make_env(env_id: str = DEFAULT_ENV_ID, world: Any = None, **env_kwargs) -> g
 # Policies
 
 
+def is_recurrent(policy: Any) -> bool:
+    """Whether ``policy.predict`` takes and returns a recurrent state (SB3's ``predict(obs, state=...,
+    episode_start=..., deterministic=...)``): its ``recurrent`` attribute where it has one
+    (:class:`~uncertnav_env.rl.checkpoints.TrainedPolicy`), else whether it is an SB3 model whose policy network
+    keeps an LSTM state (sb3-contrib's RecurrentPPO)."""
+    flag = getattr(policy, "recurrent", None)
+    if isinstance(flag, bool):
+        return flag
+    return hasattr(getattr(policy, "policy", None), "lstm_hidden_state_shape")
+
+
+class RecurrentActor:
+    """``obs -> action`` of a recurrent model (:func:`is_recurrent`) on one env: the state that its last
+    ``predict`` returned goes into the next; :meth:`reset` starts an episode (zero state, ``episode_start``)."""
+
+    def __init__(self, model: Any, deterministic: bool = True):
+        self.model, self.deterministic = model, deterministic
+        self.reset()
+
+    def reset(self) -> None:
+        self.state, self.episode_start = None, np.ones(1, dtype=bool)
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        action, self.state = self.model.predict(
+            obs, state=self.state, episode_start=self.episode_start, deterministic=self.deterministic
+        )
+        self.episode_start = np.zeros(1, dtype=bool)
+        return action
+
+
 def as_action_function(policy: Any, env: gym.Env, deterministic: bool = True) -> Callable[[Any], np.ndarray]:
-    """``obs -> action`` for ``policy`` (callable, SB3-style model or baseline name) on ``env``.
+    """``obs -> action`` for ``policy`` (callable, SB3-style model or baseline name) on ``env``; a recurrent
+    model's is a :class:`RecurrentActor` (:func:`evaluate_env` resets it at every episode start).
 
     Raises ValueError naming ``policy`` when a model's observation or action space differs from the env's."""
     if isinstance(policy, str):
@@ -144,6 +177,8 @@ def as_action_function(policy: Any, env: gym.Env, deterministic: bool = True) ->
                     f"policy: the model's {attr} {own} does not fit the env's {space} "
                     "(evaluate with the env options it was trained with)"
                 )
+        if is_recurrent(policy):
+            return RecurrentActor(policy, deterministic)
 
         def act(obs):
             return policy.predict(obs, deterministic=deterministic)[0]
@@ -388,7 +423,8 @@ def evaluate_env(
     setup: dict[str, Any] | None = None,
 ) -> Evaluation:
     """Evaluate ``policy`` on an existing ``env`` (the registered env, possibly wrapped) for ``episodes``
-    episodes; episode ``i`` resets with ``seed + i``. ``setup`` adds entries to the recorded setup."""
+    episodes; episode ``i`` resets with ``seed + i`` (and a recurrent model's state with it). ``setup`` adds
+    entries to the recorded setup."""
     if not is_int(episodes) or episodes < 1:
         raise ValueError(f"episodes: expected an int >= 1, got {short_repr(episodes)}")
     if not is_int(seed, numpy=True):
@@ -419,6 +455,8 @@ def evaluate_env(
 
 def _run_episode(act: Callable, env: gym.Env, base: gym.Env, index: int, seed: int) -> EpisodeRecord:
     obs, info = env.reset(seed=seed)
+    if isinstance(act, RecurrentActor):
+        act.reset()
     start, goal = np.array(info["pose"], dtype=np.float64), np.array(info["goal_xy"], dtype=np.float64)
     shortest, planned = shortest_path_length(base, start[:2], goal)
     prev, driven = start[:2], 0.0

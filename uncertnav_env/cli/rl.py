@@ -39,7 +39,11 @@ from uncertnav_env.rl.seeds import SeedRunError, is_group, parse_seeds, read_gro
 from uncertnav_env.rl.training import run_state, train
 
 _TRAIN_OPTIONS = {  # option -> (TrainConfig field, type, help)
-    "--algo": ("algo", str, f"ppo, sac or {RLLIB_ALGO} (RLlib PPO; default ppo)"),
+    "--algo": (
+        "algo",
+        str,
+        f"ppo, sac, recurrent-ppo (an LSTM policy) or {RLLIB_ALGO} (RLlib PPO; default ppo)",
+    ),
     "--steps": ("total_steps", int, "env steps of the run, all envs together (default 200000)"),
     "--n-envs": ("n_envs", int, "parallel envs (default 16)"),
     "--seed": ("seed", int, "training seed (default 0)"),

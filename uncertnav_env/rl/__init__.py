@@ -7,7 +7,7 @@ runs (run_evaluation), RLlib PPO runs in the same run folders (rllib), their rep
 from uncertnav_env.lazy import homes_of, lazy_getattr
 
 _HOMES = homes_of(
-    config="TrainConfig SB3Params PPOParams SACParams ALGORITHMS HyperparameterError",
+    config="TrainConfig SB3Params PPOParams SACParams RecurrentPPOParams ALGORITHMS HyperparameterError",
     envs="make_training_env make_evaluation_env evaluation_env_kwargs",
     checkpoints="CheckpointError TrainedPolicy checkpoint_dir load_checkpoint load_policy",
     training="train phase_threads_callback",

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_bytes, atomic_write_text
-from uncertnav_env.evaluation import to_jsonable
+from uncertnav_env.evaluation import RecurrentActor, is_recurrent, to_jsonable
 from uncertnav_env.rl.config import TrainConfig, sb3_class
 from uncertnav_env.safe_io import MAX_BINARY_BYTES, check_archive, read_bytes, read_json_file
 
@@ -30,19 +30,30 @@ class CheckpointError(ValueError):
 
 
 class TrainedPolicy:
-    """A trained SB3 model with its observation normalisation: ``predict(obs)`` as SB3, ``policy(obs)`` an action."""
+    """A trained SB3 model with its observation normalisation: ``predict(obs)`` as SB3, ``policy(obs)`` an action.
+
+    A recurrent model (RecurrentPPO: :attr:`recurrent`) takes and returns its LSTM state in ``predict``
+    (``state=``, ``episode_start=``, as SB3); ``policy(obs)`` carries it from call to call, and :meth:`reset`
+    starts a new episode (:func:`~uncertnav_env.evaluation.evaluate_env` keeps a state of its own)."""
 
     def __init__(self, model, vec_normalize=None, name: str = "model"):
         self.model, self.vec_normalize, self.name = model, vec_normalize, name
         self.observation_space, self.action_space = model.observation_space, model.action_space
+        self.recurrent = is_recurrent(model)
+        self._actor = RecurrentActor(self) if self.recurrent else None
 
-    def predict(self, obs, deterministic: bool = True):
+    def predict(self, obs, deterministic: bool = True, *, state=None, episode_start=None):
         if self.vec_normalize is not None:
             obs = self.vec_normalize.normalize_obs(obs)
-        return self.model.predict(obs, deterministic=deterministic)
+        return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+    def reset(self) -> None:
+        """Start a new episode: a recurrent policy's ``policy(obs)`` forgets its state (others have none)."""
+        if self._actor is not None:
+            self._actor.reset()
 
     def __call__(self, obs) -> np.ndarray:
-        return self.predict(obs)[0]
+        return self.predict(obs)[0] if self._actor is None else self._actor(obs)
 
 
 def read_json_object(path: Path, what: str) -> dict[str, Any]:

@@ -1,11 +1,13 @@
-"""The configuration of a training run: the Stable-Baselines3 hyper-parameters of PPO and SAC
-(:class:`PPOParams`, :class:`SACParams`, each field checked for type and range before any training) and
+"""The configuration of a training run: the Stable-Baselines3 hyper-parameters of PPO, SAC and sb3-contrib's
+RecurrentPPO (:class:`PPOParams`, :class:`SACParams`, :class:`RecurrentPPOParams`, each field checked for type and
+range before any training; :data:`ALGORITHMS` names them) and
 :class:`TrainConfig`, the run's env, budget [env steps], seeds, evaluation and checkpoint intervals [env steps]
 and threads. A bad value is a ValueError naming the field (:class:`HyperparameterError` for a hyper-parameter)."""
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
@@ -82,13 +84,20 @@ def _sac_ent_coef(value: Any) -> str | None:
 
 @dataclass(frozen=True)
 class SB3Params:
-    """What the hyper-parameters of every algorithm share; a subclass adds its own fields, ending with
+    """What the hyper-parameters of every algorithm share; a subclass adds its own fields, among them
     ``net_arch: tuple[int, ...]`` (the hidden layers of its networks), and the check of each field in
-    ``CHECKS`` (types and ranges: a bad value is a :class:`HyperparameterError` before any training)."""
+    ``CHECKS`` (types and ranges: a bad value is a :class:`HyperparameterError` before any training). An SB3
+    algorithm's subclass names its class in ``SB3_CLASS`` (module, name) and its policy in ``POLICY``."""
 
     learning_rate: float = 3e-4
     """Adam step size of every network (SB3's default for PPO and SAC)."""
     CHECKS: ClassVar[dict[str, _Check]] = {"learning_rate": _number(0.0)}
+    SB3_CLASS: ClassVar[tuple[str, str] | None] = None
+    """``(module, class name)`` of the algorithm (None: not an SB3 algorithm)."""
+    POLICY: ClassVar[str] = "MultiInputPolicy"
+    """The SB3 policy of the Dict observations."""
+    POLICY_KWARGS: ClassVar[tuple[str, ...]] = ("net_arch",)
+    """The fields passed in ``policy_kwargs`` rather than to the algorithm."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -97,9 +106,11 @@ class SB3Params:
                 raise HyperparameterError(f.name, reason)
 
     def sb3_kwargs(self) -> dict[str, Any]:
-        """The algorithm's keyword arguments: the fields, with ``net_arch`` in ``policy_kwargs``."""
+        """The algorithm's keyword arguments: the fields, those of ``POLICY_KWARGS`` in ``policy_kwargs``
+        (``net_arch`` as a list)."""
         kwargs = asdict(self)
-        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
+        policy = {name: kwargs.pop(name) for name in self.POLICY_KWARGS}
+        kwargs["policy_kwargs"] = {**policy, "net_arch": list(policy["net_arch"])}
         return kwargs
 
 
@@ -138,6 +149,7 @@ class PPOParams(SB3Params):
         "max_grad_norm": _number(0.0),
         "net_arch": _layers,
     }
+    SB3_CLASS: ClassVar[tuple[str, str] | None] = ("stable_baselines3", "PPO")
 
 
 @dataclass(frozen=True)
@@ -167,17 +179,49 @@ class SACParams(SB3Params):
         "ent_coef": _sac_ent_coef,
         "net_arch": _layers,
     }
+    SB3_CLASS: ClassVar[tuple[str, str] | None] = ("stable_baselines3", "SAC")
 
 
-ALGORITHMS: dict[str, type[SB3Params]] = {"ppo": PPOParams, "sac": SACParams}
-"""Algorithm name -> its hyper-parameter dataclass."""
+@dataclass(frozen=True)
+class RecurrentPPOParams(PPOParams):
+    """sb3-contrib's RecurrentPPO (``MultiInputLstmPolicy``): PPO's hyper-parameters and defaults, with an LSTM
+    between the observation features and the policy and value MLPs (``net_arch``; a separate LSTM for each).
+    The LSTM state is carried through each env's episode and reset at its start; minibatches of ``batch_size``
+    steps are cut into whole per-env sequences of the rollout."""
+
+    lstm_hidden_size: int = 64
+    """Units of each LSTM layer. sb3-contrib's default, 256, halves the throughput: 343 against 692 env-steps/s
+    with 64 (floor preset, 16 robots, one torch thread, a busy 2-core machine)."""
+    n_lstm_layers: int = 1
+    CHECKS: ClassVar[dict[str, _Check]] = {
+        **PPOParams.CHECKS,
+        "lstm_hidden_size": _integer(1),
+        "n_lstm_layers": _integer(1),
+    }
+    SB3_CLASS: ClassVar[tuple[str, str] | None] = ("sb3_contrib", "RecurrentPPO")
+    POLICY: ClassVar[str] = "MultiInputLstmPolicy"
+    POLICY_KWARGS: ClassVar[tuple[str, ...]] = ("net_arch", "lstm_hidden_size", "n_lstm_layers")
+
+
+ALGORITHMS: dict[str, type[SB3Params]] = {
+    "ppo": PPOParams,
+    "sac": SACParams,
+    "recurrent-ppo": RecurrentPPOParams,
+}
+"""Algorithm name -> its hyper-parameter dataclass (whose ``SB3_CLASS`` and ``POLICY`` say what trains it)."""
+INSTALL_RL = 'pip install -e ".[rl]"'
+"""The install command of the SB3 algorithms' packages."""
 
 
 def sb3_class(algo: str):
-    """The Stable-Baselines3 class of ``algo`` (a key of :data:`ALGORITHMS`)."""
-    from stable_baselines3 import PPO, SAC
-
-    return {"ppo": PPO, "sac": SAC}[algo]
+    """The Stable-Baselines3 (or sb3-contrib) class of ``algo`` (a key of :data:`ALGORITHMS`); ValueError naming
+    ``algo``, the missing package and :data:`INSTALL_RL` where its package does not import."""
+    module, name = ALGORITHMS[algo].SB3_CLASS
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ImportError as exc:
+        package = module.replace("_", "-")
+        raise ValueError(f"algo {algo!r}: needs {package}, which is not installed ({INSTALL_RL})") from exc
 
 
 def build_params(cls: type, hyperparameters: dict[str, Any], algo: str) -> Any:
@@ -203,7 +247,7 @@ class TrainConfig:
     """One training run. Unknown keys (:meth:`from_dict`) and unknown hyper-parameters are errors."""
 
     algo: str = "ppo"
-    """``"ppo"`` or ``"sac"``."""
+    """``"ppo"``, ``"sac"`` or ``"recurrent-ppo"`` (:data:`ALGORITHMS`)."""
     env_id: str = DEFAULT_ENV_ID
     world: str | None = None
     """World name or file (None: the id's world)."""
@@ -215,7 +259,8 @@ class TrainConfig:
     seed: int = 0
     """Seeds the networks, the algorithm and the training envs (env i: seed + i)."""
     normalize: bool = True
-    """VecNormalize: running reward normalisation for PPO (and observations with ``normalize_obs``)."""
+    """VecNormalize: running reward normalisation for PPO and RecurrentPPO (and observations with
+    ``normalize_obs``)."""
     normalize_obs: bool = False
     """Running observation normalisation too. Off by default: the task presets already scale every channel to
     [0, 1], and standardising lidar beams that sit at max range for thousands of steps turns their first return
@@ -230,7 +275,7 @@ class TrainConfig:
     """Env steps between checkpoints (0: only the final one)."""
     keep_checkpoints: int = 2
     hyperparameters: dict[str, Any] = field(default_factory=dict)
-    """Overrides of :class:`PPOParams` / :class:`SACParams` fields."""
+    """Overrides of the fields of the algorithm's :data:`ALGORITHMS` dataclass (:class:`PPOParams`, ...)."""
     map_wrapper: dict[str, Any] | None = None
     """Arguments of the uncertainty-map wrapper (:mod:`uncertnav_env.envs.map_wrapper`; ``{}``: its defaults) to add
     the ``"map"`` image to the observations of training and evaluation; None: no map."""

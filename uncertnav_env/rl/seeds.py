@@ -33,7 +33,7 @@ from typing import Any
 from uncertnav_env.atomic import atomic_write_text
 from uncertnav_env.outpaths import OutputLock, check_entries, check_folder
 from uncertnav_env.rl.checkpoints import read_json_object
-from uncertnav_env.rl.config import TrainConfig
+from uncertnav_env.rl.config import TrainConfig, sb3_class
 from uncertnav_env.rl.training import run_state, train
 from uncertnav_env.safe_io import parse_json
 from uncertnav_env.validate import is_int
@@ -267,6 +267,7 @@ def _plan(
             replace(config, seed=s)  # each seed's config is checked before anything is written
         group = seeds
     check_threads(config, jobs)
+    sb3_class(config.algo)  # its package is installed: checked before the group file is written
     states = [(s, run_state(seed_folder(out, s))) for s in seeds]
     _write_group(out, config, group)
     return config, seeds, [(s, state) for s, state in states if state != "finished"]

@@ -1,4 +1,5 @@
-"""Training runs: Stable-Baselines3 PPO and SAC on the UncertNav ids into a run folder, with periodic seeded
+"""Training runs: Stable-Baselines3 PPO and SAC (and sb3-contrib's RecurrentPPO, ``algo="recurrent-ppo"``: an
+LSTM policy, the memory baseline) on the UncertNav ids into a run folder, with periodic seeded
 evaluation (:mod:`uncertnav_env.evaluation`), atomic checkpoints (:mod:`uncertnav_env.rl.checkpoints`), CSV and
 TensorBoard logs and resumable runs; ``uncertnav-rl train`` (:mod:`uncertnav_env.cli.rl`) is a thin parser over
 :func:`train`.
@@ -25,8 +26,8 @@ checkpoint); it is seeded (``seed + steps done``) but does not replay the uninte
 (the rollout in progress and the random-generator states are not saved). SAC's replay buffer is not
 checkpointed (it is large): a resumed SAC run refills it.
 
-Requires stable-baselines3 (``pip install -e ".[rl]"``; TensorBoard logs need the ``tensorboard`` package of
-that extra, and are skipped with a warning without it).
+Requires stable-baselines3 (and sb3-contrib for RecurrentPPO: ``pip install -e ".[rl]"``; TensorBoard logs need
+the ``tensorboard`` package of that extra, and are skipped with a warning without it).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ from uncertnav_env.rl.checkpoints import (
     read_json_object,
     write_checkpoint,
 )
-from uncertnav_env.rl.config import TrainConfig, sb3_class
+from uncertnav_env.rl.config import PPOParams, TrainConfig, sb3_class
 from uncertnav_env.rl.curve import next_multiple, record_evaluation
 from uncertnav_env.rl.envs import make_evaluation_env, make_training_env, training_env_kwargs
 from uncertnav_env.threads import ThreadBudget, set_numba_threads
@@ -258,17 +259,18 @@ def _model(config: TrainConfig, venv, out: Path, folder: Path | None):
         model.get_env().seed(config.seed + model.num_timesteps)
         return model, [e for e in state.get("evaluations", []) if e["step"] <= state["step"]]
     atomic_write_text(out / "config.json", json.dumps(config.to_dict(), indent=1) + "\n")
+    params = config.params()
     if config.normalize:
         keys = [k for k, space in venv.observation_space.spaces.items() if space.dtype != np.uint8]
         venv = VecNormalize(  # images (the map) stay uint8 for the CNN
             venv,
             norm_obs=config.normalize_obs,
             norm_obs_keys=keys,
-            norm_reward=config.algo == "ppo",
-            gamma=config.params().gamma,
+            norm_reward=isinstance(params, PPOParams),  # on-policy: PPO and RecurrentPPO
+            gamma=params.gamma,
         )
     model = sb3_class(config.algo)(
-        "MultiInputPolicy", venv, seed=config.seed, device="cpu", verbose=0, **config.params().sb3_kwargs()
+        params.POLICY, venv, seed=config.seed, device="cpu", verbose=0, **params.sb3_kwargs()
     )
     return model, []
 
@@ -335,6 +337,7 @@ def _train(
     import torch
 
     config, folder = _run_config(config, out, resume)
+    sb3_class(config.algo)  # a missing package (sb3-contrib) says so before anything is written
     made_by = env_provenance(config.env_id, training_env_kwargs(config))  # the code and weights at the start
     torch.set_num_threads(ThreadBudget(config.torch_threads, "torch_threads").now())
     set_numba_threads(ThreadBudget(config.numba_threads, "numba_threads").now())

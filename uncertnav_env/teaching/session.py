@@ -164,6 +164,8 @@ class TeachSession:
         """The env's observation as the policy sees it (``obs`` has the scan in metres for the picture)."""
         if self.policy is not None:
             self.obs = autopilot.display_obs(self.base, self.obs)
+            if hasattr(self.policy, "reset"):  # a recurrent policy starts each task with a fresh memory
+                self.policy.reset()
         self.slam = LaserOccupancyMap(self.env.grid)
         self._integrate_slam()
         self.trail = [self.pose[:2].copy()]
