@@ -2,7 +2,7 @@
 each row is the global plan the policy is given (``none``: no waypoint; otherwise the ``waypoint_map`` the waypoint
 is planned on), each column a policy. The path follower (the go-to-goal heuristic turned toward the waypoint) is
 evaluated here on every plan; the PPO columns come from ``uncertnav-rl report`` files (5 seeds each: the IQM and its
-stratified-bootstrap 95% interval), placed in the row of the plan their runs were trained with. Every cell is
+stratified-bootstrap 95% interval; a single run: its value), placed in the row of the plan their runs were trained with. Every cell is
 evaluated on the same seeded tasks.
 
     python benchmarks/rl_plan_table.py --env UncertNavRoomTask-v0 --report reports/room_plan/report.json \\
@@ -29,6 +29,8 @@ PLANS = ("none", "laser", "slam", "laplace+")
 LOOKAHEAD = 0.5
 """Waypoint lookahead [m] of the path follower's plan (the guided floor preset's)."""
 FILES = ("table.json", "table.md")
+ALGOS = {"ppo": "PPO", "rllib-ppo": "RLlib PPO", "recurrent-ppo": "RecurrentPPO", "sac": "SAC"}
+"""Column names of the trainers' algorithms."""
 
 
 def plan_of(env_kwargs: dict[str, Any]) -> str:
@@ -66,7 +68,7 @@ def report_cells(path: Path, env_id: str, episodes: int, seed: int) -> list[dict
         metrics = group["policy"]["metrics"]
         kwargs = group["config"].get("env_kwargs") or {}
         cells.append({
-            "policy": f"PPO {kwargs.get('uncertainty') or 'laser'}",
+            "policy": f"{ALGOS.get(group['config'].get('algo'), 'PPO')} {kwargs.get('uncertainty') or 'laser'}",
             "plan": plan_of(kwargs),
             "label": group["label"],
             "seeds": [run["seed"] for run in group["policy"]["runs"]],
@@ -103,7 +105,8 @@ def markdown(record: dict[str, Any]) -> str:
                 continue
             s, lo, hi = c["success"]
             materials = ", ".join(f"{m} {v:.1%}" for m, v in sorted(c["collision_by_material"].items()) if v)
-            seeds = f" ({len(c['seeds'])} seeds)" if c["seeds"] else ""
+            n = len(c["seeds"] or ())
+            seeds = f" ({n} seed{'s' if n > 1 else ''})" if n else ""
             row.append(
                 f"{s:.1%} [{lo:.1%}-{hi:.1%}] / {c['collision'][0]:.1%}"
                 f"{' (' + materials + ')' if materials else ''} / {c['spl'][0]:.3f}{seeds}"
