@@ -290,7 +290,8 @@ def _figure(result: dict) -> bytes:
     ax_gantt.legend(fontsize=8, loc="lower right", ncol=2)
     before, after = result["machine"]["loadavg_before"][0], result["machine"]["loadavg_after"][0]
     fig.suptitle(
-        f"Sweep scaling on this machine ({result['machine']['cores']} cores shared with other jobs: load "
+        f"Sweep scaling on this machine ({result['machine']['cores']} cores, "
+        f"{'beside one busy process, ' if result.get('load') else ''}load "
         f"average {before:.1f} at the start, {after:.1f} at the end)",
         fontsize=11,
     )
