@@ -251,3 +251,10 @@ def test_lagrangian_run_logs_checkpoints_and_resumes(runs, tmp_path):
     ]:
         with pytest.raises(ValueError, match=message):
             tiny(**{"cost_budget": 0.1, **bad})
+
+
+def test_the_curves_caption_promises_baselines_only_where_they_are_drawn():
+    from uncertnav_env.rl.report import curves_caption
+
+    assert "dashed: baselines" in curves_caption(True)
+    assert "dashed" not in curves_caption(False) and curves_caption(False).endswith("each seed)")

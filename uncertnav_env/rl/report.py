@@ -406,6 +406,13 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def curves_caption(baselines: bool) -> str:
+    """The learning-curve figure's title: what its lines are (``baselines``: whether dashed baseline lines are
+    drawn, which they are only where the table's tasks are the runs' own evaluations)."""
+    dashed = "; dashed: baselines on the same tasks" if baselines else ""
+    return f"Evaluations during training (line: IQM over seeds, band: 95% stratified bootstrap, thin: each seed{dashed})"
+
+
 def learning_curves_png(report: dict[str, Any], reps: int = 2_000) -> bytes:
     """The learning curves of every row group (PNG bytes): per evaluation step shared by all its seeds, the IQM
     over seeds and its 95% stratified bootstrap band; each seed thin; baselines dashed where the table's tasks
@@ -454,8 +461,7 @@ def learning_curves_png(report: dict[str, Any], reps: int = 2_000) -> bytes:
     labels = "\n".join(
         shorten(f"{n}. {g['label']}", 180, placeholder=" ...") for n, g in enumerate(report["groups"], 1)
     )
-    fig.suptitle("Evaluations during training (line: IQM over seeds, band: 95% stratified bootstrap, thin: each "
-                 "seed; dashed: baselines on the same tasks)", fontsize=9)  # fmt: skip
+    fig.suptitle(curves_caption(bool(lines)), fontsize=9)
     fig.text(0.01, 0.01, labels, fontsize=7, va="bottom", family="monospace")
     fig.tight_layout(rect=(0, 0.04 + 0.03 * len(report["groups"]), 1, 0.95))
     buf = io.BytesIO()
