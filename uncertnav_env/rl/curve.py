@@ -1,7 +1,7 @@
 """The learning curve of a run folder and the schedule of a run's periodic work, one home for the SB3 trainer
 (:mod:`uncertnav_env.rl.training`) and the RLlib one (:mod:`uncertnav_env.rl.rllib`): an evaluation written as
 ``eval/step_NNNNNNNNN`` (or ``eval/final``) and added to ``evaluations.json`` and ``evaluations.csv``, and the next
-multiple of an interval [env steps] at which an evaluation or a checkpoint falls due."""
+multiple of an interval [env steps] at which an evaluation or a checkpoint falls due, and the run's ``train.json``."""
 
 from __future__ import annotations
 
@@ -51,3 +51,33 @@ def curve_csv(evaluations: list[dict[str, Any]]) -> str:
 def next_multiple(done: int, every: int) -> int | float:
     """The first multiple of ``every`` [env steps] after ``done`` (infinity for ``every`` 0: never)."""
     return math.inf if every == 0 else (done // every + 1) * every
+
+
+def write_train_record(
+    out: Path,
+    config: dict[str, Any],
+    step: int,
+    start: int,
+    wall_s: float,
+    learn_s: float,
+    final: Evaluation,
+    made_by: dict[str, Any],
+    **extra: Any,
+) -> dict[str, Any]:
+    """Write and return ``out/train.json``: the run's ``config`` (a dict), its ``step`` [env steps] and why it
+    stopped, this session's steps from ``start``, wall and training seconds and rate, the final evaluation's
+    summary, ``extra`` entries and the provenance ``made_by``."""  # fmt: skip
+    record = {
+        "config": config,
+        "steps": step,
+        "stopped": "total_steps" if step >= config["total_steps"] else "time_limit",
+        "steps_this_session": step - start,
+        "wall_s_this_session": wall_s,
+        "training_s_this_session": learn_s,
+        "env_steps_per_s": (step - start) / learn_s if learn_s > 0 else None,
+        "final_evaluation": final.summary(),
+        **extra,
+        "provenance": made_by,
+    }
+    atomic_write_text(out / "train.json", json.dumps(to_jsonable(record), indent=1) + "\n")
+    return record

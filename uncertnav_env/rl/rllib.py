@@ -53,7 +53,7 @@ from uncertnav_env.rl.checkpoints import (
     read_json_object,
 )
 from uncertnav_env.rl.config import HyperparameterError, PPOParams, SB3Params, build_params
-from uncertnav_env.rl.curve import next_multiple, record_evaluation
+from uncertnav_env.rl.curve import next_multiple, record_evaluation, write_train_record
 from uncertnav_env.rl.envs import make_evaluation_env, training_env_kwargs
 from uncertnav_env.rl.training import RUN_ENTRIES, RUN_FILES, check_new_run
 from uncertnav_env.safe_io import read_json_file
@@ -472,19 +472,7 @@ def _train(config, out: Path, resume: bool, progress: bool, time_limit_s, ray: s
         if algo is not None:
             algo.stop()
         session.close()
-    result = {
-        "config": config.to_dict(),
-        "steps": step,
-        "stopped": "total_steps" if step >= config.total_steps else "time_limit",
-        "steps_this_session": step - start,
-        "wall_s_this_session": wall,
-        "training_s_this_session": learn_s,
-        "env_steps_per_s": (step - start) / learn_s if learn_s > 0 else None,
-        "final_evaluation": final.summary(),
-        "provenance": made_by,
-    }
-    atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
-    return result
+    return write_train_record(out, config.to_dict(), step, start, wall, learn_s, final, made_by)
 
 
 def _loop(algo, config: RLlibConfig, out: Path, step: int, evaluate, evaluations: list, progress: bool,

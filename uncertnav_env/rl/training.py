@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from uncertnav_env.atomic import atomic_write_text
-from uncertnav_env.evaluation import Evaluation, env_provenance, evaluate_env, to_jsonable
+from uncertnav_env.evaluation import Evaluation, env_provenance, evaluate_env
 from uncertnav_env.outpaths import OutputLock, check_entries, check_folder
 from uncertnav_env.rl.checkpoints import (
     TrainedPolicy,
@@ -56,7 +56,7 @@ from uncertnav_env.rl.checkpoints import (
     write_checkpoint,
 )
 from uncertnav_env.rl.config import PPOParams, TrainConfig, sb3_class
-from uncertnav_env.rl.curve import next_multiple, record_evaluation
+from uncertnav_env.rl.curve import next_multiple, record_evaluation, write_train_record
 from uncertnav_env.rl.envs import make_evaluation_env, make_training_env, training_env_kwargs
 from uncertnav_env.threads import ThreadBudget, set_numba_threads
 
@@ -368,17 +368,6 @@ def _train(
         callback.on_training_end()  # the progress bar ends before any message, also after Ctrl-C
         run.close()
         model.get_env().close()
-    result = {
-        "config": config.to_dict(),
-        "steps": step,
-        "stopped": "total_steps" if step >= config.total_steps else "time_limit",
-        "steps_this_session": step - start_step,
-        "wall_s_this_session": wall,
-        "training_s_this_session": learn_s,
-        "env_steps_per_s": (step - start_step) / learn_s if learn_s > 0 else None,
-        "final_evaluation": final.summary(),
-        **run.lagrangian_state(),
-        "provenance": made_by,
-    }
-    atomic_write_text(out / "train.json", json.dumps(to_jsonable(result), indent=1) + "\n")
-    return result
+    return write_train_record(
+        out, config.to_dict(), step, start_step, wall, learn_s, final, made_by, **run.lagrangian_state()
+    )
